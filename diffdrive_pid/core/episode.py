@@ -1,0 +1,148 @@
+# Copyright 2026 The diffdrive_pid Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The closed-loop episode for a batch of N gain vectors at once.
+
+At each of the ``N + 1`` samples: the errors (eqs 10, 11), the metrics sums, the divergence
+check; then, except after the last sample, the PID pair and the mixing, and the torques held
+over one RK4 step of ``dt / substeps`` (``substeps`` control/RK4 steps per sample).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from diffdrive_pid.core.control import (distance_error_mode, GAIN_NAMES, pid_pair_step,
+                                        tracking_errors)
+from diffdrive_pid.core.metrics import (accumulate_sample, finalize, metrics_record,
+                                        sample_diverged, SUM_SIZE)
+from diffdrive_pid.core.model import rk4_step
+from diffdrive_pid.core.references import reference
+from diffdrive_pid.core.scenario import Scenario
+from numba import njit, prange
+import numpy as np
+
+TRACE_KEYS = ('t', 'x', 'y', 'theta', 'x_d', 'y_d', 'theta_d', 'e_x', 'e_y', 'e_theta', 'e_d',
+              'tau_right', 'tau_left')
+_RECORDED = len(TRACE_KEYS) - 1  # every trace but t is written by the kernel
+PARALLEL_THRESHOLD = 64  # batches at least this large use the threaded kernel
+
+
+def _episodes(gains, ref_x, ref_y, ref_theta, initial, p, h, substeps, mode, n_steps,
+              record, traces, sums, diverged_index):
+    for i in prange(gains.shape[0]):
+        memory = np.zeros(5)
+        x, y, theta, omega_right, omega_left = (initial[0], initial[1], initial[2],
+                                                initial[3], initial[4])
+        diverged_index[i] = -1
+        for k in range(n_steps + 1):
+            for s in range(substeps):
+                j = k * substeps + s
+                error_x, error_y, error_theta, distance_error = tracking_errors(
+                    x, y, theta, ref_x[j], ref_y[j], ref_theta[j], mode)
+                tau_right, tau_left, _, _ = pid_pair_step(gains[i], distance_error,
+                                                          error_theta, memory, h)
+                if s == 0:
+                    if record:
+                        row = traces[i, k]
+                        row[0] = x
+                        row[1] = y
+                        row[2] = theta
+                        row[3] = ref_x[j]
+                        row[4] = ref_y[j]
+                        row[5] = ref_theta[j]
+                        row[6] = error_x
+                        row[7] = error_y
+                        row[8] = error_theta
+                        row[9] = distance_error
+                        row[10] = tau_right
+                        row[11] = tau_left
+                    if sample_diverged(error_x, error_y, error_theta):
+                        diverged_index[i] = k
+                        break
+                    accumulate_sample(sums[i], error_x, error_y, error_theta, theta)
+                    if k == n_steps:
+                        break
+                x, y, theta, omega_right, omega_left = rk4_step(
+                    x, y, theta, omega_right, omega_left, tau_right, tau_left, p, h)
+            if diverged_index[i] >= 0:
+                break
+
+
+_episodes_serial = njit(cache=True)(_episodes)
+_episodes_parallel = njit(cache=True, parallel=True)(_episodes)
+
+
+@dataclass
+class EpisodeBatch:
+    """Metrics (arrays over the batch) and, when requested, traces (N, N_steps + 1)."""
+
+    metrics: dict[str, np.ndarray]
+    traces: dict[str, np.ndarray] | None
+
+    def record(self, index: int = 0) -> dict:
+        """One candidate's ``evaluate --json`` object."""
+        return metrics_record(self.metrics, index)
+
+    @property
+    def cost(self) -> np.ndarray:
+        """Optimizer cost: eq 12's MSE, or the diverged ranking cost."""
+        return self.metrics['cost']
+
+
+class EpisodeRunner:
+    """Precomputes a scenario's references and initial state; runs batches of gains."""
+
+    def __init__(self, scenario: Scenario) -> None:
+        self.scenario = scenario
+        ref = reference(scenario.trajectory, scenario.control_times())
+        self.ref_x = np.ascontiguousarray(ref.x)
+        self.ref_y = np.ascontiguousarray(ref.y)
+        self.ref_theta = np.ascontiguousarray(ref.theta)
+        self.initial = scenario.initial_state_vector()
+        self.params = scenario.robot.packed()
+        self.mode = distance_error_mode(scenario.distance_error)
+
+    def run(self, gains, traces: bool = False, parallel: bool | None = None) -> EpisodeBatch:
+        """Run one episode per row of ``gains`` (N, 6) ``[kp1, ki1, kd1, kp2, ki2, kd2]``."""
+        gains = np.ascontiguousarray(np.atleast_2d(np.asarray(gains, dtype=float)))
+        if gains.ndim != 2 or gains.shape[1] != len(GAIN_NAMES):
+            raise ValueError(f'gains must have shape (N, 6), got {gains.shape}')
+        n = gains.shape[0]
+        scenario = self.scenario
+        n_steps = scenario.n_steps
+        trace_array = np.full((n, n_steps + 1, _RECORDED) if traces else (1, 1, _RECORDED),
+                              np.nan)
+        sums = np.zeros((n, SUM_SIZE))
+        diverged_index = np.empty(n, dtype=np.int64)
+        if parallel is None:
+            parallel = n >= PARALLEL_THRESHOLD
+        kernel = _episodes_parallel if parallel else _episodes_serial
+        kernel(gains, self.ref_x, self.ref_y, self.ref_theta, self.initial, self.params,
+               scenario.control_dt, scenario.sampling.substeps, self.mode, n_steps, traces,
+               trace_array, sums, diverged_index)
+        metrics = finalize(sums, diverged_index, n_steps + 1, scenario.sampling.dt,
+                           scenario.trajectory.t_end)
+        trace_dict = None
+        if traces:
+            trace_dict = {'t': np.broadcast_to(scenario.sample_times(), (n, n_steps + 1))}
+            for column, key in enumerate(TRACE_KEYS[1:]):
+                trace_dict[key] = trace_array[:, :, column]
+        return EpisodeBatch(metrics=metrics, traces=trace_dict)
+
+
+def run_episodes(scenario: Scenario, gains, traces: bool = False) -> EpisodeBatch:
+    """Run ``EpisodeRunner(scenario).run(gains, traces)``."""
+    return EpisodeRunner(scenario).run(gains, traces=traces)

@@ -1,0 +1,197 @@
+# Copyright 2026 The diffdrive_pid Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The optimizer/problem split: an optimizer asks for a batch, the problem scores it.
+
+An optimizer counts every evaluation, remembers the best point ever scored, records one
+history entry per iteration (iteration 0 is the initial population) and calls a callback
+after each; the callback, or the problem itself, can stop the run by returning True or by
+raising ``StopOptimization``. A stopped run still returns the best point found so far.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+import math
+from typing import Any, Callable, Protocol
+
+from diffdrive_pid.core.errors import UsageError
+import numpy as np
+
+
+class Problem(Protocol):
+    """What an optimizer needs: bounds and a batch evaluator returning one cost per row."""
+
+    lower: np.ndarray
+    upper: np.ndarray
+
+    def evaluate(self, candidates: np.ndarray) -> np.ndarray:
+        """Costs (N,) of the candidates (N, n_var); lower is better."""
+
+
+class StopOptimization(Exception):
+    """Raised by a problem or a callback to end a run early; the reason is kept."""
+
+    def __init__(self, reason: str = 'stopped', message: str = '') -> None:
+        super().__init__(message or reason)
+        self.reason = reason
+        self.message = message
+
+
+@dataclass(frozen=True)
+class IterationRecord:
+    """One history entry: the iteration, evaluations so far and the best cost so far."""
+
+    iteration: int
+    evaluations: int
+    best_cost: float
+
+
+@dataclass
+class OptimizationResult:
+    """Best point, its cost, evaluations used, history and why the run ended."""
+
+    best_x: np.ndarray
+    best_cost: float
+    evaluations: int
+    history: list[IterationRecord]
+    status: str  # completed | target | stopped | interrupted | failed
+    message: str = ''
+
+
+Callback = Callable[[IterationRecord, np.ndarray], Any]
+
+
+def settings_from_dict(cls: type, data: Any, where: str) -> Any:
+    """Build a settings dataclass from a mapping; unknown keys and bad values are errors."""
+    if data is None:
+        data = {}
+    if not isinstance(data, dict):
+        raise UsageError(f'{where}: expected a mapping of settings')
+    names = {f.name: f for f in fields(cls)}
+    values = {}
+    for key, value in data.items():
+        if key not in names:
+            raise UsageError(f'{where}: unknown setting {key} (known: {", ".join(names)})')
+        kind = names[key].type
+        if kind == 'int':
+            if isinstance(value, bool) or not isinstance(value, int):
+                raise UsageError(f'{where}: {key} must be a whole number, got {value!r}')
+        elif kind == 'float':
+            if isinstance(value, bool) or not isinstance(value, (int, float)) \
+                    or not math.isfinite(value):
+                raise UsageError(f'{where}: {key} must be a finite number, got {value!r}')
+            value = float(value)
+        elif kind == 'str':
+            if not isinstance(value, str):
+                raise UsageError(f'{where}: {key} must be a string, got {value!r}')
+        values[key] = value
+    settings = cls(**values)
+    settings.check()
+    return settings
+
+
+class Optimizer:
+    """Shared bookkeeping: counting, best-so-far, history, callback and stopping."""
+
+    settings: Any
+
+    def __init__(self, settings: Any = None, seed: int = 0) -> None:
+        self.settings = settings if settings is not None else self.default_settings()
+        self.settings.check()
+        self.seed = int(seed)
+
+    @staticmethod
+    def default_settings() -> Any:  # pragma: no cover - overridden
+        raise NotImplementedError
+
+    def minimize(self, problem: Problem, callback: Callback | None = None) -> OptimizationResult:
+        """Run to completion or until stopped; always returns the best point scored."""
+        self._problem = problem
+        self._callback = callback
+        self._rng = np.random.default_rng(self.seed)
+        self._evaluations = 0
+        self._best_x = None
+        self._best_cost = math.inf
+        self._history: list[IterationRecord] = []
+        status, message = 'completed', ''
+        try:
+            self._run()
+        except StopOptimization as stop:
+            status, message = stop.reason, stop.message
+        except KeyboardInterrupt:
+            status, message = 'interrupted', 'interrupted by the user'
+        if self._best_x is None:
+            best_x = np.full(len(problem.lower), np.nan)
+        else:
+            best_x = self._best_x.copy()
+        return OptimizationResult(best_x=best_x, best_cost=self._best_cost,
+                                  evaluations=self._evaluations, history=self._history,
+                                  status=status, message=message)
+
+    def _run(self) -> None:  # pragma: no cover - overridden
+        raise NotImplementedError
+
+    @property
+    def _lower(self) -> np.ndarray:
+        return np.asarray(self._problem.lower, dtype=float)
+
+    @property
+    def _upper(self) -> np.ndarray:
+        return np.asarray(self._problem.upper, dtype=float)
+
+    def _uniform(self, n: int) -> np.ndarray:
+        lower, upper = self._lower, self._upper
+        return lower + self._rng.random((n, lower.size)) * (upper - lower)
+
+    def _evaluate(self, candidates: np.ndarray) -> np.ndarray:
+        candidates = np.atleast_2d(candidates)
+        costs = np.asarray(self._problem.evaluate(candidates), dtype=float).reshape(-1)
+        if costs.shape[0] != candidates.shape[0]:
+            raise ValueError('the problem returned the wrong number of costs')
+        costs = np.where(np.isnan(costs), math.inf, costs)
+        self._evaluations += candidates.shape[0]
+        index = int(np.argmin(costs))
+        if costs[index] < self._best_cost:
+            self._best_cost = float(costs[index])
+            self._best_x = candidates[index].copy()
+        return costs
+
+    def _end_iteration(self, iteration: int, target_cost: float) -> None:
+        record = IterationRecord(iteration, self._evaluations, self._best_cost)
+        self._history.append(record)
+        if self._callback is not None and self._callback(record, self._best_x):
+            raise StopOptimization('stopped', 'stopped by the callback')
+        if self._best_cost <= target_cost:
+            raise StopOptimization('target', f'reached the target cost {target_cost:g}')
+
+
+def check_positive(name: str, value: float, minimum: float) -> None:
+    """Raise ``UsageError`` unless ``value >= minimum``."""
+    if value < minimum:
+        raise UsageError(f'{name} must be at least {minimum}, got {value}')
+
+
+def check_bounds(lower: float, upper: float) -> None:
+    """Raise ``UsageError`` unless ``upper > lower`` and the lower bound is not negative."""
+    if lower < 0:
+        raise UsageError(f'lower must be >= 0 (gains are non-negative), got {lower}')
+    if not upper > lower:
+        raise UsageError(f'upper ({upper}) must be above lower ({lower})')
+
+
+__all__ = ['Callback', 'check_bounds', 'check_positive', 'IterationRecord',
+           'OptimizationResult', 'Optimizer', 'Problem', 'settings_from_dict',
+           'StopOptimization']

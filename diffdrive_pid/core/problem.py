@@ -1,0 +1,37 @@
+# Copyright 2026 The diffdrive_pid Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""The tuning problem: six gains in, eq 12's cost out, one batch at a time (pymoo's split)."""
+
+from __future__ import annotations
+
+from diffdrive_pid.core.episode import EpisodeRunner
+from diffdrive_pid.core.scenario import Scenario
+import numpy as np
+
+
+class TrackingProblem:
+    """Scores gain vectors ``[kp1, ki1, kd1, kp2, ki2, kd2]`` by episodes on the core model."""
+
+    n_var = 6
+
+    def __init__(self, scenario: Scenario, lower: float = 0.0, upper: float = 200.0) -> None:
+        self.scenario = scenario
+        self.runner = EpisodeRunner(scenario)
+        self.lower = np.full(self.n_var, float(lower))
+        self.upper = np.full(self.n_var, float(upper))
+
+    def evaluate(self, candidates: np.ndarray) -> np.ndarray:
+        """Cost per row: the MSE, or the diverged ranking cost."""
+        return self.runner.run(candidates).cost

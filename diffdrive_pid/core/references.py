@@ -1,0 +1,94 @@
+# Copyright 2026 The diffdrive_pid Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Reference trajectories (eqs 15 and 16) and a registry for more.
+
+A reference maps sample times ``t`` (array) to the desired pose ``(x_d, y_d, theta_d)`` and
+the path speed ``v_d`` and turn rate ``omega_d`` (used for the ``matched`` initial state).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class TrajectoryParams:
+    """The ``trajectory`` section of a scenario."""
+
+    shape: str = 'circle'
+    t_end: float = 5.0
+    v: float = 1.0
+    scale: float = 1.0
+
+
+@dataclass(frozen=True)
+class ReferenceSamples:
+    """Desired pose and velocities at the times ``t`` (all arrays of one shape)."""
+
+    t: np.ndarray
+    x: np.ndarray
+    y: np.ndarray
+    theta: np.ndarray
+    v: np.ndarray
+    omega: np.ndarray
+
+
+ReferenceFunction = Callable[[np.ndarray, TrajectoryParams], ReferenceSamples]
+REFERENCES: dict[str, ReferenceFunction] = {}
+
+
+def register_reference(name: str) -> Callable[[ReferenceFunction], ReferenceFunction]:
+    """Add a reference shape under ``name`` (usable as ``trajectory.shape`` in a scenario)."""
+    def decorate(function: ReferenceFunction) -> ReferenceFunction:
+        REFERENCES[name] = function
+        return function
+    return decorate
+
+
+@register_reference('circle')
+def circle(t: np.ndarray, params: TrajectoryParams) -> ReferenceSamples:
+    """Eq 15: ``theta_d = Omega t``, ``Omega = 2 pi scale / t_end``, radius ``v / Omega``."""
+    t = np.asarray(t, dtype=float)
+    rate = 2.0 * np.pi * params.scale / params.t_end
+    radius = params.v / rate
+    return ReferenceSamples(t=t, x=radius * np.sin(rate * t), y=radius * (1.0 - np.cos(rate * t)),
+                            theta=rate * t, v=np.full_like(t, params.v),
+                            omega=np.full_like(t, rate))
+
+
+@register_reference('sine')
+def sine(t: np.ndarray, params: TrajectoryParams) -> ReferenceSamples:
+    """
+    Eq 16: ``x_d = t``, ``y_d = sin(phi)``, ``theta_d = atan(2 pi cos(phi) / t_end)``.
+
+    ``phi = 2 pi t / t_end``. The path speed is ``sqrt(1 + (2 pi/t_end cos phi)^2)``, not the
+    1 m/s the paper states; ``v`` and ``scale`` do not enter this shape.
+    """
+    t = np.asarray(t, dtype=float)
+    a = 2.0 * np.pi / params.t_end
+    phi = a * t
+    slope = a * np.cos(phi)
+    return ReferenceSamples(t=t, x=t.copy(), y=np.sin(phi), theta=np.arctan(slope),
+                            v=np.sqrt(1.0 + slope ** 2),
+                            omega=-a * a * np.sin(phi) / (1.0 + slope ** 2))
+
+
+def reference(params: TrajectoryParams, t: np.ndarray | float) -> ReferenceSamples:
+    """Sample the reference named by ``params.shape`` at the times ``t``."""
+    return REFERENCES[params.shape](np.atleast_1d(np.asarray(t, dtype=float)), params)

@@ -1,0 +1,34 @@
+# Copyright 2026 The diffdrive_pid Authors
+# Licensed under the Apache License, Version 2.0 (see LICENSE).
+"""ament_python package setup: scripts go to lib/diffdrive_pid, config to share/."""
+
+from glob import glob
+import runpy
+
+from setuptools import find_packages, setup
+
+package_name = 'diffdrive_pid'
+executables = runpy.run_path(f'{package_name}/executables.py')['EXECUTABLES']
+
+setup(
+    name=package_name,
+    version='0.1.0',
+    packages=find_packages(exclude=['test']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', [f'resource/{package_name}']),
+        (f'share/{package_name}', ['package.xml']),
+        (f'share/{package_name}/config', glob('config/*.yaml')),
+        (f'share/{package_name}/config/presets', glob('config/presets/*.yaml')),
+        (f'share/{package_name}/launch_scripts', glob('launch_scripts/*.py')),
+    ],
+    install_requires=['setuptools', 'numpy', 'numba', 'pyyaml', 'mcap'],
+    zip_safe=True,
+    maintainer='diffdrive_pid maintainers',
+    maintainer_email='maintainers@diffdrive-pid.invalid',
+    description='PID path tracking for a differential-drive robot, tuned by GA and ABC.',
+    license='Apache-2.0',
+    tests_require=['pytest'],
+    entry_points={
+        'console_scripts': [f'{name} = {target}' for name, target in executables.items()],
+    },
+)
