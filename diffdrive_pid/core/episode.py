@@ -40,49 +40,65 @@ _RECORDED = len(TRACE_KEYS) - 1  # every trace but t is written by the kernel
 PARALLEL_THRESHOLD = 64  # batches at least this large use the threaded kernel
 
 
-def _episodes(gains, ref_x, ref_y, ref_theta, initial, p, h, substeps, mode, n_steps,
-              record, traces, sums, diverged_index):
+@njit(cache=True)
+def _episode(i, gains, ref_x, ref_y, ref_theta, initial, p, h, substeps, mode, n_steps,
+             record, traces, sums, diverged_index):
+    """Run episode ``i`` of the batch: write its sums, diverged index and (if asked) traces."""
+    memory = np.zeros(5)
+    gains_i = gains[i]
+    sums_i = sums[i]
+    x, y, theta, omega_right, omega_left = (initial[0], initial[1], initial[2],
+                                            initial[3], initial[4])
+    diverged_index[i] = -1
+    for k in range(n_steps + 1):
+        for s in range(substeps):
+            j = k * substeps + s
+            error_x, error_y, error_theta, distance_error = tracking_errors(
+                x, y, theta, ref_x[j], ref_y[j], ref_theta[j], mode)
+            tau_right, tau_left, _, _ = pid_pair_step(gains_i, distance_error,
+                                                      error_theta, memory, h)
+            if s == 0:
+                if record:
+                    row = traces[i, k]
+                    row[0] = x
+                    row[1] = y
+                    row[2] = theta
+                    row[3] = ref_x[j]
+                    row[4] = ref_y[j]
+                    row[5] = ref_theta[j]
+                    row[6] = error_x
+                    row[7] = error_y
+                    row[8] = error_theta
+                    row[9] = distance_error
+                    row[10] = tau_right
+                    row[11] = tau_left
+                if sample_diverged(error_x, error_y, error_theta):
+                    diverged_index[i] = k
+                    return
+                accumulate_sample(sums_i, error_x, error_y, error_theta, theta)
+                if k == n_steps:
+                    return
+            x, y, theta, omega_right, omega_left = rk4_step(
+                x, y, theta, omega_right, omega_left, tau_right, tau_left, p, h)
+
+
+# Two separate functions, not one function jitted twice: numba's on-disk cache keys an entry
+# by the function's name, line and signature (not by the parallel flag), so one Python
+# function compiled serial and parallel would share, and swap, a single cache entry.
+@njit(cache=True)
+def _episodes_serial(gains, ref_x, ref_y, ref_theta, initial, p, h, substeps, mode, n_steps,
+                     record, traces, sums, diverged_index):
+    for i in range(gains.shape[0]):
+        _episode(i, gains, ref_x, ref_y, ref_theta, initial, p, h, substeps, mode, n_steps,
+                 record, traces, sums, diverged_index)
+
+
+@njit(cache=True, parallel=True)
+def _episodes_parallel(gains, ref_x, ref_y, ref_theta, initial, p, h, substeps, mode,
+                       n_steps, record, traces, sums, diverged_index):
     for i in prange(gains.shape[0]):
-        memory = np.zeros(5)
-        x, y, theta, omega_right, omega_left = (initial[0], initial[1], initial[2],
-                                                initial[3], initial[4])
-        diverged_index[i] = -1
-        for k in range(n_steps + 1):
-            for s in range(substeps):
-                j = k * substeps + s
-                error_x, error_y, error_theta, distance_error = tracking_errors(
-                    x, y, theta, ref_x[j], ref_y[j], ref_theta[j], mode)
-                tau_right, tau_left, _, _ = pid_pair_step(gains[i], distance_error,
-                                                          error_theta, memory, h)
-                if s == 0:
-                    if record:
-                        row = traces[i, k]
-                        row[0] = x
-                        row[1] = y
-                        row[2] = theta
-                        row[3] = ref_x[j]
-                        row[4] = ref_y[j]
-                        row[5] = ref_theta[j]
-                        row[6] = error_x
-                        row[7] = error_y
-                        row[8] = error_theta
-                        row[9] = distance_error
-                        row[10] = tau_right
-                        row[11] = tau_left
-                    if sample_diverged(error_x, error_y, error_theta):
-                        diverged_index[i] = k
-                        break
-                    accumulate_sample(sums[i], error_x, error_y, error_theta, theta)
-                    if k == n_steps:
-                        break
-                x, y, theta, omega_right, omega_left = rk4_step(
-                    x, y, theta, omega_right, omega_left, tau_right, tau_left, p, h)
-            if diverged_index[i] >= 0:
-                break
-
-
-_episodes_serial = njit(cache=True)(_episodes)
-_episodes_parallel = njit(cache=True, parallel=True)(_episodes)
+        _episode(i, gains, ref_x, ref_y, ref_theta, initial, p, h, substeps, mode, n_steps,
+                 record, traces, sums, diverged_index)
 
 
 @dataclass

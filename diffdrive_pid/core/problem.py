@@ -35,3 +35,7 @@ class TrackingProblem:
     def evaluate(self, candidates: np.ndarray) -> np.ndarray:
         """Cost per row: the MSE, or the diverged ranking cost."""
         return self.runner.run(candidates).cost
+
+    def metrics(self, gains) -> dict:
+        """Return the ``evaluate --json`` object of one gain vector."""
+        return self.runner.run([gains]).record(0)

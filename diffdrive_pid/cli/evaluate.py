@@ -1,0 +1,109 @@
+# Copyright 2026 The diffdrive_pid Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+``evaluate``: one closed-loop episode on the core model, as a table or one JSON object.
+
+    evaluate --gains KP1 KI1 KD1 KP2 KI2 KD2 [--trajectory circle|sine]
+             [--config FILE] [--preset NAME] [--json]
+    evaluate --paper-gains ga|abc ...     # Table 3 / Table 5
+    evaluate --gains-file gains.yaml ...  # a controller parameter file (tuner output)
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+from diffdrive_pid.cli.common import (ArgumentParser, check_gains, gains_from_parameter_file,
+                                      paper_gains, run_main)
+from diffdrive_pid.cli.report_format import format_gains, format_metrics_table
+from diffdrive_pid.core.errors import UsageError
+from diffdrive_pid.core.scenario import load_scenario
+
+
+def add_scenario_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add ``--trajectory``, ``--config`` and ``--preset``."""
+    parser.add_argument('--trajectory', metavar='SHAPE',
+                        help='reference shape: circle | sine (default: the scenario\'s)')
+    parser.add_argument('--config', metavar='FILE', help='scenario YAML merged over the preset')
+    parser.add_argument('--preset', default='default',
+                        help='scenario preset: default | paper_literal (default: default)')
+
+
+def add_gains_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add the mutually exclusive ``--gains``, ``--paper-gains`` and ``--gains-file``."""
+    group = parser.add_mutually_exclusive_group(required=True)
+    group.add_argument('--gains', nargs='+', metavar='K',
+                       help='six gains: kp1 ki1 kd1 kp2 ki2 kd2 (velocity, then azimuth)')
+    group.add_argument('--paper-gains', choices=('ga', 'abc'),
+                       help='the published gains of Table 3 (ga) or Table 5 (abc)')
+    group.add_argument('--gains-file', metavar='FILE',
+                       help='a controller parameter file, e.g. a tuner\'s gains.yaml')
+
+
+def gains_from_arguments(args: argparse.Namespace) -> list[float]:
+    """Return the six gains named by ``--gains``, ``--paper-gains`` or ``--gains-file``."""
+    if args.paper_gains:
+        return paper_gains(args.paper_gains)
+    if args.gains_file:
+        return gains_from_parameter_file(args.gains_file)
+    return check_gains(args.gains, '--gains')
+
+
+def scenario_from_arguments(args: argparse.Namespace):
+    """Return the scenario named by ``--preset``, ``--config`` and ``--trajectory``."""
+    return load_scenario(args.preset, args.config, args.trajectory)
+
+
+def episode_report(scenario, gains, record: dict) -> str:
+    """Return the table ``evaluate`` and ``episode`` print."""
+    title = (f'{scenario.trajectory.shape}, distance_error={scenario.distance_error}, '
+             f'{scenario.n_steps + 1} samples of {scenario.sampling.dt:g} s\n'
+             f'  gains: {format_gains(gains)}')
+    return format_metrics_table(record, title)
+
+
+def build_parser() -> ArgumentParser:
+    """Return the command-line parser of ``evaluate``."""
+    parser = ArgumentParser(prog='evaluate', description=__doc__.split('\n\n')[0].strip(),
+                            formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_gains_arguments(parser)
+    add_scenario_arguments(parser)
+    parser.add_argument('--json', action='store_true', help='print one JSON object')
+    return parser
+
+
+def evaluate(argv: list[str] | None = None) -> int:
+    """Parse, run one episode on the core, print the result."""
+    args = build_parser().parse_args(argv)
+    gains = gains_from_arguments(args)
+    scenario = scenario_from_arguments(args)
+    from diffdrive_pid.core.episode import EpisodeRunner
+    record = EpisodeRunner(scenario).run([gains]).record(0)
+    if args.json:
+        print(json.dumps(record))
+    else:
+        print(episode_report(scenario, gains, record))
+    return 0
+
+
+def main() -> int:
+    """Entry point of ``evaluate``."""
+    return run_main(lambda: evaluate(sys.argv[1:]))
+
+
+__all__ = ['add_gains_arguments', 'add_scenario_arguments', 'episode_report', 'evaluate',
+           'gains_from_arguments', 'main', 'scenario_from_arguments', 'UsageError']

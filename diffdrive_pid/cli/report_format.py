@@ -1,0 +1,42 @@
+# Copyright 2026 The diffdrive_pid Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""Human-readable tables of episode metrics (the layout of the paper's Tables 6 and 7)."""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+from diffdrive_pid.core.control import GAIN_NAMES
+
+ROWS = (('e_x', 'mse_x'), ('e_y', 'mse_y'), ('e_theta', 'mse_theta'),
+        ('total (eq 12)', 'mse'), ('along-track', 'mse_along'), ('lateral', 'mse_lateral'))
+
+
+def format_gains(gains: Sequence[float]) -> str:
+    """Return ``kp1=... ki1=...`` for six gains."""
+    return '  '.join(f'{name}={value:.6g}' for name, value in zip(GAIN_NAMES, gains))
+
+
+def format_metrics_table(record: dict, title: str = '') -> str:
+    """Return the MSE table of one episode, or the divergence notice."""
+    lines = [title] if title else []
+    if record['diverged']:
+        lines.append(f'  DIVERGED at t = {record["t_diverged"]:.2f} s (position error above '
+                     '10 m or non-finite): no MSE')
+        return '\n'.join(lines)
+    lines.append(f'  {"MSE":<16}{"value":>14}')
+    for label, key in ROWS:
+        lines.append(f'  {label:<16}{record[key]:>14.4e}')
+    return '\n'.join(lines)

@@ -1,0 +1,227 @@
+# Copyright 2026 The diffdrive_pid Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+``tuner``: GA or ABC tuning of the six PID gains by resetting and scoring episodes.
+
+    tuner --algo ga|abc [--trajectory circle|sine] [--config FILE] [--preset NAME]
+          [--seed N] [--backend model|graph] [--graph inprocess] [--iterations N]
+          [--population N] [--output DIR] [--record | --no-record] [--ros-args ...]
+
+Every option is also a ROS parameter of the ``tuner`` node (``--ros-args -p seed:=3``).
+Writes ``gains.yaml`` (a controller parameter file), ``summary.json`` and, with
+``--record``, ``run.mcap`` into the output folder (default ``runs/<date-time>-<algo>-<shape>``).
+Exit status: 0 done, 2 bad input, 1 a graph fault ended the run, 130/143 stopped by
+SIGINT/SIGTERM (the best result so far is written either way).
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+import signal
+import sys
+from typing import Any
+
+import numpy as np
+
+from diffdrive_pid.cli.common import ArgumentParser, fail, ros_args_split, run_main
+from diffdrive_pid.cli.report_format import format_gains, format_metrics_table
+from diffdrive_pid.core.errors import UsageError
+from diffdrive_pid.core.metrics import DIVERGED_COST
+from diffdrive_pid.core.optimizers import ALGORITHMS
+from diffdrive_pid.core.scenario import load_scenario
+from diffdrive_pid.tuning import (algorithm_settings, BACKENDS, default_output_dir,
+                                  prepare_output_dir, StopFlag, summary, TuningRun,
+                                  write_results)
+
+EXIT_FAILED = 1
+PRINT_EVERY = 10
+
+
+def build_parser() -> ArgumentParser:
+    """Return the command-line parser of ``tuner``."""
+    parser = ArgumentParser(prog='tuner', description=__doc__.split('\n\n')[0].strip(),
+                            formatter_class=argparse.RawDescriptionHelpFormatter,
+                            epilog=__doc__.split('\n\n', 2)[2])
+    parser.add_argument('--algo', required=True, metavar='ga|abc',
+                        help='optimizer: ga (Table 2) or abc (Table 4)')
+    parser.add_argument('--trajectory', default='', metavar='SHAPE',
+                        help='reference shape: circle | sine (default: the scenario\'s, circle)')
+    parser.add_argument('--config', default='', metavar='FILE',
+                        help='scenario YAML merged over the preset')
+    parser.add_argument('--preset', default='default', help='scenario preset (default: default)')
+    parser.add_argument('--algo-config', default='', metavar='FILE',
+                        help='algorithm settings YAML (default: config/<algo>.yaml)')
+    parser.add_argument('--seed', type=int, default=0, help='random seed (default: 0)')
+    parser.add_argument('--backend', default='model', metavar='model|graph',
+                        help='model: batches on the in-process core (default); graph: '
+                             'episodes on the ROS node graph')
+    parser.add_argument('--graph', default='', metavar='inprocess',
+                        help='with --backend graph: start the three nodes in this process')
+    parser.add_argument('--iterations', type=int, default=-1,
+                        help='generations (ga) or cycles (abc) (default: 100)')
+    parser.add_argument('--population', type=int, default=-1,
+                        help='population (ga, default 30) or colony size (abc, default 40)')
+    parser.add_argument('--output', default='', metavar='DIR',
+                        help='output folder (default: runs/<date-time>-<algo>-<trajectory>)')
+    parser.add_argument('--record', action=argparse.BooleanOptionalAction, default=False,
+                        help='also write run.mcap: progress, run parameters and the best '
+                             'gains\' episode through the node graph (default: off)')
+    parser.add_argument('--quiet', action='store_true', help='print only the result')
+    return parser
+
+
+def parameter_defaults(args: argparse.Namespace) -> dict[str, Any]:
+    """Return the node parameters, with the command line's values as their defaults."""
+    return {'algo': args.algo, 'trajectory': args.trajectory, 'config': args.config,
+            'preset': args.preset, 'algo_config': args.algo_config, 'seed': args.seed,
+            'backend': args.backend, 'graph': args.graph, 'iterations': args.iterations,
+            'population': args.population, 'output': args.output, 'record': args.record}
+
+
+def check_options(options: dict[str, Any]) -> None:
+    """Raise ``UsageError`` for an option no run can use (before any work is done)."""
+    if options['algo'] not in ALGORITHMS:
+        raise UsageError(f'unknown algorithm {options["algo"]!r} '
+                         f'(known: {", ".join(ALGORITHMS)})')
+    if options['backend'] not in BACKENDS:
+        raise UsageError(f'unknown backend {options["backend"]!r} (known: {", ".join(BACKENDS)})')
+    if options['graph'] not in ('', 'inprocess'):
+        raise UsageError(f'unknown --graph {options["graph"]!r} (known: inprocess)')
+    if options['graph'] and options['backend'] != 'graph':
+        raise UsageError('--graph inprocess needs --backend graph')
+
+
+def print_progress(record, best_x, elapsed: float, total_iterations: int) -> None:
+    """Print one progress line every ``PRINT_EVERY`` iterations and at the last."""
+    if record.iteration % PRINT_EVERY and record.iteration != total_iterations:
+        return
+    rate = record.evaluations / elapsed if elapsed > 0 else float('nan')
+    best = ('   (all diverged)' if record.best_cost >= DIVERGED_COST
+            else f'{record.best_cost:.4e}')
+    print(f'iteration {record.iteration:4d}/{total_iterations}  evaluations '
+          f'{record.evaluations:6d}  best cost {best}  {rate:8.0f} episodes/s', flush=True)
+
+
+def install_stop_handlers(stop: StopFlag) -> dict[int, int]:
+    """Route SIGINT and SIGTERM to the stop flag; return which signal arrived (by number)."""
+    received: dict[int, int] = {}
+
+    def handler(signum, _frame) -> None:
+        received['signal'] = signum
+        stop.request(f'stopped by {signal.Signals(signum).name}')
+        signal.signal(signum, signal.SIG_DFL)  # a second signal ends the process
+
+    signal.signal(signal.SIGINT, handler)
+    signal.signal(signal.SIGTERM, handler)
+    return received
+
+
+def tune(argv: list[str]) -> int:
+    """Parse, tune, write the results; returns the exit status."""
+    ours, ros_args = ros_args_split(argv)
+    args = build_parser().parse_args(ours)
+    check_options(parameter_defaults(args))
+    import rclpy
+    from rclpy.signals import SignalHandlerOptions
+    rclpy.init(args=['tuner'] + ros_args, signal_handler_options=SignalHandlerOptions.NO)
+    node = None
+    try:
+        from diffdrive_pid.nodes.tuner import TunerNode
+        node = TunerNode(parameter_defaults(args))
+        options = node.settings()
+        check_options(options)
+        return tune_with_node(node, options, quiet=args.quiet)
+    finally:
+        if node is not None:
+            node.destroy_node()
+        if rclpy.ok():
+            rclpy.shutdown()
+
+
+def build_problem(options: dict[str, Any], scenario, settings, node, stop: StopFlag):
+    """Return the problem of the chosen backend."""
+    if options['backend'] == 'model':
+        from diffdrive_pid.core.problem import TrackingProblem
+        return TrackingProblem(scenario, settings.lower, settings.upper)
+    from diffdrive_pid.nodes.graph_problem import GraphProblem
+    return GraphProblem(node, scenario, settings.lower, settings.upper, stop=stop,
+                        inprocess=options['graph'] == 'inprocess')
+
+
+def tune_with_node(node, options: dict[str, Any], quiet: bool = False) -> int:
+    """Run the tuning described by the node's parameters."""
+    algorithm = options['algo']
+    settings = algorithm_settings(algorithm, options['algo_config'] or None,
+                                  None if options['iterations'] < 0 else options['iterations'],
+                                  None if options['population'] < 0 else options['population'])
+    scenario = load_scenario(options['preset'], options['config'] or None,
+                             options['trajectory'] or None)
+    output = prepare_output_dir(options['output']
+                                or default_output_dir(algorithm, scenario.trajectory.shape))
+    stop = StopFlag()
+    received = install_stop_handlers(stop)
+    problem = build_problem(options, scenario, settings, node, stop)
+    try:
+        run = TuningRun(algorithm, settings, options['seed'], problem, stop)
+        total = settings.generations if algorithm == 'ga' else settings.cycles
+        run.progress.append(node.publish_progress)
+        if not quiet:
+            print(f'tuning {scenario.trajectory.shape} with {algorithm} ({options["backend"]} '
+                  f'backend), seed {options["seed"]}, {total} iterations', flush=True)
+            run.progress.append(lambda r, x, e: print_progress(r, x, e, total))
+        result = run.run()
+        metrics = None
+        finite = bool(np.all(np.isfinite(result.best_x)))
+        if finite and result.status != 'failed':
+            try:
+                metrics = problem.metrics(result.best_x)
+            except Exception as error:  # a graph fault after the search still writes results
+                result.status, result.message = 'failed', f'final episode: {error}'
+        files = {'gains_file': 'gains.yaml' if finite else None, 'mcap_file': None}
+        data = summary(run, result, scenario, options['backend'], metrics, files)
+        write_results(output, result.best_x, data, scenario.distance_error)
+    finally:
+        close = getattr(problem, 'close', None)
+        if close is not None:
+            close()
+    report(output, result, metrics, quiet)
+    if result.status == 'interrupted':
+        return 128 + received.get('signal', signal.SIGINT)
+    if result.status == 'failed':
+        print(f'tuner: error: {result.message}', file=sys.stderr)
+        return EXIT_FAILED
+    return 0
+
+
+def report(output: Path, result, metrics: dict | None, quiet: bool) -> None:
+    """Print the best gains, their metrics and where the files went."""
+    if result.status == 'interrupted':
+        print(f'{result.message}: keeping the best of {result.evaluations} evaluations',
+              flush=True)
+    if np.all(np.isfinite(result.best_x)):
+        print(f'best gains after {result.evaluations} evaluations: '
+              f'{format_gains(result.best_x)}')
+        if metrics is not None:
+            print(format_metrics_table(metrics))
+    print(f'results: {output}/gains.yaml, {output}/summary.json', flush=True)
+
+
+def main() -> int:
+    """Entry point of ``tuner``."""
+    return run_main(lambda: tune(sys.argv[1:]))
+
+
+__all__ = ['build_parser', 'fail', 'main', 'tune']

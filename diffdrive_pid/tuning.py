@@ -1,0 +1,171 @@
+# Copyright 2026 The diffdrive_pid Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The tuning run, ROS-free: algorithm settings, progress, stopping and the result files.
+
+``TuningRun`` wires an optimizer (GA or ABC from the core) to a problem (any object with
+``lower``, ``upper`` and ``evaluate``), reports progress to callbacks, honours a stop request
+within one iteration (or one evaluation, for problems that check it) and writes
+``gains.yaml`` and ``summary.json`` atomically.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, replace
+import datetime
+import os
+from pathlib import Path
+import platform
+import time
+from typing import Any, Callable
+
+import numpy as np
+import yaml
+
+from diffdrive_pid import __version__
+from diffdrive_pid.cli.common import gains_parameters, write_atomic, write_json_atomic
+from diffdrive_pid.core.errors import UsageError
+from diffdrive_pid.core.optimizers import ALGORITHMS, IterationRecord, OptimizationResult
+from diffdrive_pid.core.optimizers import StopOptimization
+from diffdrive_pid.core.optimizers.base import settings_from_dict
+from diffdrive_pid.core.scenario import config_dir, read_yaml, Scenario
+
+BACKENDS = ('model', 'graph')
+
+
+def algorithm_settings(algorithm: str, config_file: str | None = None,
+                       iterations: int | None = None, population: int | None = None) -> Any:
+    """Return the settings of ``algorithm`` from ``config/<algo>.yaml`` (or a file) and flags."""
+    if algorithm not in ALGORITHMS:
+        raise UsageError(f'unknown algorithm {algorithm!r} (known: {", ".join(ALGORITHMS)})')
+    _, settings_class = ALGORITHMS[algorithm]
+    path = Path(config_file) if config_file else config_dir() / f'{algorithm}.yaml'
+    settings = settings_from_dict(settings_class, read_yaml(path), str(path))
+    if iterations is not None:
+        key = 'generations' if algorithm == 'ga' else 'cycles'
+        settings = replace(settings, **{key: int(iterations)})
+    if population is not None:
+        key = 'population' if algorithm == 'ga' else 'colony_size'
+        settings = replace(settings, **{key: int(population)})
+    settings.check()
+    return settings
+
+
+def default_output_dir(algorithm: str, shape: str) -> Path:
+    """Return ``runs/<date-time>-<algo>-<trajectory>`` under the current directory."""
+    stamp = datetime.datetime.now().strftime('%Y%m%d-%H%M%S')
+    return Path('runs') / f'{stamp}-{algorithm}-{shape}'
+
+
+def prepare_output_dir(path: str | os.PathLike) -> Path:
+    """Create the output folder and prove it is writable, or raise ``UsageError``."""
+    path = Path(path)
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        probe = path / '.write-test'
+        probe.write_text('')
+        probe.unlink()
+    except OSError as error:
+        raise UsageError(f'output folder {path} is not writable: {error.strerror}') from None
+    return path
+
+
+class StopFlag:
+    """A stop request set from a signal handler and checked by the run."""
+
+    def __init__(self) -> None:
+        self.reason: str | None = None
+
+    def request(self, reason: str) -> None:
+        """Ask the run to stop as soon as it can."""
+        self.reason = reason
+
+    def check(self) -> None:
+        """Raise ``StopOptimization('interrupted')`` if a stop was requested."""
+        if self.reason is not None:
+            raise StopOptimization('interrupted', self.reason)
+
+
+ProgressCallback = Callable[[IterationRecord, np.ndarray, float], None]
+
+
+class TuningRun:
+    """One optimizer run over one problem, with progress callbacks and a stop flag."""
+
+    def __init__(self, algorithm: str, settings: Any, seed: int, problem: Any,
+                 stop: StopFlag | None = None) -> None:
+        optimizer_class, _ = ALGORITHMS[algorithm]
+        self.algorithm = algorithm
+        self.settings = settings
+        self.seed = int(seed)
+        self.problem = problem
+        self.optimizer = optimizer_class(settings, seed=self.seed)
+        self.stop = stop or StopFlag()
+        self.progress: list[ProgressCallback] = []
+        self.wall_time = 0.0
+
+    def run(self) -> OptimizationResult:
+        """Run the optimizer; a stop request ends it with the best point so far."""
+        start = time.perf_counter()
+
+        def callback(record: IterationRecord, best_x: np.ndarray) -> None:
+            elapsed = time.perf_counter() - start
+            for report in self.progress:
+                report(record, best_x, elapsed)
+            self.stop.check()
+
+        result = self.optimizer.minimize(self.problem, callback)
+        if self.stop.reason is not None and result.status != 'failed':
+            result.status, result.message = 'interrupted', self.stop.reason
+        self.wall_time = time.perf_counter() - start
+        return result
+
+
+def summary(run: TuningRun, result: OptimizationResult, scenario: Scenario, backend: str,
+            metrics: dict | None, extra: dict | None = None) -> dict:
+    """Return the ``summary.json`` object of a finished (or stopped) run."""
+    finite = bool(np.all(np.isfinite(result.best_x)))
+    data = {
+        'algorithm': run.algorithm,
+        'backend': backend,
+        'seed': run.seed,
+        'status': result.status,
+        'interrupted': result.status == 'interrupted',
+        'message': result.message,
+        'evaluations': result.evaluations,
+        'wall_time_s': run.wall_time,
+        'best_gains': [float(g) for g in result.best_x] if finite else None,
+        'best_cost': result.best_cost if np.isfinite(result.best_cost) else None,
+        'metrics': metrics,
+        'scenario': scenario.to_dict(),
+        'settings': asdict(run.settings),
+        'history': [asdict(record) for record in result.history],
+        'versions': {'diffdrive_pid': __version__, 'python': platform.python_version(),
+                     'numpy': np.__version__},
+    }
+    if extra:
+        data.update(extra)
+    return data
+
+
+def write_results(output: Path, gains: np.ndarray, summary_data: dict,
+                  distance_error: str) -> None:
+    """Write ``gains.yaml`` (when there are gains) and ``summary.json``, each atomically."""
+    if summary_data['best_gains'] is not None:
+        text = ('# Best gains of a diffdrive_pid tuner run; load with\n'
+                '#   --ros-args --params-file gains.yaml\n')
+        text += yaml.safe_dump(gains_parameters(gains, distance_error), sort_keys=False)
+        write_atomic(output / 'gains.yaml', text)
+    write_json_atomic(output / 'summary.json', summary_data)
