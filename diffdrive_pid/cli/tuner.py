@@ -71,9 +71,9 @@ def build_parser() -> ArgumentParser:
     parser.add_argument('--graph', default='', metavar='inprocess',
                         help='with --backend graph: start the three nodes in this process')
     parser.add_argument('--iterations', type=int, default=-1,
-                        help='generations (ga) or cycles (abc) (default: 100)')
+                        help='generations (ga) or cycles (abc) (default -1: the table\'s 100)')
     parser.add_argument('--population', type=int, default=-1,
-                        help='population (ga, default 30) or colony size (abc, default 40)')
+                        help='population (ga) or colony size (abc) (default -1: 30 or 40)')
     parser.add_argument('--output', default='', metavar='DIR',
                         help='output folder (default: runs/<date-time>-<algo>-<trajectory>)')
     parser.add_argument('--record', action=argparse.BooleanOptionalAction, default=False,
@@ -165,8 +165,8 @@ def tune_with_node(node, options: dict[str, Any], quiet: bool = False) -> int:
     """Run the tuning described by the node's parameters."""
     algorithm = options['algo']
     settings = algorithm_settings(algorithm, options['algo_config'] or None,
-                                  None if options['iterations'] < 0 else options['iterations'],
-                                  None if options['population'] < 0 else options['population'])
+                                  None if options['iterations'] == -1 else options['iterations'],
+                                  None if options['population'] == -1 else options['population'])
     scenario = load_scenario(options['preset'], options['config'] or None,
                              options['trajectory'] or None)
     output = prepare_output_dir(options['output']
