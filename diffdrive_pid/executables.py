@@ -22,4 +22,5 @@ The package's executables: ``name -> module:function``.
 EXECUTABLES = {
     'evaluate': 'diffdrive_pid.cli.evaluate:main',
     'tuner': 'diffdrive_pid.cli.tuner:main',
+    'reproduce': 'diffdrive_pid.cli.reproduce:main',
 }

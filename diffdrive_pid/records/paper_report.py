@@ -1,0 +1,250 @@
+# Copyright 2026 The diffdrive_pid Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The paper's experiment as one report: GA and ABC on the circle and the sine over many seeds.
+
+``run_experiment`` tunes with the paper's budgets (Tables 2 and 4) on the core model and
+evaluates the published gains under both presets; ``write_report`` turns that into
+``report.md`` with figures. Every number in the report is computed here.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+import time
+from typing import Callable
+
+import numpy as np
+
+from diffdrive_pid.cli.common import paper_gains
+from diffdrive_pid.core.control import GAIN_NAMES
+from diffdrive_pid.core.episode import EpisodeRunner
+from diffdrive_pid.core.metrics import DIVERGED_COST
+from diffdrive_pid.core.problem import TrackingProblem
+from diffdrive_pid.core.scenario import config_dir, load_scenario, read_yaml
+from diffdrive_pid.tuning import algorithm_settings, TuningRun
+
+SHAPES = ('circle', 'sine')
+ALGORITHM_ORDER = ('ga', 'abc')
+PAPER_TABLES = {'circle': 'Table 6', 'sine': 'Table 7'}
+PAPER_GAIN_TABLES = {'ga': 'Table 3', 'abc': 'Table 5'}
+NAMES = {'ga': 'GA', 'abc': 'ABC'}
+
+
+@dataclass
+class SeedRun:
+    """One tuning run: its best gains, cost, evaluations and convergence history."""
+
+    seed: int
+    best_gains: list[float]
+    best_cost: float
+    evaluations: int
+    wall_time_s: float
+    history_evaluations: list[int]
+    history_cost: list[float]
+
+
+@dataclass
+class Experiment:
+    """Everything the report shows."""
+
+    seeds: int
+    preset: str
+    runs: dict[str, dict[str, list[SeedRun]]] = field(default_factory=dict)
+    best_metrics: dict[str, dict[str, dict]] = field(default_factory=dict)
+    best_traces: dict[str, dict[str, dict]] = field(default_factory=dict)
+    published: dict[str, dict[str, dict[str, dict]]] = field(default_factory=dict)
+    wall_time_s: float = 0.0
+
+
+def run_experiment(seeds: int = 10, preset: str = 'default',
+                   log: Callable[[str], None] = print) -> Experiment:
+    """Tune every (shape, algorithm, seed) and evaluate the published gains."""
+    start = time.perf_counter()
+    experiment = Experiment(seeds=seeds, preset=preset)
+    for shape in SHAPES:
+        scenario = load_scenario(preset, shape=shape)
+        problem = TrackingProblem(scenario)
+        experiment.runs[shape] = {}
+        experiment.best_metrics[shape] = {}
+        experiment.best_traces[shape] = {}
+        for algorithm in ALGORITHM_ORDER:
+            settings = algorithm_settings(algorithm)
+            runs = []
+            for seed in range(seeds):
+                tuning = TuningRun(algorithm, settings, seed, problem)
+                result = tuning.run()
+                runs.append(SeedRun(seed, [float(g) for g in result.best_x],
+                                    float(result.best_cost), result.evaluations,
+                                    tuning.wall_time,
+                                    [h.evaluations for h in result.history],
+                                    [h.best_cost for h in result.history]))
+            experiment.runs[shape][algorithm] = runs
+            best = min(runs, key=lambda run: run.best_cost)
+            batch = EpisodeRunner(scenario).run([best.best_gains], traces=True)
+            experiment.best_metrics[shape][algorithm] = batch.record(0)
+            experiment.best_traces[shape][algorithm] = {k: v[0] for k, v in batch.traces.items()}
+            costs = [run.best_cost for run in runs]
+            log(f'{shape:6s} {NAMES[algorithm]:3s}: {seeds} seeds, median cost '
+                f'{np.median(costs):.3e}, best {min(costs):.3e}')
+    for literal in ('default', 'paper_literal'):
+        experiment.published[literal] = {}
+        for shape in SHAPES:
+            runner = EpisodeRunner(load_scenario(literal, shape=shape))
+            experiment.published[literal][shape] = {
+                algorithm: runner.run([paper_gains(algorithm)]).record(0)
+                for algorithm in ALGORITHM_ORDER}
+    experiment.wall_time_s = time.perf_counter() - start
+    return experiment
+
+
+def _e(value: float | None) -> str:
+    return 'diverged' if value is None else f'{value:.4e}'
+
+
+def _gains_table(experiment: Experiment, shape: str) -> list[str]:
+    lines = ['| gain | paper GA (Table 3) | our GA | paper ABC (Table 5) | our ABC |',
+             '|---|---|---|---|---|']
+    best = {a: min(experiment.runs[shape][a], key=lambda r: r.best_cost)
+            for a in ALGORITHM_ORDER}
+    published = {a: paper_gains(a) for a in ALGORITHM_ORDER}
+    for index, name in enumerate(GAIN_NAMES):
+        lines.append(f'| {name} | {published["ga"][index]:.4f} | '
+                     f'{best["ga"].best_gains[index]:.4f} | {published["abc"][index]:.4f} | '
+                     f'{best["abc"].best_gains[index]:.4f} |')
+    lines.append(f'| evaluations | about 2,930 (budget) | {best["ga"].evaluations} | '
+                 f'about 4,100 (budget) | {best["abc"].evaluations} |')
+    lines.append(f'| seed | | {best["ga"].seed} | | {best["abc"].seed} |')
+    return lines
+
+
+def _mse_table(experiment: Experiment, shape: str, paper: dict) -> list[str]:
+    ours = experiment.best_metrics[shape]
+    lines = ['| MSE | paper GA | our GA | paper ABC | our ABC |', '|---|---|---|---|---|']
+    for label, key, paper_key in (('e_x', 'mse_x', 'mse_x'), ('e_y', 'mse_y', 'mse_y'),
+                                  ('e_theta', 'mse_theta', 'mse_theta'),
+                                  ('total', 'mse', 'total')):
+        lines.append(f'| {label} | {paper["ga"][paper_key]:.4e} | {_e(ours["ga"][key])} | '
+                     f'{paper["abc"][paper_key]:.4e} | {_e(ours["abc"][key])} |')
+    for label, key in (('along-track', 'mse_along'), ('lateral', 'mse_lateral')):
+        lines.append(f'| {label} | | {_e(ours["ga"][key])} | | {_e(ours["abc"][key])} |')
+    return lines
+
+
+def _comparison(experiment: Experiment, shape: str) -> list[str]:
+    from scipy.stats import mannwhitneyu
+    runs = experiment.runs[shape]
+    costs = {a: np.array([r.best_cost for r in runs[a]]) for a in ALGORITHM_ORDER}
+    evaluations = {a: int(np.median([r.evaluations for r in runs[a]])) for a in ALGORITHM_ORDER}
+    lines = ['| algorithm | evaluations (median) | best | median | worst | wins on the same seed |',
+             '|---|---|---|---|---|---|']
+    ga_wins = int(np.sum(costs['ga'] < costs['abc']))
+    abc_wins = int(np.sum(costs['abc'] < costs['ga']))
+    wins = {'ga': ga_wins, 'abc': abc_wins}
+    for algorithm in ALGORITHM_ORDER:
+        c = costs[algorithm]
+        lines.append(f'| {NAMES[algorithm]} | {evaluations[algorithm]} | {_cost(c.min())} | '
+                     f'{_cost(np.median(c))} | {_cost(c.max())} | {wins[algorithm]} of '
+                     f'{experiment.seeds} |')
+    if experiment.seeds >= 2:
+        test = mannwhitneyu(costs['ga'], costs['abc'], alternative='two-sided')
+        lines += ['', f'Mann-Whitney U test of the best costs (two-sided): U = '
+                      f'{test.statistic:.1f}, p = {test.pvalue:.3g}.']
+    return lines
+
+
+def _cost(value: float) -> str:
+    return 'diverged' if value >= DIVERGED_COST else f'{value:.4e}'
+
+
+def write_report(experiment: Experiment, output: Path) -> Path:
+    """Write ``report.md`` and its figures into ``output``; return the report's path."""
+    from diffdrive_pid.cli.common import write_atomic
+    from diffdrive_pid.records.report_figures import convergence_figure, paths_figure
+    output.mkdir(parents=True, exist_ok=True)
+    tables = read_yaml(config_dir() / 'paper_tables.yaml')
+    lines = ['# The paper\'s experiment, reproduced', '',
+             f'GA (Table 2) and ABC (Table 4) with the paper\'s budgets, {experiment.seeds} '
+             f'seeds each (0 to {experiment.seeds - 1}), preset `{experiment.preset}`, on the '
+             f'circle (eq 15) and the sine (eq 16), scored by eq 12 on the core model. '
+             f'Computed in {experiment.wall_time_s:.1f} s by `reproduce`; every number below '
+             'is what that run printed.', '']
+    for shape in SHAPES:
+        figure_conv = convergence_figure(experiment.runs[shape], output / f'convergence_{shape}.png',
+                                         f'{shape}: best cost over {experiment.seeds} seeds')
+        figure_path = paths_figure(experiment.best_traces[shape], output / f'paths_{shape}.png',
+                                   f'{shape}: best runs')
+        lines += [f'## {shape.capitalize()}', '',
+                  f'### Gains found (the analogue of Tables 3 and 5), best seed', '']
+        lines += _gains_table(experiment, shape)
+        lines += ['', f'### Per-axis MSE of the best gains (the analogue of '
+                      f'{PAPER_TABLES[shape]})', '']
+        lines += _mse_table(experiment, shape, tables[shape])
+        lines += ['', f'The paper\'s "Total MSE" row is neither eq 12 (the sum of the three '
+                      f'rows) nor their mean: for its GA column the rows sum to '
+                      f'{sum(tables[shape]["ga"][k] for k in ("mse_x", "mse_y", "mse_theta")):.4e} '
+                      f'and average '
+                      f'{sum(tables[shape]["ga"][k] for k in ("mse_x", "mse_y", "mse_theta")) / 3:.4e}'
+                      f', but it prints {tables[shape]["ga"]["total"]:.4e}. Our "total" is eq 12.',
+                  '', '### GA against ABC over the seeds', '']
+        lines += _comparison(experiment, shape)
+        lines += ['', f'![convergence]({figure_conv.name})', '', f'![paths]({figure_path.name})',
+                  '']
+    lines += ['## The published gains in this model', '',
+              '| preset | path | Table 3 (GA) | Table 5 (ABC) |', '|---|---|---|---|']
+    for literal, shapes in experiment.published.items():
+        for shape, records in shapes.items():
+            cells = [_published(records[a]) for a in ALGORITHM_ORDER]
+            lines.append(f'| {literal} | {shape} | {cells[0]} | {cells[1]} |')
+    lines += ['', 'They diverge: the azimuth loop gain is b_theta = kR / (L (m11 - m12)) '
+                  '~ 121 rad/s^2 per N m, and a loop with the published kp2 ~ 200 and kd2 ~ 9 '
+                  'sampled at 0.01 s is unstable (see docs/model.md for the measured '
+                  'stability limits). The optimizers find stable gains instead.', '']
+    lines += interpretation_notes()
+    path = output / 'report.md'
+    write_atomic(path, '\n'.join(lines) + '\n')
+    return path
+
+
+def _published(record: dict) -> str:
+    if record['diverged']:
+        return f'diverged at t = {record["t_diverged"]:.2f} s'
+    return f'MSE {record["mse"]:.4e}'
+
+
+def interpretation_notes() -> list[str]:
+    """Return the report's section on interpretation choices and the paper's gaps."""
+    return [
+        '## Interpretation choices and the paper\'s inconsistencies', '',
+        '- `L` is half the wheel separation (the paper\'s 2L is the track width); '
+        'Ic = 0, k = 1, c = 0 where the paper gives no value.',
+        '- theta_dot = R (wR - wL) / (2L) as in eq 4; eqs 2 and 6 print the opposite sign.',
+        '- Eq 9 is not usable as printed (no "=", the wheel-space M applied to [v, omega]); '
+        'eq 8 is integrated in wheel space by RK4 with the torques held over each 0.01 s sample.',
+        '- The distance error is signed by the along-track error by default; eq 11 taken '
+        'literally (preset `paper_literal`) cannot brake once the robot is ahead.',
+        '- The cost is eq 12 over the 501 samples t = 0 ... 5 s with the unsigned distance, '
+        'i.e. mse_x + mse_y + mse_theta.',
+        '- The sine path\'s speed is sqrt(1 + (2 pi / t_end cos phi)^2), 1 to 1.61 m/s, not '
+        'the 1 m/s the paper states.',
+        '- GA: Haupt & Haupt\'s continuous GA, keeping 15 of 30 ("selection 0.5"); only '
+        'changed individuals are evaluated, so it uses fewer than the 30 + 100 x 29 = 2,930 '
+        'evaluations of a full re-evaluation. ABC: Karaboga\'s algorithm, 20 food sources, '
+        'limit 5, one scout per cycle (about 4,120 evaluations). The two budgets differ, as '
+        'in the paper; the tables state the evaluations each used.',
+        '- A diverged episode (position error above 10 m or non-finite) has no MSE; it ranks '
+        'below every finite episode, earlier divergence worse.',
+    ]

@@ -1,0 +1,80 @@
+# Copyright 2026 The diffdrive_pid Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""``reproduce``: the report exists, links its figures, and its numbers are the runs'."""
+
+import os
+from pathlib import Path
+import re
+import subprocess
+import sys
+
+import pytest
+
+from diffdrive_pid.core.episode import EpisodeRunner
+from diffdrive_pid.core.problem import TrackingProblem
+from diffdrive_pid.core.scenario import load_scenario
+from diffdrive_pid.tuning import algorithm_settings, TuningRun
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope='module')
+def report(tmp_path_factory):
+    out = tmp_path_factory.mktemp('reproduce')
+    result = subprocess.run([sys.executable, str(ROOT / 'launch_scripts' / 'reproduce_paper.py'),
+                             '--seeds', '2', '--output', str(out)], capture_output=True,
+                            text=True, timeout=300, env=os.environ.copy())
+    assert result.returncode == 0, result.stderr
+    return out, (out / 'report.md').read_text()
+
+
+def test_figures_linked_and_non_empty(report):
+    out, text = report
+    links = re.findall(r'!\[[^\]]*\]\(([^)]+)\)', text)
+    assert len(links) == 4
+    for link in links:
+        data = (out / link).read_bytes()
+        assert data.startswith(b'\x89PNG') and len(data) > 10_000
+
+
+def test_numbers_are_the_runs(report):
+    _, text = report
+    scenario = load_scenario(shape='circle')
+    problem = TrackingProblem(scenario)
+    costs = [TuningRun('abc', algorithm_settings('abc'), seed, problem).run().best_cost
+             for seed in range(2)]
+    section = text.split('## Circle')[1].split('## Sine')[0]
+    row = next(line for line in section.splitlines() if line.startswith('| ABC |'))
+    cells = [cell.strip() for cell in row.split('|')]
+    assert cells[3] == f'{min(costs):.4e}'  # best
+    assert cells[5] == f'{max(costs):.4e}'  # worst
+
+
+def test_published_gains_reported_diverged(report):
+    _, text = report
+    published = text.split('## The published gains in this model')[1]
+    rows = [line for line in published.splitlines() if line.startswith('| default')
+            or line.startswith('| paper_literal')]
+    assert len(rows) == 4
+    assert all(row.count('diverged at t =') == 2 for row in rows)
+    record = EpisodeRunner(load_scenario('paper_literal', shape='sine')).run(
+        [[99.4610, 0.1287, 4.5571, 191.7988, 1.3629, 8.9214]]).record(0)
+    assert f'diverged at t = {record["t_diverged"]:.2f} s' in rows[-1]
+
+
+def test_bad_seed_count_exit_2():
+    result = subprocess.run([sys.executable, '-m', 'diffdrive_pid', 'reproduce', '--seeds', '0'],
+                            capture_output=True, text=True, timeout=60, env=os.environ.copy())
+    assert result.returncode == 2 and '--seeds must be at least 1' in result.stderr
