@@ -31,9 +31,6 @@ import platform
 import time
 from typing import Any, Callable
 
-import numpy as np
-import yaml
-
 from diffdrive_pid import __version__
 from diffdrive_pid.cli.common import gains_parameters, write_atomic, write_json_atomic
 from diffdrive_pid.core.errors import UsageError
@@ -41,6 +38,8 @@ from diffdrive_pid.core.optimizers import ALGORITHMS, IterationRecord, Optimizat
 from diffdrive_pid.core.optimizers import StopOptimization
 from diffdrive_pid.core.optimizers.base import settings_from_dict
 from diffdrive_pid.core.scenario import config_dir, read_yaml, Scenario
+import numpy as np
+import yaml
 
 BACKENDS = ('model', 'graph')
 

@@ -12,7 +12,8 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""Test-wide ROS isolation: a domain of its own, localhost discovery, logs in a temp dir.
+"""
+Test-wide ROS isolation: a domain of its own, localhost discovery, logs in a temp dir.
 
 Set before anything imports rclpy; child processes inherit ``os.environ``.
 """

@@ -20,12 +20,11 @@ import re
 import subprocess
 import sys
 
-import pytest
-
 from diffdrive_pid.core.episode import EpisodeRunner
 from diffdrive_pid.core.problem import TrackingProblem
 from diffdrive_pid.core.scenario import load_scenario
 from diffdrive_pid.tuning import algorithm_settings, TuningRun
+import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 

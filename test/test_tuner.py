@@ -22,12 +22,11 @@ import subprocess
 import sys
 import time
 
-import pytest
-import yaml
-
 from diffdrive_pid.cli.common import gains_from_parameter_file
 from diffdrive_pid.core.episode import EpisodeRunner
 from diffdrive_pid.core.scenario import load_scenario
+import pytest
+import yaml
 
 
 def tuner(*args, timeout=120):
@@ -60,8 +59,8 @@ def test_outputs_are_consistent(tmp_path):
     assert summary['metrics']['mse'] == pytest.approx(summary['best_cost'], rel=1e-12)
     assert 'results:' in result.stdout and 'best gains' in result.stdout
     parameters = yaml.safe_load((out / 'gains.yaml').read_text())
-    assert set(parameters['controller']['ros__parameters']) == {'velocity', 'azimuth',
-                                                                 'distance_error'}
+    names = set(parameters['controller']['ros__parameters'])
+    assert names == {'velocity', 'azimuth', 'distance_error'}
     assert not [p for p in out.iterdir() if p.name.startswith('.')]  # no temporary files
 
 

@@ -1,4 +1,4 @@
-# The default scenario (MODEL.md / docs/model.md): Table 1 of the paper, signed distance error.
+# The default scenario (docs/model.md): Table 1 of the paper, signed distance error.
 robot:
   R: 0.05          # wheel radius [m]
   L: 0.1           # half the wheel separation [m] (the paper's 2L is the track width)

@@ -37,7 +37,7 @@ from diffdrive_pid.core.scenario import load_scenario
 def add_scenario_arguments(parser: argparse.ArgumentParser) -> None:
     """Add ``--trajectory``, ``--config`` and ``--preset``."""
     parser.add_argument('--trajectory', metavar='SHAPE',
-                        help='reference shape: circle | sine (default: the scenario\'s)')
+                        help="reference shape: circle | sine (default: the scenario's)")
     parser.add_argument('--config', metavar='FILE', help='scenario YAML merged over the preset')
     parser.add_argument('--preset', default='default',
                         help='scenario preset: default | paper_literal (default: default)')
@@ -51,7 +51,7 @@ def add_gains_arguments(parser: argparse.ArgumentParser) -> None:
     group.add_argument('--paper-gains', choices=('ga', 'abc'),
                        help='the published gains of Table 3 (ga) or Table 5 (abc)')
     group.add_argument('--gains-file', metavar='FILE',
-                       help='a controller parameter file, e.g. a tuner\'s gains.yaml')
+                       help="a controller parameter file, e.g. a tuner's gains.yaml")
 
 
 def gains_from_arguments(args: argparse.Namespace) -> list[float]:

@@ -34,8 +34,6 @@ import signal
 import sys
 from typing import Any
 
-import numpy as np
-
 from diffdrive_pid.cli.common import ArgumentParser, fail, ros_args_split, run_main
 from diffdrive_pid.cli.report_format import format_gains, format_metrics_table
 from diffdrive_pid.core.errors import UsageError
@@ -45,6 +43,7 @@ from diffdrive_pid.core.scenario import load_scenario
 from diffdrive_pid.tuning import (algorithm_settings, BACKENDS, default_output_dir,
                                   prepare_output_dir, StopFlag, summary, TuningRun,
                                   write_results)
+import numpy as np
 
 EXIT_FAILED = 1
 PRINT_EVERY = 10
@@ -58,7 +57,7 @@ def build_parser() -> ArgumentParser:
     parser.add_argument('--algo', required=True, metavar='ga|abc',
                         help='optimizer: ga (Table 2) or abc (Table 4)')
     parser.add_argument('--trajectory', default='', metavar='SHAPE',
-                        help='reference shape: circle | sine (default: the scenario\'s, circle)')
+                        help="reference shape: circle | sine (default: the scenario's, circle)")
     parser.add_argument('--config', default='', metavar='FILE',
                         help='scenario YAML merged over the preset')
     parser.add_argument('--preset', default='default', help='scenario preset (default: default)')
@@ -71,14 +70,14 @@ def build_parser() -> ArgumentParser:
     parser.add_argument('--graph', default='', metavar='inprocess',
                         help='with --backend graph: start the three nodes in this process')
     parser.add_argument('--iterations', type=int, default=-1,
-                        help='generations (ga) or cycles (abc) (default -1: the table\'s 100)')
+                        help="generations (ga) or cycles (abc) (default -1: the table's 100)")
     parser.add_argument('--population', type=int, default=-1,
                         help='population (ga) or colony size (abc) (default -1: 30 or 40)')
     parser.add_argument('--output', default='', metavar='DIR',
                         help='output folder (default: runs/<date-time>-<algo>-<trajectory>)')
     parser.add_argument('--record', action=argparse.BooleanOptionalAction, default=False,
                         help='also write run.mcap: progress, run parameters and the best '
-                             'gains\' episode through the node graph (default: off)')
+                             "gains' episode through the node graph (default: off)")
     parser.add_argument('--quiet', action='store_true', help='print only the result')
     return parser
 

@@ -15,6 +15,6 @@
 """
 The ROS-free core: model, references, controllers, episodes, metrics and optimizers.
 
-Nothing in this package imports rclpy. Every formula of MODEL.md / docs/model.md lives here
+Nothing in this package imports rclpy. Every formula of docs/model.md lives here
 once, written for a batch of N robots or N gain vectors.
 """

@@ -23,12 +23,11 @@ from __future__ import annotations
 
 from typing import Any
 
+from diffdrive_pid.core.control import GAIN_NAMES
+from diffdrive_pid.core.optimizers import IterationRecord
 import numpy as np
 from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
-
-from diffdrive_pid.core.control import GAIN_NAMES
-from diffdrive_pid.core.optimizers import IterationRecord
 
 PROGRESS_TOPIC = '/tuner/progress'
 PROGRESS_LABELS = ('iteration', 'evaluations', 'best_cost', 'elapsed_s') + GAIN_NAMES

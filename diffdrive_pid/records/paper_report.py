@@ -27,8 +27,6 @@ from pathlib import Path
 import time
 from typing import Callable
 
-import numpy as np
-
 from diffdrive_pid.cli.common import paper_gains
 from diffdrive_pid.core.control import GAIN_NAMES
 from diffdrive_pid.core.episode import EpisodeRunner
@@ -36,6 +34,7 @@ from diffdrive_pid.core.metrics import DIVERGED_COST
 from diffdrive_pid.core.problem import TrackingProblem
 from diffdrive_pid.core.scenario import config_dir, load_scenario, read_yaml
 from diffdrive_pid.tuning import algorithm_settings, TuningRun
+import numpy as np
 
 SHAPES = ('circle', 'sine')
 ALGORITHM_ORDER = ('ga', 'abc')
@@ -149,8 +148,8 @@ def _comparison(experiment: Experiment, shape: str) -> list[str]:
     runs = experiment.runs[shape]
     costs = {a: np.array([r.best_cost for r in runs[a]]) for a in ALGORITHM_ORDER}
     evaluations = {a: int(np.median([r.evaluations for r in runs[a]])) for a in ALGORITHM_ORDER}
-    lines = ['| algorithm | evaluations (median) | best | median | worst | wins on the same seed |',
-             '|---|---|---|---|---|---|']
+    lines = ['| algorithm | evaluations (median) | best | median | worst | wins on the same '
+             'seed |', '|---|---|---|---|---|---|']
     ga_wins = int(np.sum(costs['ga'] < costs['abc']))
     abc_wins = int(np.sum(costs['abc'] < costs['ga']))
     wins = {'ga': ga_wins, 'abc': abc_wins}
@@ -166,6 +165,14 @@ def _comparison(experiment: Experiment, shape: str) -> list[str]:
     return lines
 
 
+def total_mse_note(paper_column: dict) -> str:
+    """Say how the paper's "Total MSE" compares with eq 12 and with the mean of its rows."""
+    rows = sum(paper_column[key] for key in ('mse_x', 'mse_y', 'mse_theta'))
+    return ('The paper\'s "Total MSE" row is neither eq 12 (the sum of the three rows) nor '
+            f'their mean: for its GA column the rows sum to {rows:.4e} and average '
+            f'{rows / 3:.4e}, but it prints {paper_column["total"]:.4e}. Our "total" is eq 12.')
+
+
 def _cost(value: float) -> str:
     return 'diverged' if value >= DIVERGED_COST else f'{value:.4e}'
 
@@ -176,29 +183,25 @@ def write_report(experiment: Experiment, output: Path) -> Path:
     from diffdrive_pid.records.report_figures import convergence_figure, paths_figure
     output.mkdir(parents=True, exist_ok=True)
     tables = read_yaml(config_dir() / 'paper_tables.yaml')
-    lines = ['# The paper\'s experiment, reproduced', '',
-             f'GA (Table 2) and ABC (Table 4) with the paper\'s budgets, {experiment.seeds} '
+    lines = ["# The paper's experiment, reproduced", '',
+             f"GA (Table 2) and ABC (Table 4) with the paper's budgets, {experiment.seeds} "
              f'seeds each (0 to {experiment.seeds - 1}), preset `{experiment.preset}`, on the '
              f'circle (eq 15) and the sine (eq 16), scored by eq 12 on the core model. '
              f'Computed in {experiment.wall_time_s:.1f} s by `reproduce`; every number below '
              'is what that run printed.', '']
     for shape in SHAPES:
-        figure_conv = convergence_figure(experiment.runs[shape], output / f'convergence_{shape}.png',
+        figure_conv = convergence_figure(experiment.runs[shape],
+                                         output / f'convergence_{shape}.png',
                                          f'{shape}: best cost over {experiment.seeds} seeds')
         figure_path = paths_figure(experiment.best_traces[shape], output / f'paths_{shape}.png',
                                    f'{shape}: best runs')
         lines += [f'## {shape.capitalize()}', '',
-                  f'### Gains found (the analogue of Tables 3 and 5), best seed', '']
+                  '### Gains found (the analogue of Tables 3 and 5), best seed', '']
         lines += _gains_table(experiment, shape)
         lines += ['', f'### Per-axis MSE of the best gains (the analogue of '
                       f'{PAPER_TABLES[shape]})', '']
         lines += _mse_table(experiment, shape, tables[shape])
-        lines += ['', f'The paper\'s "Total MSE" row is neither eq 12 (the sum of the three '
-                      f'rows) nor their mean: for its GA column the rows sum to '
-                      f'{sum(tables[shape]["ga"][k] for k in ("mse_x", "mse_y", "mse_theta")):.4e} '
-                      f'and average '
-                      f'{sum(tables[shape]["ga"][k] for k in ("mse_x", "mse_y", "mse_theta")) / 3:.4e}'
-                      f', but it prints {tables[shape]["ga"]["total"]:.4e}. Our "total" is eq 12.',
+        lines += ['', total_mse_note(tables[shape]['ga']),
                   '', '### GA against ABC over the seeds', '']
         lines += _comparison(experiment, shape)
         lines += ['', f'![convergence]({figure_conv.name})', '', f'![paths]({figure_path.name})',
@@ -228,8 +231,8 @@ def _published(record: dict) -> str:
 def interpretation_notes() -> list[str]:
     """Return the report's section on interpretation choices and the paper's gaps."""
     return [
-        '## Interpretation choices and the paper\'s inconsistencies', '',
-        '- `L` is half the wheel separation (the paper\'s 2L is the track width); '
+        "## Interpretation choices and the paper's inconsistencies", '',
+        "- `L` is half the wheel separation (the paper's 2L is the track width); "
         'Ic = 0, k = 1, c = 0 where the paper gives no value.',
         '- theta_dot = R (wR - wL) / (2L) as in eq 4; eqs 2 and 6 print the opposite sign.',
         '- Eq 9 is not usable as printed (no "=", the wheel-space M applied to [v, omega]); '
@@ -238,11 +241,11 @@ def interpretation_notes() -> list[str]:
         'literally (preset `paper_literal`) cannot brake once the robot is ahead.',
         '- The cost is eq 12 over the 501 samples t = 0 ... 5 s with the unsigned distance, '
         'i.e. mse_x + mse_y + mse_theta.',
-        '- The sine path\'s speed is sqrt(1 + (2 pi / t_end cos phi)^2), 1 to 1.61 m/s, not '
+        "- The sine path's speed is sqrt(1 + (2 pi / t_end cos phi)^2), 1 to 1.61 m/s, not "
         'the 1 m/s the paper states.',
-        '- GA: Haupt & Haupt\'s continuous GA, keeping 15 of 30 ("selection 0.5"); only '
+        "- GA: Haupt & Haupt's continuous GA, keeping 15 of 30 (selection 0.5); only "
         'changed individuals are evaluated, so it uses fewer than the 30 + 100 x 29 = 2,930 '
-        'evaluations of a full re-evaluation. ABC: Karaboga\'s algorithm, 20 food sources, '
+        "evaluations of a full re-evaluation. ABC: Karaboga's algorithm, 20 food sources, "
         'limit 5, one scout per cycle (about 4,120 evaluations). The two budgets differ, as '
         'in the paper; the tables state the evaluations each used.',
         '- A diverged episode (position error above 10 m or non-finite) has no MSE; it ranks '

@@ -18,13 +18,11 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import matplotlib
-import numpy as np
-
 from diffdrive_pid.core.metrics import DIVERGED_COST
-
-matplotlib.use('Agg')
-from matplotlib import pyplot  # noqa: E402  (after choosing the file-only backend)
+import matplotlib
+matplotlib.use('Agg')  # files only, no display  # noqa: I202
+from matplotlib import pyplot  # noqa: E402, I100
+import numpy as np  # noqa: E402
 
 COLOURS = {'ga': 'tab:orange', 'abc': 'tab:blue'}
 NAMES = {'ga': 'GA', 'abc': 'ABC'}
