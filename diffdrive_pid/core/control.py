@@ -43,13 +43,20 @@ def distance_error_mode(name: str) -> int:
     return DISTANCE_ERROR_MODES.index(name)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model='numpy')
 def wrap_angle(angle: float) -> float:
     """Wrap an angle into (-pi, pi]."""
-    return angle - 2.0 * math.pi * np.ceil((angle - math.pi) / (2.0 * math.pi))
+    wrapped = angle - 2.0 * math.pi * np.ceil((angle - math.pi) / (2.0 * math.pi))
+    if not -math.pi < wrapped <= math.pi:  # rounding: one ulp out, or |angle| >~ 1e15
+        wrapped = np.fmod(wrapped, 2.0 * math.pi)  # exact, in (-2 pi, 2 pi)
+        if wrapped > math.pi:
+            wrapped -= 2.0 * math.pi
+        elif wrapped <= -math.pi:
+            wrapped += 2.0 * math.pi
+    return wrapped
 
 
-@njit(cache=True)
+@njit(cache=True, error_model='numpy')
 def robot_frame_errors(error_x: float, error_y: float, theta: float) -> tuple[float, float]:
     """Position error in the robot frame: ``(along, lateral)``."""
     cos_theta = math.cos(theta)
@@ -58,7 +65,7 @@ def robot_frame_errors(error_x: float, error_y: float, theta: float) -> tuple[fl
             -error_x * sin_theta + error_y * cos_theta)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model='numpy')
 def tracking_errors(x, y, theta, x_d, y_d, theta_d, mode):
     """Eqs 10 and 11: ``(e_x, e_y, e_theta, e_d)`` for one robot and one reference pose."""
     error_x = x_d - x
@@ -77,14 +84,14 @@ def tracking_errors(x, y, theta, x_d, y_d, theta_d, mode):
     return error_x, error_y, error_theta, distance_error
 
 
-@njit(cache=True)
+@njit(cache=True, error_model='numpy')
 def pid_step(kp, ki, kd, error, previous_error, integral, h):
     """One discrete PID update; returns ``(u, new_integral)``."""
     integral = integral + error * h
     return kp * error + ki * integral + kd * (error - previous_error) / h, integral
 
 
-@njit(cache=True)
+@njit(cache=True, error_model='numpy')
 def pid_pair_step(gains, distance_error, azimuth_error, memory, h):
     """
     Both loops and the mixing for one sample; ``memory`` is updated in place.
@@ -113,6 +120,8 @@ class PidPair:
         self.gains = np.asarray(gains, dtype=float).copy()
         self.mode = distance_error_mode(distance_error)
         self.h = float(h)
+        if not self.h > 0.0:  # the jitted PID divides by h without a check
+            raise ValueError(f'h must be > 0, got {h}')
         self.memory = np.zeros(5)
 
     def reset(self) -> None:

@@ -40,7 +40,7 @@ _RECORDED = len(TRACE_KEYS) - 1  # every trace but t is written by the kernel
 PARALLEL_THRESHOLD = 64  # batches at least this large use the threaded kernel
 
 
-@njit(cache=True)
+@njit(cache=True, error_model='numpy')
 def _episode(i, gains, ref_x, ref_y, ref_theta, initial, p, h, substeps, mode, n_steps,
              record, traces, sums, diverged_index):
     """Run episode ``i`` of the batch: write its sums, diverged index and (if asked) traces."""
@@ -85,7 +85,7 @@ def _episode(i, gains, ref_x, ref_y, ref_theta, initial, p, h, substeps, mode, n
 # Two separate functions, not one function jitted twice: numba's on-disk cache keys an entry
 # by the function's name, line and signature (not by the parallel flag), so one Python
 # function compiled serial and parallel would share, and swap, a single cache entry.
-@njit(cache=True)
+@njit(cache=True, error_model='numpy')
 def _episodes_serial(gains, ref_x, ref_y, ref_theta, initial, p, h, substeps, mode, n_steps,
                      record, traces, sums, diverged_index):
     for i in range(gains.shape[0]):
@@ -93,7 +93,7 @@ def _episodes_serial(gains, ref_x, ref_y, ref_theta, initial, p, h, substeps, mo
                  record, traces, sums, diverged_index)
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, error_model='numpy', parallel=True)
 def _episodes_parallel(gains, ref_x, ref_y, ref_theta, initial, p, h, substeps, mode,
                        n_steps, record, traces, sums, diverged_index):
     for i in prange(gains.shape[0]):

@@ -36,7 +36,7 @@ METRIC_KEYS = ('mse_x', 'mse_y', 'mse_theta', 'mse', 'mse_along', 'mse_lateral')
 SUM_SIZE = 5  # sums of e_x^2, e_y^2, e_theta^2, e_along^2, e_lateral^2
 
 
-@njit(cache=True)
+@njit(cache=True, error_model='numpy')
 def sample_diverged(error_x: float, error_y: float, error_theta: float) -> bool:
     """Return True if the position error is non-finite or above ``DIVERGENCE_DISTANCE``."""
     if not (math.isfinite(error_x) and math.isfinite(error_y) and math.isfinite(error_theta)):
@@ -44,7 +44,7 @@ def sample_diverged(error_x: float, error_y: float, error_theta: float) -> bool:
     return error_x * error_x + error_y * error_y > DIVERGENCE_DISTANCE * DIVERGENCE_DISTANCE
 
 
-@njit(cache=True)
+@njit(cache=True, error_model='numpy')
 def accumulate_sample(sums, error_x, error_y, error_theta, theta):
     """Add one sample's squared errors to ``sums`` (length ``SUM_SIZE``) in place."""
     along, lateral = robot_frame_errors(error_x, error_y, theta)
@@ -55,7 +55,7 @@ def accumulate_sample(sums, error_x, error_y, error_theta, theta):
     sums[4] += lateral * lateral
 
 
-@njit(cache=True)
+@njit(cache=True, error_model='numpy')
 def sums_from_traces(error_x, error_y, error_theta, theta):
     """Squared-error sums and the diverged sample index (-1 if none) of one recorded episode."""
     sums = np.zeros(SUM_SIZE)

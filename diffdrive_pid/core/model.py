@@ -36,6 +36,10 @@ import numpy as np
 # Indices into the packed parameter vector the jitted functions take.
 P_R, P_L, P_M11, P_M12, P_C0, P_K, P_C = range(7)
 STATE_SIZE = 5
+# The jitted functions of the core use error_model='numpy': a division by zero gives inf or
+# nan (an episode then diverges) rather than a ZeroDivisionError, so numba does not test
+# every divisor at run time (that test took about a third of an episode's time). Every
+# divisor (h, L, det M) is validated > 0 by the scenario; the results are bitwise the same.
 
 
 @dataclass(frozen=True)
@@ -101,7 +105,7 @@ class RobotParams:
         return body_velocity(omega_right, omega_left, self.packed())
 
 
-@njit(cache=True)
+@njit(cache=True, error_model='numpy')
 def body_velocity(omega_right: float, omega_left: float, p: np.ndarray) -> tuple[float, float]:
     """Eq 4: ``v = R (wR + wL)/2`` and ``theta_dot = R (wR - wL)/(2L)``."""
     v = p[P_R] * (omega_right + omega_left) / 2.0
@@ -109,7 +113,7 @@ def body_velocity(omega_right: float, omega_left: float, p: np.ndarray) -> tuple
     return v, theta_dot
 
 
-@njit(cache=True)
+@njit(cache=True, error_model='numpy')
 def state_derivative(theta, omega_right, omega_left, tau_right, tau_left, p):
     """Time derivative of the state: eq 5 for the pose, eq 8 solved for the wheel speeds."""
     v, theta_dot = body_velocity(omega_right, omega_left, p)
@@ -126,7 +130,7 @@ def state_derivative(theta, omega_right, omega_left, tau_right, tau_left, p):
     return v * math.cos(theta), v * math.sin(theta), theta_dot, domega_right, domega_left
 
 
-@njit(cache=True)
+@njit(cache=True, error_model='numpy')
 def rk4_step(x, y, theta, omega_right, omega_left, tau_right, tau_left, p, h):
     """One classic RK4 step of length ``h`` with the torques held constant."""
     k1 = state_derivative(theta, omega_right, omega_left, tau_right, tau_left, p)
@@ -144,7 +148,7 @@ def rk4_step(x, y, theta, omega_right, omega_left, tau_right, tau_left, p, h):
             omega_left + w * (k1[4] + 2.0 * k2[4] + 2.0 * k3[4] + k4[4]))
 
 
-@njit(cache=True)
+@njit(cache=True, error_model='numpy')
 def rk4_step_batch(states: np.ndarray, torques: np.ndarray, p: np.ndarray, h: float) -> np.ndarray:
     """RK4 step for a batch: ``states`` (N, 5), ``torques`` (N, 2) ``[tau_right, tau_left]``."""
     out = np.empty_like(states)
@@ -156,7 +160,7 @@ def rk4_step_batch(states: np.ndarray, torques: np.ndarray, p: np.ndarray, h: fl
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, error_model='numpy')
 def derivative_batch(states: np.ndarray, torques: np.ndarray, p: np.ndarray) -> np.ndarray:
     """State derivatives for a batch (N, 5); the right-hand side RK4 integrates."""
     out = np.empty_like(states)
