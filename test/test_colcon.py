@@ -44,6 +44,7 @@ from diffdrive_pid.core.metrics import METRIC_KEYS
 from diffdrive_pid.core.scenario import load_scenario
 from diffdrive_pid.executables import EXECUTABLES
 import pytest
+import yaml
 
 PACKAGE = 'diffdrive_pid'
 SOURCE_ROOT = Path(__file__).resolve().parents[1]
@@ -241,3 +242,21 @@ def test_bad_arguments_exit_with_status_2(colcon_install):
     assert result.returncode == 2
     assert len(result.stderr.strip().splitlines()) == 1, result.stderr
     assert 'Traceback' not in result.stderr
+
+
+def test_ros2_run_tuner_abc_writes_its_outputs(colcon_install):
+    """``ros2 run diffdrive_pid tuner --algo abc`` with a reduced budget, as ros2 run does it."""
+    output = colcon_install.workspace / 'tuner-run'
+    result = colcon_install.run('tuner', '--algo', 'abc', '--iterations', '8', '--seed', '2',
+                                '--output', str(output))
+    assert result.returncode == 0, result.stderr
+    summary = json.loads((output / 'summary.json').read_text())
+    assert summary['algorithm'] == 'abc' and summary['status'] == 'completed'
+    assert summary['evaluations'] == summary['history'][-1]['evaluations']
+    assert len(summary['history']) == 9
+    gains = yaml.safe_load((output / 'gains.yaml').read_text())
+    parameters = gains['controller']['ros__parameters']
+    best = [parameters[loop][k] for loop in ('velocity', 'azimuth') for k in ('kp', 'ki', 'kd')]
+    assert best == summary['best_gains']
+    assert summary['metrics'] == expected_record(best)
+    assert f'results: {output}' in result.stdout
