@@ -1,0 +1,268 @@
+# Copyright 2026 The diffdrive_pid Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""``replay``: metrics recomputed from recorded runs equal the core's; figures; errors."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+from diffdrive_pid.cli.common import paper_gains
+from diffdrive_pid.core.episode import EpisodeRunner
+from diffdrive_pid.core.scenario import load_scenario
+from diffdrive_pid.nodes import messages
+from diffdrive_pid.nodes.graph import InProcessGraph
+from diffdrive_pid.nodes.tuner import PROGRESS_LABELS
+from diffdrive_pid.records.mcap_ros2 import McapReader, McapWriter
+from diffdrive_pid.records.recorder import (drain, Recorder, RUN_METADATA, run_metadata,
+                                            RUN_TOPICS)
+from mcap.reader import make_reader
+from nav_msgs.msg import Odometry, Path as PathMsg
+import numpy as np
+import pytest
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile
+from rosgraph_msgs.msg import Clock
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+
+STABLE = [158.51, 30.15, 3.4, 51.19, 196.89, 0.65]
+OTHER = [50.0, 1.0, 0.5, 30.0, 0.0, 0.5]
+METRIC_KEYS = ('mse_x', 'mse_y', 'mse_theta', 'mse', 'mse_along', 'mse_lateral', 'diverged',
+               't_diverged')
+
+
+def replay(*args, timeout=120):
+    return subprocess.run([sys.executable, '-m', 'diffdrive_pid', 'replay', *map(str, args)],
+                          capture_output=True, text=True, timeout=timeout,
+                          env=os.environ.copy())
+
+
+def assert_metrics_equal(ours, expected, rel=1e-9):
+    assert set(METRIC_KEYS) <= set(ours)
+    for key in METRIC_KEYS:
+        if isinstance(expected[key], float):
+            assert ours[key] == pytest.approx(expected[key], rel=rel, abs=0), key
+        else:
+            assert ours[key] == expected[key], key
+
+
+def core_traces(gains):
+    batch = EpisodeRunner(load_scenario()).run([gains], traces=True)
+    return {key: value[0] for key, value in batch.traces.items()}, batch.record(0)
+
+
+def write_core_episodes(path, gains_list, metadata=True, chunk_size=256 * 1024):
+    """Write /clock, /odom, /reference and /wheel_torques of core episodes, one after another."""
+    scenario = load_scenario()
+    odometry, pose = messages.OdometryWriter(), messages.PoseWriter()
+    log_time = 1_700_000_000_000_000_000
+    with McapWriter(path, chunk_size=chunk_size) as writer:
+        if metadata:
+            writer.add_metadata(RUN_METADATA, run_metadata(scenario))
+        for gains in gains_list:
+            traces, _ = core_traces(gains)
+            for k in range(traces['t'].size):
+                if not np.isfinite(traces['x'][k]) and k and not np.isfinite(traces['x'][k - 1]):
+                    break  # after the diverged sample: the kernel recorded nothing
+                stamp = messages.stamp_ns(k, scenario.sampling.dt)
+                for topic, message in (
+                        ('/clock', messages.clock_message(stamp)),
+                        ('/odom', odometry.message(stamp, traces['x'][k], traces['y'][k],
+                                                   traces['theta'][k], 0.0, 0.0)),
+                        ('/reference', pose.message(stamp, traces['x_d'][k], traces['y_d'][k],
+                                                    traces['theta_d'][k])),
+                        ('/wheel_torques', Float64MultiArray(
+                            data=[traces['tau_right'][k], traces['tau_left'][k]]))):
+                    log_time += 1000
+                    writer.write(topic, message, log_time)
+    return path
+
+
+@pytest.fixture(scope='module')
+def graph_run(tmp_path_factory):
+    """Two episodes (OTHER, then STABLE) run through the node graph and recorded."""
+    out = tmp_path_factory.mktemp('graph') / 'run.mcap'
+    scenario = load_scenario()
+    with InProcessGraph(scenario) as graph:
+        node = rclpy.create_node('graph_recorder')
+        graph.add_node(node)
+        recorder = Recorder(node, out, RUN_TOPICS)
+        recorder.add_run_metadata(scenario, algorithm='abc', seed=1, gains=STABLE)
+        end = time.monotonic() + 20
+        while not recorder.ready:
+            assert time.monotonic() < end
+            graph.spin_once(0.01)
+        client = graph.client()
+        records = [client.run(OTHER), client.run(STABLE)]
+        for iteration, best in enumerate([1e6, 3e-5, 8.7e-8]):
+            progress = Float64MultiArray(data=[iteration, 40.0 * (iteration + 1), best, 0.1]
+                                         + STABLE)
+            progress.layout.dim = [MultiArrayDimension(label=','.join(PROGRESS_LABELS),
+                                                       size=len(PROGRESS_LABELS),
+                                                       stride=len(PROGRESS_LABELS))]
+            recorder.write('/tuner/progress', progress)
+        drain(graph.executor, recorder)
+        recorder.close()
+    return out, records
+
+
+def test_replay_json_equals_the_graph_and_the_core(graph_run):
+    path, records = graph_run
+    result = replay(path, '--json')
+    assert result.returncode == 0, result.stderr
+    ours = json.loads(result.stdout)
+    assert (ours['samples'], ours['episode'], ours['episodes']) == (501, 2, 2)
+    assert ours['source'] == str(path)
+    assert_metrics_equal(ours, records[1], rel=1e-12)  # what the run itself reported
+    assert_metrics_equal(ours, core_traces(STABLE)[1])  # the core's episode
+
+
+def test_replay_table_has_the_paper_rows(graph_run):
+    result = replay(graph_run[0])
+    assert result.returncode == 0, result.stderr
+    lines = result.stdout.splitlines()
+    assert 'episode 2 of 2' in lines[0] and 'from run metadata' in lines[0]
+    labels = [line.split()[0] for line in lines[2:6]]
+    assert labels == ['e_x', 'e_y', 'e_theta', 'total']
+    assert float(lines[5].split()[-1]) == pytest.approx(graph_run[1][1]['mse'], rel=1e-4)
+
+
+def test_replay_plot_writes_the_figures(graph_run, tmp_path):
+    result = replay(graph_run[0], '--plot', tmp_path / 'figures')
+    assert result.returncode == 0, result.stderr
+    names = sorted(p.name for p in (tmp_path / 'figures').iterdir())
+    assert names == ['convergence.png', 'error_theta.png', 'error_x.png', 'error_y.png',
+                     'path.png', 'wheel_torques.png']
+    for name in names:
+        data = (tmp_path / 'figures' / name).read_bytes()
+        assert data.startswith(b'\x89PNG\r\n\x1a\n') and len(data) > 10_000, name
+
+
+def test_replay_without_metadata_uses_the_stamps(tmp_path):
+    path = write_core_episodes(tmp_path / 'plain.mcap', [OTHER, STABLE], metadata=False)
+    result = replay(path, '--json')
+    assert result.returncode == 0, result.stderr
+    ours = json.loads(result.stdout)
+    assert ours['samples'] == 501 and ours['episode'] == 2
+    assert_metrics_equal(ours, core_traces(STABLE)[1])
+
+
+def test_replay_of_a_diverged_episode(tmp_path):
+    path = write_core_episodes(tmp_path / 'diverged.mcap', [paper_gains('ga')])
+    result = replay(path, '--json')
+    assert result.returncode == 0, result.stderr
+    ours = json.loads(result.stdout)
+    expected = core_traces(paper_gains('ga'))[1]
+    assert expected['diverged']
+    assert_metrics_equal(ours, expected)
+
+
+def test_truncated_file_warns_and_uses_the_last_complete_episode(tmp_path):
+    full = write_core_episodes(tmp_path / 'full.mcap', [OTHER, STABLE], chunk_size=32 * 1024)
+    with open(full, 'rb') as stream:
+        chunks = make_reader(stream).get_summary().chunk_indexes
+    cut = chunks[-3].chunk_start_offset + chunks[-3].chunk_length // 2  # inside episode 2
+    truncated = tmp_path / 'truncated.mcap'
+    truncated.write_bytes(full.read_bytes()[:cut])
+    result = replay(truncated, '--json')
+    assert result.returncode == 0, result.stderr
+    warnings = result.stderr.strip().splitlines()
+    assert len(warnings) == 2 and all(w.startswith('replay: warning: ') for w in warnings)
+    assert 'truncated file' in warnings[0] and 'recovered' in warnings[0]
+    assert 'using episode 1 of 2' in warnings[1]
+    ours = json.loads(result.stdout)
+    assert ours['episode'] == 1
+    assert_metrics_equal(ours, core_traces(OTHER)[1])
+
+
+def test_bad_files_exit_2_with_one_line(tmp_path):
+    text = tmp_path / 'notes.mcap'
+    text.write_text('not a bag\n')
+    no_reference = tmp_path / 'odom_only.mcap'
+    with McapWriter(no_reference) as writer:
+        writer.write('/odom', Odometry())
+    corrupt = tmp_path / 'corrupt.mcap'
+    content = bytearray(write_core_episodes(tmp_path / 'good.mcap', [OTHER]).read_bytes())
+    content[200:260] = bytes(60)
+    corrupt.write_bytes(bytes(content))
+    cases = {text: 'not an MCAP file', no_reference: 'no messages on /reference',
+             corrupt: 'corrupt', tmp_path / 'missing.mcap': 'no such file'}
+    for path, expected in cases.items():
+        result = replay(path, '--json')
+        assert result.returncode == 2, (path, result.stderr)
+        assert result.stdout == ''
+        lines = result.stderr.strip().splitlines()
+        assert len(lines) == 1 and expected in lines[0] and str(path) in lines[0], lines
+    result = replay(text, '--rate', '0', '--republish')
+    assert result.returncode == 2 and len(result.stderr.strip().splitlines()) == 1
+
+
+def test_republish_plays_the_messages_back(tmp_path):
+    path = tmp_path / 'play.mcap'
+    write_core_episodes(path, [STABLE], metadata=False)
+    reference_path = PathMsg()
+    reference_path.header.frame_id = 'odom'
+    with McapWriter(path.with_name('play_path.mcap')) as writer:
+        for item in McapReader(path).messages():
+            if item.topic != '/reference':
+                writer.write_serialized(item.topic, item.data, item.log_time,
+                                        type_name=item.type_name)
+        writer.add_channel('/reference_path', 'nav_msgs/msg/Path',
+                           [QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)])
+        writer.write('/reference_path', reference_path, 1_800_000_000_000_000_000)
+    recorded = [m.message for m in McapReader(path).messages(['/odom'])]
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    node = Node('viewer', context=context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    received = {'/odom': [], '/clock': [], '/wheel_torques': [], '/reference_path': []}
+    types = {'/odom': Odometry, '/clock': Clock, '/wheel_torques': Float64MultiArray,
+             '/reference_path': PathMsg}
+    for topic, cls in types.items():
+        qos = (QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+               if topic == '/reference_path' else QoSProfile(depth=2000))
+        node.create_subscription(cls, topic, received[topic].append, qos)
+    process = subprocess.Popen(
+        [sys.executable, '-m', 'diffdrive_pid', 'replay', str(path.with_name('play_path.mcap')),
+         '--republish', '--rate', '25', '--wait-for-subscribers'],
+        env=os.environ.copy(), start_new_session=True, stderr=subprocess.PIPE, text=True)
+    expected = {'/odom': len(recorded), '/clock': len(recorded),
+                '/wheel_torques': len(recorded), '/reference_path': 1}
+    try:
+        end = time.monotonic() + 60
+        finished_at = None
+        while (process.poll() is None
+               or any(len(received[t]) < n for t, n in expected.items())):
+            assert time.monotonic() < end, 'republishing timed out'
+            executor.spin_once(timeout_sec=0.01)
+            if process.poll() is not None:
+                finished_at = finished_at or time.monotonic()
+                if time.monotonic() - finished_at > 2.0:
+                    break  # everything it sent has had time to arrive
+    finally:
+        if process.poll() is None:
+            os.killpg(process.pid, signal.SIGKILL)
+        process.wait()
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.shutdown(context=context)
+    assert process.returncode == 0, process.stderr.read()
+    assert received['/odom'] == recorded
+    assert {t: len(m) for t, m in received.items()} == expected
