@@ -42,7 +42,7 @@ def report(tmp_path_factory):
 def test_figures_linked_and_non_empty(report):
     out, text = report
     links = re.findall(r'!\[[^\]]*\]\(([^)]+)\)', text)
-    assert len(links) == 4
+    assert len(links) == 10  # per path: convergence, path, e_x, e_y, e_theta
     for link in links:
         data = (out / link).read_bytes()
         assert data.startswith(b'\x89PNG') and len(data) > 10_000

@@ -180,7 +180,6 @@ def _cost(value: float) -> str:
 def write_report(experiment: Experiment, output: Path) -> Path:
     """Write ``report.md`` and its figures into ``output``; return the report's path."""
     from diffdrive_pid.cli.common import write_atomic
-    from diffdrive_pid.records.report_figures import convergence_figure, paths_figure
     output.mkdir(parents=True, exist_ok=True)
     tables = read_yaml(config_dir() / 'paper_tables.yaml')
     lines = ["# The paper's experiment, reproduced", '',
@@ -190,11 +189,7 @@ def write_report(experiment: Experiment, output: Path) -> Path:
              f'Computed in {experiment.wall_time_s:.1f} s by `reproduce`; every number below '
              'is what that run printed.', '']
     for shape in SHAPES:
-        figure_conv = convergence_figure(experiment.runs[shape],
-                                         output / f'convergence_{shape}.png',
-                                         f'{shape}: best cost over {experiment.seeds} seeds')
-        figure_path = paths_figure(experiment.best_traces[shape], output / f'paths_{shape}.png',
-                                   f'{shape}: best runs')
+        figures = shape_figures(experiment, shape, output)
         lines += [f'## {shape.capitalize()}', '',
                   '### Gains found (the analogue of Tables 3 and 5), best seed', '']
         lines += _gains_table(experiment, shape)
@@ -204,8 +199,9 @@ def write_report(experiment: Experiment, output: Path) -> Path:
         lines += ['', total_mse_note(tables[shape]['ga']),
                   '', '### GA against ABC over the seeds', '']
         lines += _comparison(experiment, shape)
-        lines += ['', f'![convergence]({figure_conv.name})', '', f'![paths]({figure_path.name})',
-                  '']
+        for caption, figure in figures.items():
+            lines += ['', f'![{caption}]({figure.name})']
+        lines.append('')
     lines += ['## The published gains in this model', '',
               '| preset | path | Table 3 (GA) | Table 5 (ABC) |', '|---|---|---|---|']
     for literal, shapes in experiment.published.items():
@@ -220,6 +216,46 @@ def write_report(experiment: Experiment, output: Path) -> Path:
     path = output / 'report.md'
     write_atomic(path, '\n'.join(lines) + '\n')
     return path
+
+
+def seed_spread(runs: list[SeedRun]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """
+    Return evaluations and the median, lowest and highest best cost over seeds, per iteration.
+
+    A diverged cost counts as worse than any finite one, so a median or a band is finite only
+    where enough seeds have found a stable controller.
+    """
+    length = min(len(run.history_cost) for run in runs)
+    costs = np.array([run.history_cost[:length] for run in runs], dtype=float)
+    costs[costs >= DIVERGED_COST] = np.inf
+    evaluations = np.median([run.history_evaluations[:length] for run in runs], axis=0)
+    return evaluations, np.median(costs, axis=0), costs.min(axis=0), costs.max(axis=0)
+
+
+def shape_figures(experiment: Experiment, shape: str, output: Path) -> dict[str, Path]:
+    """Draw one path's figures: convergence, the best runs' paths and errors (Figs 6 to 13)."""
+    from diffdrive_pid.records import plots
+    curves, spreads = {}, {}
+    for algorithm, runs in experiment.runs[shape].items():
+        evaluations, median, low, high = seed_spread(runs)
+        curves[f'{NAMES[algorithm]} median'] = (evaluations, median)
+        spreads[f'{NAMES[algorithm]} min-max'] = (evaluations, low, high)
+    traces = {NAMES[a]: t for a, t in experiment.best_traces[shape].items()}
+    first = next(iter(traces.values()))
+    figures = {
+        'convergence': plots.convergence_figure(
+            output / f'convergence_{shape}.png', curves, spreads, cap=DIVERGED_COST,
+            xlabel='episodes evaluated', title=f'{shape}: best cost over '
+            f'{experiment.seeds} seeds (bands where no seed diverges)'),
+        'path': plots.path_figure(output / f'path_{shape}.png', (first['x_d'], first['y_d']),
+                                  {name: (t['x'], t['y']) for name, t in traces.items()},
+                                  title=f'{shape}: best runs against the reference'),
+    }
+    for key, label in (('e_x', 'e_x [m]'), ('e_y', 'e_y [m]'), ('e_theta', 'e_theta [rad]')):
+        figures[key] = plots.error_figure(
+            output / f'{key}_{shape}.png', {name: (t['t'], t[key]) for name, t in traces.items()},
+            label, title=f'{shape}: {key} of the best runs')
+    return figures
 
 
 def _published(record: dict) -> str:
