@@ -22,5 +22,11 @@ The package's executables: ``name -> module:function``.
 EXECUTABLES = {
     'evaluate': 'diffdrive_pid.cli.evaluate:main',
     'tuner': 'diffdrive_pid.cli.tuner:main',
+    'recorder': 'diffdrive_pid.records.recorder:main',
+    'replay': 'diffdrive_pid.records.replay:main',
     'reproduce': 'diffdrive_pid.cli.reproduce:main',
+    'simulator': 'diffdrive_pid.nodes.simulator:main',
+    'controller': 'diffdrive_pid.nodes.controller:main',
+    'trajectory': 'diffdrive_pid.nodes.trajectory:main',
+    'episode': 'diffdrive_pid.cli.episode:main',
 }

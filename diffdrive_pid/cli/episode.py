@@ -1,0 +1,109 @@
+# Copyright 2026 The diffdrive_pid Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+``episode``: one episode on the running node graph, printed as ``evaluate`` prints it.
+
+    episode --gains KP1 KI1 KD1 KP2 KI2 KD2 | --paper-gains ga|abc | --gains-file FILE
+            [--trajectory circle|sine] [--config FILE] [--preset NAME] [--json]
+            [--timeout S] [--wait S] [--ros-args ...]
+
+Sets the controller's gains through its parameter service, resets the controller and then
+the simulator, and collects /tracking_error until the episode is complete or has diverged.
+Without --preset, --config and --trajectory it uses the scenario the running simulator has;
+with any of them it pushes that scenario to the three nodes first.
+
+Exit status: 0 done, 2 bad input or a node missing (named within --wait seconds),
+1 the graph stopped answering during the episode, 130 interrupted.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+from diffdrive_pid.cli.common import (ArgumentParser, EXIT_INTERRUPTED, fail, ros_args_split,
+                                      run_main)
+from diffdrive_pid.cli.evaluate import add_gains_arguments, episode_report, gains_from_arguments
+from diffdrive_pid.core.scenario import load_scenario
+
+EXIT_GRAPH_FAILED = 1
+
+
+def build_parser() -> ArgumentParser:
+    """Return the command-line parser of ``episode``."""
+    parser = ArgumentParser(prog='episode', description=__doc__.split('\n\n')[0].strip(),
+                            formatter_class=argparse.RawDescriptionHelpFormatter,
+                            epilog=__doc__.split('\n\n', 2)[2])
+    add_gains_arguments(parser)
+    parser.add_argument('--trajectory', metavar='SHAPE',
+                        help="reference shape: circle | sine (default: the running graph's)")
+    parser.add_argument('--config', metavar='FILE', help='scenario YAML merged over the preset')
+    parser.add_argument('--preset', help='scenario preset: default | paper_literal')
+    parser.add_argument('--json', action='store_true', help='print one JSON object')
+    parser.add_argument('--timeout', type=float, default=60.0, metavar='S',
+                        help='longest episode in wall seconds (default: 60)')
+    parser.add_argument('--wait', type=float, default=5.0, metavar='S',
+                        help='how long to wait for the three nodes (default: 5)')
+    return parser
+
+
+def episode(argv: list[str]) -> int:
+    """Parse, run one episode on the running graph, print the result."""
+    ours, ros = ros_args_split(argv)
+    args = build_parser().parse_args(ours)
+    gains = gains_from_arguments(args)
+    scenario = None
+    if args.preset or args.config or args.trajectory:
+        scenario = load_scenario(args.preset or 'default', args.config, args.trajectory)
+    for name in ('timeout', 'wait'):
+        if not getattr(args, name) > 0:
+            fail(f'--{name} must be > 0, got {getattr(args, name)}')
+
+    import rclpy
+    from diffdrive_pid.nodes.graph import EpisodeClient, GraphError
+    from rclpy.executors import ExternalShutdownException
+    rclpy.init(args=['episode'] + ros)
+    node = rclpy.create_node('episode')
+    client = None
+    try:
+        client = EpisodeClient(node, scenario, timeout=args.timeout)
+        try:
+            scenario = client.wait_for_graph(args.wait)
+        except GraphError as error:
+            fail(str(error))
+        try:
+            record = client.run(gains)
+        except GraphError as error:
+            print(f'episode: error: {error}', file=sys.stderr)
+            return EXIT_GRAPH_FAILED
+    except (KeyboardInterrupt, ExternalShutdownException):
+        return EXIT_INTERRUPTED
+    finally:
+        if client is not None:
+            client.close()
+        node.destroy_node()
+        if rclpy.ok():
+            rclpy.shutdown()
+    if args.json:
+        print(json.dumps(record))
+    else:
+        print(episode_report(scenario, gains, record))
+    return 0
+
+
+def main() -> int:
+    """Entry point of ``episode``."""
+    return run_main(lambda: episode(sys.argv[1:]))

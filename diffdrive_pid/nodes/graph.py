@@ -1,0 +1,483 @@
+# Copyright 2026 The diffdrive_pid Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The node graph as a library: the three nodes in one process, and a client that runs episodes.
+
+    with InProcessGraph(scenario) as graph:           # simulator + controller + trajectory
+        client = graph.client()                        # shares the graph's executor
+        record = client.run([158.51, 30.15, 3.4, 51.19, 196.89, 0.65])
+
+``EpisodeClient`` works on any running graph (the same process or others): it pushes its
+scenario to the three nodes' parameters, sets the gains through the controller's parameter
+service, resets the controller and then the simulator, collects ``/tracking_error`` (and the yaw
+of ``/odom``) at the sample times until the episode is complete or has diverged, and returns the
+``evaluate --json`` object computed by ``core.metrics.metrics_from_traces``. Everything runs on
+one executor driven by ``spin_once`` loops: pass the caller's executor to share one thread.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Callable, Sequence
+
+from diffdrive_pid.core.metrics import metrics_from_traces, sample_diverged
+from diffdrive_pid.core.scenario import Scenario
+from diffdrive_pid.nodes import messages
+from diffdrive_pid.nodes.controller import (ControllerNode, DEFAULT_GAINS, GAIN_PARAMETERS,
+                                            gain_problem)
+from diffdrive_pid.nodes.node_support import (CONTROLLER_SECTIONS, make_executor,
+                                              scenario_parameters, scenario_with_parameters,
+                                              SIMULATOR_SECTIONS, TRAJECTORY_SECTIONS)
+from diffdrive_pid.nodes.simulator import SimulatorNode
+from diffdrive_pid.nodes.trajectory import TrajectoryNode
+import numpy as np
+
+import rclpy
+from rclpy.parameter import Parameter, parameter_value_to_python
+from rclpy.parameter_client import AsyncParameterClient
+from std_srvs.srv import Trigger
+
+NODE_SECTIONS = {'simulator': SIMULATOR_SECTIONS, 'controller': CONTROLLER_SECTIONS,
+                 'trajectory': TRAJECTORY_SECTIONS}
+NODE_NAMES = tuple(NODE_SECTIONS)
+SPIN_PERIOD = 0.05  # longest single spin_once wait while polling, s
+END_GRACE = 1.0  # how long to wait for samples still in flight after the episode end, s
+
+
+class GraphError(Exception):
+    """The node graph is missing a node or stopped answering (a one-line message)."""
+
+
+class InProcessGraph:
+    """
+    The simulator, controller and trajectory nodes of one scenario in this process, lockstep.
+
+    Initialises rclpy if nobody has (and shuts it down on ``close``). ``executor`` (an
+    events executor, else single-threaded, see ``make_executor``) drives all nodes: add
+    others with ``add_node`` and spin with ``spin_once``; ``client()`` returns an
+    ``EpisodeClient`` on the same executor. Use as a context manager.
+    """
+
+    def __init__(self, scenario: Scenario, gains: Sequence[float] = DEFAULT_GAINS,
+                 mode: str = 'lockstep', autostart: bool = False, executor=None) -> None:
+        self.scenario = scenario
+        self._owns_rclpy = not rclpy.ok()
+        if self._owns_rclpy:
+            rclpy.init()
+        self._extra_nodes = []
+        self.simulator = SimulatorNode(scenario, mode=mode, autostart=autostart)
+        self.controller = ControllerNode(scenario, gains=gains)
+        self.trajectory = TrajectoryNode(scenario)
+        self.executor = executor if executor is not None else make_executor()
+        for node in self.nodes:
+            self.executor.add_node(node)
+
+    @property
+    def nodes(self) -> tuple:
+        """Return the graph's three nodes: ``(simulator, controller, trajectory)``."""
+        return self.simulator, self.controller, self.trajectory
+
+    def add_node(self, node) -> None:
+        """Let the graph's executor drive ``node`` too."""
+        if node not in self.executor.get_nodes():
+            self.executor.add_node(node)
+
+    def spin_once(self, timeout: float = 0.0) -> None:
+        """Process at most one round of ready work, waiting up to ``timeout`` seconds."""
+        self.executor.spin_once(timeout_sec=timeout)
+
+    def client(self, node=None, **kwargs) -> 'EpisodeClient':
+        """Return an ``EpisodeClient`` for this graph (on a new node unless one is given)."""
+        if node is None:
+            node = rclpy.create_node('episode_client')
+            self._extra_nodes.append(node)
+        return EpisodeClient(node, self.scenario, executor=self.executor, **kwargs)
+
+    def close(self) -> None:
+        """Destroy the nodes (and the executor and rclpy if this graph created them)."""
+        for node in self._extra_nodes + list(self.nodes):
+            try:
+                self.executor.remove_node(node)
+            except Exception:  # already removed or the executor is gone
+                pass
+            node.destroy_node()
+        self._extra_nodes = []
+        self.executor.shutdown()
+        if self._owns_rclpy and rclpy.ok():
+            rclpy.shutdown()
+
+    def __enter__(self) -> 'InProcessGraph':
+        """Return the graph."""
+        return self
+
+    def __exit__(self, *exc) -> None:
+        """Close the graph."""
+        self.close()
+
+
+class SampleCollection:
+    """The samples of one episode as they arrive, by sample index (see ``EpisodeClient``)."""
+
+    def __init__(self, scenario: Scenario) -> None:
+        self.dt = scenario.sampling.dt
+        self.t_end = scenario.trajectory.t_end
+        self.n = scenario.n_steps + 1
+        self.errors = np.full((self.n, 4), np.nan)
+        self.theta = np.full(self.n, np.nan)
+        self.have_error = np.zeros(self.n, dtype=bool)
+        self.have_theta = np.zeros(self.n, dtype=bool)
+        self.error_open = self.theta_open = False
+        self.received = 0
+        self.diverged_at: int | None = None
+        self.number: int | None = None
+
+    def _index(self, stamp: int) -> int | None:
+        index = messages.step_index(stamp, self.dt)
+        return index if index is not None and index < self.n else None
+
+    def add_error(self, stamp: int, values: tuple) -> None:
+        # Messages of the previous episode still in flight come before this one's t = 0.
+        self.error_open = self.error_open or stamp == 0
+        index = self._index(stamp) if self.error_open else None
+        if index is None:
+            return
+        self.received += not self.have_error[index]
+        self.have_error[index] = True
+        self.errors[index] = values
+        if sample_diverged(values[0], values[1], values[2]) and \
+                (self.diverged_at is None or index < self.diverged_at):
+            self.diverged_at = index
+
+    def add_theta(self, stamp: int, theta: float) -> None:
+        self.theta_open = self.theta_open or stamp == 0
+        index = self._index(stamp) if self.theta_open else None
+        if index is None:
+            return
+        self.received += not self.have_theta[index]
+        self.have_theta[index] = True
+        self.theta[index] = theta
+
+    def needed(self, end: dict | None) -> tuple[int, int]:
+        """
+        Return how many leading errors and yaws the metrics need.
+
+        All ``n`` of each; up to and including the first diverged error sample ``k`` (the
+        yaw of ``k`` is not used); or, when the simulator ended the episode on a non-finite
+        pose at sample ``k``, the ``k`` samples before it (sample ``k`` is NaN).
+        """
+        if self.diverged_at is not None:
+            return self.diverged_at + 1, self.diverged_at
+        if end is not None and end['reason'] == 'diverged':
+            k = min(int(end['sample']), self.n - 1)
+            return k, k
+        return self.n, self.n
+
+    def complete(self, end: dict | None) -> bool:
+        """Return True when every sample the metrics need has arrived."""
+        if self.diverged_at is None and (end is None or end['reason'] != 'diverged'):
+            return self.received == 2 * self.n  # the usual case, without array scans
+        return self.missing(end) == 0
+
+    def missing(self, end: dict | None) -> int:
+        """Count the samples the metrics still wait for."""
+        errors, thetas = self.needed(end)
+        return int(errors - self.have_error[:errors].sum() + thetas
+                   - self.have_theta[:thetas].sum())
+
+    def last_time(self) -> float:
+        """Return the time of the last sample received (0 if none)."""
+        have = np.flatnonzero(self.have_error)
+        return float(have[-1]) * self.dt if have.size else 0.0
+
+    def record(self, end: dict | None) -> tuple[dict, dict]:
+        """Return the metrics object and the traces of the samples used."""
+        m = self.needed(end)[0]
+        errors = self.errors[:m + 1].copy()
+        if self.diverged_at is None and end is not None and end['reason'] == 'diverged':
+            m += 1
+            errors[m - 1] = np.nan  # sample k: the simulator's non-finite pose
+        errors = errors[:m]
+        record = metrics_from_traces(errors[:, 0], errors[:, 1], errors[:, 2], self.theta[:m],
+                                     self.dt, self.t_end)
+        traces = {'t': np.arange(m) * self.dt, 'e_x': errors[:, 0], 'e_y': errors[:, 1],
+                  'e_theta': errors[:, 2], 'e_d': errors[:, 3], 'theta': self.theta[:m].copy()}
+        return record, traces
+
+
+class EpisodeClient:
+    """
+    Run lockstep (or real-time) episodes on a running node graph from ``node``.
+
+    ``scenario`` is pushed to the nodes' parameters by ``wait_for_graph`` (``None``: adopt the
+    running simulator's and controller's). ``executor`` drives ``node`` (and, in one process,
+    the graph): the caller's, or a new one when ``None``. ``timeout`` bounds one episode in
+    wall seconds; ``stall_timeout`` is how long an episode or a service call may go without
+    progress before the graph is declared broken. Failures raise ``GraphError``.
+    """
+
+    def __init__(self, node, scenario: Scenario | None = None, executor=None,
+                 timeout: float = 60.0, stall_timeout: float = 5.0) -> None:
+        self.node = node
+        self.scenario = scenario
+        self.timeout = float(timeout)
+        self.stall_timeout = float(stall_timeout)
+        self._owns_executor = executor is None
+        self.executor = make_executor(context=node.context) if executor is None else executor
+        if node not in self.executor.get_nodes():
+            self.executor.add_node(node)
+        self._subscriptions = [
+            node.create_subscription(messages.Float64MultiArray, messages.ERROR_TOPIC,
+                                     self._on_error, messages.STREAM_QOS),
+            node.create_subscription(messages.Odometry, messages.ODOM_TOPIC, self._on_odom,
+                                     messages.STREAM_QOS),
+            node.create_subscription(messages.String, messages.EPISODE_END_TOPIC, self._on_end,
+                                     messages.CONTROL_QOS)]
+        self._resets = {'simulator': node.create_client(Trigger, messages.SIMULATOR_RESET),
+                        'controller': node.create_client(Trigger, messages.CONTROLLER_RESET)}
+        self._parameters = {name: AsyncParameterClient(node, name) for name in NODE_NAMES}
+        self._collection: SampleCollection | None = None
+        self._ends: dict[int, dict] = {}
+        self._odom_at = 0.0
+        self._ready = False
+        self._gains: list[float] | None = None
+        self.last_traces: dict | None = None
+        self.last_episode: dict | None = None
+
+    # --- subscriptions ----------------------------------------------------------------------
+
+    def _on_error(self, msg) -> None:
+        if self._collection is None:
+            return
+        try:
+            stamp, values = messages.read_labelled_array(msg, messages.ERROR_LABELS)
+        except messages.MessageError:
+            return
+        if stamp is not None:
+            self._collection.add_error(stamp, values)
+
+    def _on_odom(self, msg) -> None:
+        self._odom_at = time.monotonic()
+        if self._collection is not None:
+            stamp, _, _, theta = messages.read_pose(msg)
+            self._collection.add_theta(stamp, theta)
+
+    def _on_end(self, msg) -> None:
+        try:
+            end = messages.read_episode_end(msg)
+        except messages.MessageError:
+            return
+        self._ends[int(end['episode'])] = end
+
+    # --- waiting ----------------------------------------------------------------------------
+
+    def _spin_until(self, done: Callable[[], bool], timeout: float) -> bool:
+        """Spin the executor until ``done()`` or ``timeout`` seconds; returns ``done()``."""
+        deadline = time.monotonic() + timeout
+        while not done():
+            remaining = deadline - time.monotonic()
+            if remaining <= 0:
+                return done()
+            self.executor.spin_once(timeout_sec=min(SPIN_PERIOD, remaining))
+        return True
+
+    def _result(self, future, what: str):
+        if not self._spin_until(future.done, self.stall_timeout):
+            raise GraphError(f'{what}: no answer within {self.stall_timeout:g} s '
+                             f'({self._presence()})')
+        if future.exception() is not None:
+            raise GraphError(f'{what}: {future.exception()}')
+        return future.result()
+
+    def _presence(self) -> str:
+        names = set(self.node.get_node_names())
+        missing = [name for name in NODE_NAMES if name not in names]
+        return f'missing node{"s" if len(missing) > 1 else ""}: {", ".join(missing)}' \
+            if missing else 'all three nodes are in the graph'
+
+    def wait_for_graph(self, timeout: float = 10.0) -> Scenario:
+        """
+        Wait for the three nodes, then push the scenario to them; returns the scenario.
+
+        Raises ``GraphError`` naming what is missing after ``timeout`` seconds.
+        """
+        node = self.node
+        needs = [
+            ('simulator', 'service /simulator/reset', self._resets['simulator'].service_is_ready),
+            ('simulator', 'topic /odom',
+             lambda: self._subscriptions[1].get_publisher_count() > 0),
+            ('controller', 'service /controller/reset',
+             self._resets['controller'].service_is_ready),
+            ('controller', 'topic /tracking_error',
+             lambda: self._subscriptions[0].get_publisher_count() > 0),
+            ('trajectory', 'topic /reference',
+             lambda: node.count_publishers(messages.REFERENCE_TOPIC) > 0),
+        ] + [(name, f'parameter services of /{name}', client.services_are_ready)
+             for name, client in self._parameters.items()]
+        self._spin_until(lambda: all(ready() for _, _, ready in needs), timeout)
+        missing = [(name, what) for name, what, ready in needs if not ready()]
+        if missing:
+            nodes = list(dict.fromkeys(name for name, _ in missing))
+            node_word = 'node' if len(nodes) == 1 else 'nodes'
+            start = nodes[0] if len(nodes) == 1 else '<node>'
+            raise GraphError(f'no {", ".join(nodes)} {node_word} found within {timeout:g} s '
+                             f'(missing {", ".join(what for _, what in missing)}); start '
+                             f'{"it" if len(nodes) == 1 else "them"} with `ros2 run '
+                             f'diffdrive_pid {start}` or `python -m diffdrive_pid {start}`')
+        self.configure()
+        self._ready = True
+        return self.scenario
+
+    def configure(self, scenario: Scenario | None = None) -> Scenario:
+        """
+        Push ``scenario`` (default: the client's) to the three nodes; returns it.
+
+        With no scenario at all, adopt the running simulator's and controller's. Later
+        episodes use it; nodes apply it at once (the simulator at its next reset).
+        """
+        if scenario is not None:
+            self.scenario = scenario
+        if self.scenario is None:
+            values = self._get_parameters('simulator', SIMULATOR_SECTIONS)
+            values.update(self._get_parameters('controller', ('controller',)))
+            try:
+                self.scenario = scenario_with_parameters(Scenario(), values)
+            except Exception as error:
+                raise GraphError(f'the running graph has an unusable scenario: {error}') from None
+        for name, sections in NODE_SECTIONS.items():
+            parameters = [Parameter(key, value=value) for key, value in
+                          scenario_parameters(self.scenario, sections).items()]
+            result = self._result(self._parameters[name].set_parameters_atomically(parameters),
+                                  f'setting the scenario of /{name}')
+            if not result.result.successful:
+                raise GraphError(f'/{name} rejected the scenario: {result.result.reason}')
+        self._gains = None
+        return self.scenario
+
+    def _get_parameters(self, name: str, sections: Sequence[str]) -> dict:
+        names = list(scenario_parameters(Scenario(), sections))
+        result = self._result(self._parameters[name].get_parameters(names),
+                              f'reading the scenario of /{name}')
+        return {key: parameter_value_to_python(value) for key, value in zip(names, result.values)}
+
+    # --- episodes ---------------------------------------------------------------------------
+
+    def set_gains(self, gains: Sequence[float]) -> None:
+        """Set the controller's six gains ``[kp1, ki1, kd1, kp2, ki2, kd2]``."""
+        gains = [float(g) for g in gains]
+        if len(gains) != len(GAIN_PARAMETERS):
+            raise ValueError(f'expected 6 gains, got {len(gains)}')
+        for name, value in zip(GAIN_PARAMETERS, gains):
+            problem = gain_problem(name, value)
+            if problem:
+                raise ValueError(problem)
+        if gains == self._gains:
+            return
+        parameters = [Parameter(name, value=value) for name, value in zip(GAIN_PARAMETERS, gains)]
+        result = self._result(self._parameters['controller'].set_parameters_atomically(
+            parameters), 'setting the gains of /controller')
+        if not result.result.successful:
+            raise GraphError(f'/controller rejected the gains: {result.result.reason}')
+        self._gains = gains
+
+    def _reset(self, name: str) -> str:
+        response = self._result(self._resets[name].call_async(Trigger.Request()),
+                                f'/{name}/reset')
+        if not response.success:
+            raise GraphError(f'/{name}/reset failed: {response.message}')
+        return response.message
+
+    def run(self, gains: Sequence[float], traces: bool = False) -> dict:
+        """
+        Run one episode with ``gains``; returns the ``evaluate --json`` object.
+
+        With ``traces`` the object also holds ``'traces'``: arrays ``t, e_x, e_y, e_theta,
+        e_d, theta`` of the samples used (``last_traces`` always holds them). The client stops
+        at the first diverged sample without waiting for the episode's end.
+        """
+        if not self._ready:
+            self.wait_for_graph()
+        started = time.monotonic()
+        self.set_gains(gains)
+        self._reset('controller')
+        collection = SampleCollection(self.scenario)
+        self._collection = collection
+        self._ends.clear()
+        try:
+            message = self._reset('simulator')
+            try:
+                collection.number = int(message.split()[1])
+            except (IndexError, ValueError):
+                raise GraphError(f'/simulator/reset answered {message!r}, expected '
+                                 '"episode <n> started"') from None
+            end = self._collect(collection, started)
+        finally:
+            self._collection = None
+        record, self.last_traces = collection.record(end)
+        self.last_episode = {'episode': collection.number, 'end': end,
+                             'wall_time': time.monotonic() - started}
+        if traces:
+            record['traces'] = self.last_traces
+        return record
+
+    def _collect(self, collection: SampleCollection, started: float) -> dict | None:
+        """Spin until the metrics can be computed; returns the episode end (or ``None``)."""
+        progress_at, received, ended_at = time.monotonic(), -1, None
+        while True:
+            end = self._ends.get(collection.number)
+            if end is not None and end['reason'] == 'interrupted':
+                raise GraphError(f'episode {collection.number} was interrupted by another '
+                                 '/simulator/reset')
+            if collection.complete(end):
+                return end
+            now = time.monotonic()
+            if collection.received != received:
+                progress_at, received = now, collection.received
+            if end is not None:
+                ended_at = ended_at or now
+                if now - ended_at > END_GRACE:
+                    raise GraphError(f'episode {collection.number} ended ({end["reason"]}) with '
+                                     f'{collection.missing(end)} samples lost')
+            if now - started > self.timeout:
+                raise GraphError(f'episode {collection.number} took longer than '
+                                 f'{self.timeout:g} s (at t = {collection.last_time():.2f} s)')
+            if now - progress_at > self.stall_timeout:
+                raise GraphError(f'episode {collection.number}: no new sample for '
+                                 f'{self.stall_timeout:g} s at t = {collection.last_time():.2f}'
+                                 f' s of {collection.t_end:g} s: {self._diagnosis(now)}')
+            self.executor.spin_once(timeout_sec=SPIN_PERIOD)
+
+    def _diagnosis(self, now: float) -> str:
+        presence = self._presence()
+        if not presence.startswith('all'):
+            return presence
+        if now - self._odom_at < 1.0:
+            return 'the simulator re-publishes its step but the controller or the trajectory ' \
+                   'node does not answer'
+        return 'the simulator stopped publishing /odom (stopped or killed?)'
+
+    def close(self) -> None:
+        """Drop the client's subscriptions and reset clients (and its own executor)."""
+        for subscription in self._subscriptions:
+            self.node.destroy_subscription(subscription)
+        for client in self._resets.values():
+            self.node.destroy_client(client)
+        self._subscriptions = []
+        if self._owns_executor:
+            self.executor.remove_node(self.node)
+            self.executor.shutdown()
+
+
+__all__ = ['ControllerNode', 'EpisodeClient', 'GraphError', 'InProcessGraph', 'make_executor',
+           'NODE_NAMES', 'SimulatorNode', 'TrajectoryNode']

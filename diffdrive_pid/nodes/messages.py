@@ -1,0 +1,254 @@
+# Copyright 2026 The diffdrive_pid Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Message conventions of the node graph: names, QoS, stamps, yaw, labelled arrays.
+
+Stamps are integer nanoseconds. Control step ``j`` of period ``h`` (``scenario.control_dt``)
+is stamped ``round(j h 1e9)`` ns; a node matches messages by these integers, never by floats.
+
+``std_msgs/Float64MultiArray`` has no header, so ``/wheel_torques`` and ``/tracking_error``
+carry their sample time in the layout: a 2-D layout of shape ``(n, 1)`` whose first dimension
+names the elements and whose second, of size 1, carries the stamp::
+
+    layout.dim[0] = {label: 'tau_right,tau_left', size: 2, stride: 2}
+    layout.dim[1] = {label: 't_ns:1230000000',    size: 1, stride: 1}
+    data = [tau_right, tau_left]
+
+``/simulator/episode_end`` is a ``std_msgs/String`` whose ``data`` is one JSON object:
+``{"episode": 3, "reason": "completed", "sample": 500, "t": 5.0, "t_ns": 5000000000,
+"steps": 500, "stale_torques": 0}`` (reason ``completed``, ``diverged`` or ``interrupted``).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from typing import Sequence
+
+from builtin_interfaces.msg import Time
+from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import Odometry, Path
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension, String
+
+# Topic and service names (relative names resolve in the node's namespace; /clock is global).
+CLOCK_TOPIC = '/clock'
+ODOM_TOPIC = 'odom'
+TORQUE_TOPIC = 'wheel_torques'
+REFERENCE_TOPIC = 'reference'
+PATH_TOPIC = 'reference_path'
+ERROR_TOPIC = 'tracking_error'
+EPISODE_END_TOPIC = 'simulator/episode_end'
+SIMULATOR_RESET = 'simulator/reset'
+CONTROLLER_RESET = 'controller/reset'
+
+ODOM_FRAME = 'odom'
+BASE_FRAME = 'base_link'
+TORQUE_LABELS = ('tau_right', 'tau_left')
+ERROR_LABELS = ('ex', 'ey', 'etheta', 'ed')
+STAMP_PREFIX = 't_ns:'
+END_REASONS = ('completed', 'diverged', 'interrupted')
+
+# Lockstep traffic: reliable; /odom and /tracking_error deep enough that a collector in
+# another process may lag a whole 10 s episode behind without losing a sample.
+CONTROL_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
+                         history=HistoryPolicy.KEEP_LAST)
+STREAM_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
+                        history=HistoryPolicy.KEEP_LAST)
+LATCHED_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                         history=HistoryPolicy.KEEP_LAST,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+class MessageError(ValueError):
+    """A message that does not follow the graph's conventions."""
+
+
+def stamp_ns(index: int, period: float) -> int:
+    """Return the stamp of step ``index`` of ``period`` seconds: ``round(index period 1e9)``."""
+    return int(round(index * period * 1e9))
+
+
+def step_index(stamp: int, period: float) -> int | None:
+    """Return ``j`` if ``stamp == stamp_ns(j, period)``, else ``None`` (off the grid)."""
+    index = int(round(stamp / (period * 1e9)))
+    return index if index >= 0 and stamp_ns(index, period) == stamp else None
+
+
+def time_from_ns(stamp: int) -> Time:
+    """Return a ``builtin_interfaces/Time`` for integer nanoseconds."""
+    seconds, nanoseconds = divmod(int(stamp), 1_000_000_000)
+    return Time(sec=seconds, nanosec=nanoseconds)
+
+
+def ns_from_time(time: Time) -> int:
+    """Return the integer nanoseconds of a ``builtin_interfaces/Time``."""
+    return time.sec * 1_000_000_000 + time.nanosec
+
+
+def yaw_to_quaternion(yaw: float) -> tuple[float, float, float, float]:
+    """Return the quaternion ``(x, y, z, w)`` of a rotation by ``yaw`` about z."""
+    half = 0.5 * yaw
+    return 0.0, 0.0, math.sin(half), math.cos(half)
+
+
+def quaternion_to_yaw(x: float, y: float, z: float, w: float) -> float:
+    """Return the yaw in (-pi, pi] of a quaternion (roll and pitch ignored)."""
+    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+
+
+def clock_message(stamp: int) -> Clock:
+    """Return a ``/clock`` message for ``stamp`` ns."""
+    return Clock(clock=time_from_ns(stamp))
+
+
+class OdometryWriter:
+    """Fill one reused ``nav_msgs/Odometry`` (frame ``odom``, child ``base_link``)."""
+
+    def __init__(self, frame_id: str = ODOM_FRAME, child_frame_id: str = BASE_FRAME) -> None:
+        self.msg = Odometry()
+        self.msg.header.frame_id = frame_id
+        self.msg.child_frame_id = child_frame_id
+
+    def message(self, stamp: int, x: float, y: float, theta: float, v: float,
+                theta_dot: float) -> Odometry:
+        """Return the message of pose ``(x, y, theta)``, body twist ``(v, theta_dot)``."""
+        msg = self.msg
+        msg.header.stamp = time_from_ns(stamp)
+        position = msg.pose.pose.position
+        position.x, position.y = float(x), float(y)
+        orientation = msg.pose.pose.orientation
+        orientation.x, orientation.y, orientation.z, orientation.w = yaw_to_quaternion(theta)
+        msg.twist.twist.linear.x = float(v)
+        msg.twist.twist.angular.z = float(theta_dot)
+        return msg
+
+
+def read_pose(msg: Odometry | PoseStamped) -> tuple[int, float, float, float]:
+    """Return ``(stamp_ns, x, y, yaw)`` of an ``Odometry`` or a ``PoseStamped``."""
+    pose = msg.pose.pose if isinstance(msg, Odometry) else msg.pose
+    q = pose.orientation
+    return (ns_from_time(msg.header.stamp), pose.position.x, pose.position.y,
+            quaternion_to_yaw(q.x, q.y, q.z, q.w))
+
+
+class PoseWriter:
+    """Fill one reused ``geometry_msgs/PoseStamped`` in ``frame_id``."""
+
+    def __init__(self, frame_id: str = ODOM_FRAME) -> None:
+        self.msg = PoseStamped()
+        self.msg.header.frame_id = frame_id
+
+    def message(self, stamp: int, x: float, y: float, theta: float) -> PoseStamped:
+        """Return the message of pose ``(x, y, theta)`` at ``stamp`` ns."""
+        return fill_pose(self.msg, stamp, x, y, theta)
+
+
+def fill_pose(msg: PoseStamped, stamp: int, x: float, y: float, theta: float) -> PoseStamped:
+    """Set the stamp and pose of ``msg``; returns it."""
+    msg.header.stamp = time_from_ns(stamp)
+    msg.pose.position.x, msg.pose.position.y = float(x), float(y)
+    q = msg.pose.orientation
+    q.x, q.y, q.z, q.w = yaw_to_quaternion(theta)
+    return msg
+
+
+def path_message(stamps: Sequence[int], x: Sequence[float], y: Sequence[float],
+                 theta: Sequence[float], frame_id: str = ODOM_FRAME) -> Path:
+    """Return a ``nav_msgs/Path`` through the given stamped poses."""
+    path = Path()
+    path.header.frame_id = frame_id
+    if len(stamps):
+        path.header.stamp = time_from_ns(stamps[0])
+    for stamp, px, py, ptheta in zip(stamps, x, y, theta):
+        pose = PoseStamped()
+        pose.header.frame_id = frame_id
+        path.poses.append(fill_pose(pose, int(stamp), px, py, ptheta))
+    return path
+
+
+class LabelledArrayWriter:
+    """Fill one reused ``Float64MultiArray`` with named elements and a stamp (module doc)."""
+
+    def __init__(self, labels: Sequence[str]) -> None:
+        self.labels = tuple(labels)
+        n = len(self.labels)
+        self.msg = Float64MultiArray()
+        self.msg.layout.dim = [MultiArrayDimension(label=','.join(self.labels), size=n,
+                                                   stride=n),
+                               MultiArrayDimension(label=STAMP_PREFIX, size=1, stride=1)]
+        self._stamp = self.msg.layout.dim[1]
+
+    def message(self, values: Sequence[float], stamp: int | None) -> Float64MultiArray:
+        """Return the message of ``values`` (one per label) at ``stamp`` ns."""
+        self.msg.data = [float(v) for v in values]
+        self._stamp.label = STAMP_PREFIX if stamp is None else f'{STAMP_PREFIX}{int(stamp)}'
+        return self.msg
+
+
+def labelled_array(labels: Sequence[str], values: Sequence[float],
+                   stamp: int | None) -> Float64MultiArray:
+    """Return a new labelled ``Float64MultiArray`` (see the module docstring)."""
+    return LabelledArrayWriter(labels).message(values, stamp)
+
+
+def read_labelled_array(msg: Float64MultiArray,
+                        labels: Sequence[str]) -> tuple[int | None, tuple[float, ...]]:
+    """
+    Return ``(stamp_ns or None, values)`` of a labelled array with the expected ``labels``.
+
+    A bare array (no layout) of the right length is accepted without a stamp. Raises
+    ``MessageError`` when the length, the element labels or the stamp label are wrong.
+    """
+    values = tuple(msg.data)
+    if len(values) != len(labels):
+        raise MessageError(f'expected {len(labels)} values ({",".join(labels)}), '
+                           f'got {len(values)}')
+    dims = msg.layout.dim
+    if not dims:
+        return None, values
+    if dims[0].label and dims[0].label != ','.join(labels):
+        raise MessageError(f'expected elements {",".join(labels)!r}, got {dims[0].label!r}')
+    stamp = None
+    for dim in dims[1:]:
+        if dim.label.startswith(STAMP_PREFIX) and dim.label != STAMP_PREFIX:
+            text = dim.label[len(STAMP_PREFIX):]
+            try:
+                stamp = int(text)
+            except ValueError:
+                raise MessageError(f'malformed stamp label {dim.label!r}') from None
+    return stamp, values
+
+
+def episode_end_message(episode: int, reason: str, sample: int, dt: float, steps: int,
+                        stale_torques: int = 0) -> String:
+    """Return the ``/simulator/episode_end`` message (module docstring)."""
+    data = {'episode': int(episode), 'reason': reason, 'sample': int(sample),
+            't': sample * dt, 't_ns': stamp_ns(sample, dt), 'steps': int(steps),
+            'stale_torques': int(stale_torques)}
+    return String(data=json.dumps(data))
+
+
+def read_episode_end(msg: String) -> dict:
+    """Return the JSON object of an ``/simulator/episode_end`` message, or raise MessageError."""
+    try:
+        data = json.loads(msg.data)
+        if data['reason'] not in END_REASONS:
+            raise MessageError(f'unknown episode end reason {data["reason"]!r}')
+        int(data['episode']), int(data['sample'])
+    except (ValueError, KeyError, TypeError) as error:
+        raise MessageError(f'malformed episode end {msg.data!r}: {error}') from None
+    return data

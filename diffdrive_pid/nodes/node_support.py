@@ -1,0 +1,188 @@
+# Copyright 2026 The diffdrive_pid Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+What the three graph nodes share: scenario parameters, the executor, the ``main`` loop.
+
+A node's scenario is a set of ROS parameters named after the scenario YAML (``robot.R``,
+``trajectory.shape``, ``sampling.dt``, ``initial_state``, and ``distance_error`` for
+``controller.distance_error``); ``robot.I = 0.0`` means "computed from the parts". The command
+line (``--preset``, ``--config``, ``--trajectory``) gives their defaults, ``--ros-args -p``
+overrides them, and a change at run time is validated as a whole scenario by the core.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from typing import Any, Callable, Iterable, Sequence
+
+from diffdrive_pid.cli.common import ArgumentParser, ros_args_split, run_main
+from diffdrive_pid.core.errors import UsageError
+from diffdrive_pid.core.scenario import load_scenario, Scenario, scenario_from_dict
+
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+import rclpy
+from rclpy.exceptions import ParameterException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+
+SIMULATOR_SECTIONS = ('robot', 'trajectory', 'sampling', 'initial_state')
+TRAJECTORY_SECTIONS = ('trajectory', 'sampling')
+CONTROLLER_SECTIONS = ('controller', 'sampling')
+EXECUTOR_ENV = 'DIFFDRIVE_PID_EXECUTOR'  # 'events' (default) or 'single'
+
+
+def scenario_parameters(scenario: Scenario, sections: Iterable[str]) -> dict[str, Any]:
+    """Return ``{parameter name: value}`` of the given scenario sections."""
+    data = scenario.to_dict()
+    values: dict[str, Any] = {}
+    for section in sections:
+        if section == 'initial_state':
+            values['initial_state'] = data['initial_state']
+        elif section == 'controller':
+            values['distance_error'] = data['controller']['distance_error']
+        else:
+            for key, value in data[section].items():
+                values[f'{section}.{key}'] = value
+    if 'robot' in sections:
+        values['robot.I'] = float(data['robot'].get('I') or 0.0)
+    return values
+
+
+def scenario_with_parameters(base: Scenario, values: dict[str, Any]) -> Scenario:
+    """Return ``base`` with parameter values applied; a bad value raises ``UsageError``."""
+    data = base.to_dict()
+    for name, value in values.items():
+        if name == 'initial_state':
+            data['initial_state'] = value
+        elif name == 'distance_error':
+            data['controller']['distance_error'] = value
+        elif name == 'robot.I':
+            data['robot']['I'] = None if value == 0 else value
+        else:
+            section, _, key = name.partition('.')
+            data[section][key] = value
+    return scenario_from_dict(data)
+
+
+class ScenarioParameters:
+    """
+    A node's scenario as ROS parameters.
+
+    ``check(parameters)`` validates the scenario those parameter changes would give (the
+    node calls it from its on-set callback); ``commit()`` (from the post-set callback)
+    makes it current. ``scenario`` is the current one.
+    """
+
+    def __init__(self, node, scenario: Scenario, sections: Sequence[str]) -> None:
+        self.node = node
+        defaults = scenario_parameters(scenario, sections)
+        self.names = tuple(defaults)
+        descriptor = ParameterDescriptor(dynamic_typing=True,
+                                         description='scenario value (see config/presets)')
+        try:
+            for name, value in defaults.items():
+                node.declare_parameter(name, value, descriptor)
+        except ParameterException as error:
+            raise UsageError(f'{node.get_name()}: {error}') from None
+        current = {name: node.get_parameter(name).value for name in self.names}
+        self.scenario = scenario_with_parameters(scenario, current)
+        self._pending: Scenario | None = None
+
+    def check(self, parameters) -> SetParametersResult | None:
+        """Validate the changes among ``parameters``; ``None`` if none is a scenario value."""
+        changes = {p.name: p.value for p in parameters if p.name in self.names}
+        if not changes:
+            return None
+        try:
+            self._pending = scenario_with_parameters(self.scenario, changes)
+        except UsageError as error:
+            self._pending = None
+            return SetParametersResult(successful=False, reason=str(error))
+        return SetParametersResult(successful=True)
+
+    def commit(self, parameters) -> bool:
+        """Make the checked scenario current; returns True if it changed."""
+        if self._pending is None or not any(p.name in self.names for p in parameters):
+            return False
+        self.scenario, self._pending = self._pending, None
+        return True
+
+
+def make_executor(context=None):
+    """
+    Return the fastest dependable executor: the events executor, else the single-threaded one.
+
+    The events executor must be driven by ``spin_once`` only (its ``spin()`` delivers nothing
+    here). ``DIFFDRIVE_PID_EXECUTOR=single`` forces the single-threaded executor.
+    """
+    if os.environ.get(EXECUTOR_ENV, 'events') != 'single':
+        try:
+            from rclpy.experimental import EventsExecutor
+            return EventsExecutor(context=context)
+        except (ImportError, AttributeError, RuntimeError):
+            pass
+    return SingleThreadedExecutor(context=context)
+
+
+def spin_until_shutdown(executor, context=None) -> None:
+    """Drive ``executor`` with ``spin_once`` until the context shuts down or Ctrl-C."""
+    try:
+        while rclpy.ok(context=context):
+            executor.spin_once(timeout_sec=0.1)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+
+
+def add_scenario_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add ``--preset``, ``--config`` and ``--trajectory`` (defaults of the parameters)."""
+    parser.add_argument('--preset', default='default',
+                        help='scenario preset: default | paper_literal (default: default)')
+    parser.add_argument('--config', metavar='FILE', help='scenario YAML merged over the preset')
+    parser.add_argument('--trajectory', metavar='SHAPE',
+                        help="reference shape: circle | sine (default: the scenario's)")
+
+
+def run_node(build: Callable[[argparse.Namespace, Scenario], Any],
+             parser: ArgumentParser, argv: Sequence[str] | None = None) -> int:
+    """
+    Parse ``argv`` (ours, then ``--ros-args``), build the node, spin it until shutdown.
+
+    ``build(args, scenario)`` returns the node. Exit status 0 on Ctrl-C or SIGTERM.
+    """
+    argv = list(sys.argv[1:] if argv is None else argv)
+    ours, ros = ros_args_split(argv)
+
+    def body() -> int:
+        args = parser.parse_args(ours)
+        scenario = load_scenario(args.preset, args.config, args.trajectory)
+        rclpy.init(args=['node'] + ros)
+        node = None
+        executor = None
+        try:
+            node = build(args, scenario)
+            executor = make_executor()
+            executor.add_node(node)
+            spin_until_shutdown(executor)
+        finally:
+            if node is not None:
+                node.destroy_node()
+            if executor is not None:
+                executor.shutdown()
+            if rclpy.ok():
+                rclpy.shutdown()
+        return 0
+
+    return run_main(body)

@@ -1,0 +1,257 @@
+# Copyright 2026 The diffdrive_pid Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+``simulator``: the plant, stepped by the core's RK4 model, publishing ``/clock`` and ``/odom``.
+
+    simulator [--preset NAME] [--config FILE] [--trajectory SHAPE]
+              [--mode lockstep|realtime] [--no-autostart] [--ros-args ...]
+
+Lockstep: control step ``j`` (period ``h = dt / substeps``) is published as ``/clock`` and
+``/odom`` stamped ``round(j h 1e9)`` ns; the plant advances one RK4 step of ``h`` only when the
+``/wheel_torques`` stamped for step ``j`` arrives. If none arrives within ``retry_timeout``
+wall seconds the same step is published again. After the last sample ``N = t_end / dt`` the
+episode ends (no torque is applied after it). Real time: a wall timer of period ``h`` steps
+the plant with the last torque received.
+
+An episode starts on ``/simulator/reset`` (std_srvs/Trigger; the reply says ``episode <n>
+started``) or, with ``autostart``, once a controller and a trajectory node are matched. Its end
+is published on ``/simulator/episode_end`` (see ``messages``); a non-finite pose ends it as
+``diverged`` with a log line.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import time
+
+from diffdrive_pid.cli.common import ArgumentParser
+from diffdrive_pid.core.errors import UsageError
+from diffdrive_pid.core.model import body_velocity, rk4_step
+from diffdrive_pid.core.scenario import Scenario
+from diffdrive_pid.nodes import messages
+from diffdrive_pid.nodes.node_support import (add_scenario_arguments, run_node,
+                                              ScenarioParameters, SIMULATOR_SECTIONS)
+
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from std_srvs.srv import Trigger
+
+MODES = ('lockstep', 'realtime')
+
+
+class SimulatorNode(Node):
+    """The robot of eq 8: state ``[x, y, theta, omega_R, omega_L]``, one RK4 step per torque."""
+
+    def __init__(self, scenario: Scenario | None = None, mode: str = 'lockstep',
+                 autostart: bool = True, retry_timeout: float = 0.1,
+                 name: str = 'simulator', **kwargs) -> None:
+        super().__init__(name, **kwargs)
+        self.scenario_parameters = ScenarioParameters(self, scenario or Scenario(),
+                                                      SIMULATOR_SECTIONS)
+        self.declare_parameter('mode', mode)
+        self.declare_parameter('autostart', autostart)
+        self.declare_parameter('retry_timeout', float(retry_timeout))
+        self._check_own({'mode': self.get_parameter('mode').value,
+                         'retry_timeout': self.get_parameter('retry_timeout').value})
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.add_post_set_parameters_callback(self.scenario_parameters.commit)
+
+        self.clock_publisher = self.create_publisher(Clock, messages.CLOCK_TOPIC,
+                                                     messages.CONTROL_QOS)
+        self.odom_publisher = self.create_publisher(messages.Odometry, messages.ODOM_TOPIC,
+                                                    messages.STREAM_QOS)
+        self.end_publisher = self.create_publisher(messages.String, '~/episode_end',
+                                                   messages.CONTROL_QOS)
+        self.create_subscription(messages.Float64MultiArray, messages.TORQUE_TOPIC,
+                                 self._on_torques, messages.CONTROL_QOS)
+        self.create_service(Trigger, '~/reset', self._on_reset)
+        self.odometry = messages.OdometryWriter()
+
+        self.episode = 0
+        self.running = False
+        self.step = 0
+        self.state = (0.0,) * 5
+        self.held_torques = (0.0, 0.0)
+        self.held_stamp = None
+        self.stale_torques = 0
+        self.retries = 0
+        self._published_at = 0.0
+        self._started_at = 0.0
+        self._load(self.scenario_parameters.scenario)
+        self._realtime_timer = None
+        self._watchdog = self.create_timer(self.get_parameter('retry_timeout').value,
+                                           self._on_watchdog)
+
+    # --- parameters -------------------------------------------------------------------------
+
+    def _check_own(self, values: dict) -> None:
+        if 'mode' in values and values['mode'] not in MODES:
+            raise UsageError(f'mode must be one of {", ".join(MODES)}, got {values["mode"]!r}')
+        timeout = values.get('retry_timeout', 1.0)
+        if isinstance(timeout, bool) or not isinstance(timeout, (int, float)) or \
+                not math.isfinite(timeout) or timeout <= 0:
+            raise UsageError(f'retry_timeout must be a number > 0, got {timeout!r}')
+
+    def _on_set_parameters(self, parameters) -> SetParametersResult:
+        try:
+            self._check_own({p.name: p.value for p in parameters})
+        except UsageError as error:
+            return SetParametersResult(successful=False, reason=str(error))
+        return self.scenario_parameters.check(parameters) or SetParametersResult(successful=True)
+
+    def _load(self, scenario: Scenario) -> None:
+        """Take the scenario's model, sampling and initial state (at the start of an episode)."""
+        self.scenario = scenario
+        self.params = scenario.robot.packed()
+        self.initial = tuple(float(v) for v in scenario.initial_state_vector())
+        self.control_dt = scenario.control_dt
+        self.substeps = scenario.sampling.substeps
+        self.last_step = scenario.n_steps * self.substeps
+        self.mode = self.get_parameter('mode').value
+        rk4_step(*self.initial, 0.0, 0.0, self.params, self.control_dt)  # compiled before t = 0
+
+    # --- episodes ---------------------------------------------------------------------------
+
+    def start_episode(self) -> int:
+        """Begin a new episode at ``t = 0`` from the initial state; returns its number."""
+        if self.running:
+            self._end('interrupted', self.step // self.substeps)
+        self._load(self.scenario_parameters.scenario)
+        self.episode += 1
+        self.running = True
+        self.step = 0
+        self.state = self.initial
+        self.held_torques = (0.0, 0.0)
+        self.held_stamp = None
+        self.stale_torques = 0
+        self.retries = 0
+        self._publish_step()
+        if self.mode == 'realtime':
+            self._started_at = time.monotonic()
+            self._realtime_timer = self.create_timer(self.control_dt, self._on_tick)
+        return self.episode
+
+    def _end(self, reason: str, sample: int) -> None:
+        self.running = False
+        if self._realtime_timer is not None:
+            self.destroy_timer(self._realtime_timer)
+            self._realtime_timer = None
+        self.end_publisher.publish(messages.episode_end_message(
+            self.episode, reason, sample, self.scenario.sampling.dt, self.step,
+            self.stale_torques))
+
+    def _publish_step(self) -> None:
+        stamp = messages.stamp_ns(self.step, self.control_dt)
+        x, y, theta, omega_right, omega_left = self.state
+        v, theta_dot = body_velocity(omega_right, omega_left, self.params)
+        self.clock_publisher.publish(messages.clock_message(stamp))
+        self.odom_publisher.publish(self.odometry.message(stamp, x, y, theta, v, theta_dot))
+        self._published_at = time.monotonic()
+
+    def _advance(self, tau_right: float, tau_left: float) -> None:
+        """Hold the torques over one RK4 step, or end the episode after the last sample."""
+        if self.step >= self.last_step:
+            self._end('completed', self.step // self.substeps)
+            return
+        self.state = rk4_step(*self.state, tau_right, tau_left, self.params, self.control_dt)
+        self.step += 1
+        self._publish_step()
+        x, y, theta = self.state[:3]
+        if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(theta)):
+            sample = -(-self.step // self.substeps)
+            self.get_logger().warning(
+                f'episode {self.episode} diverged: non-finite state at t = '
+                f'{self.step * self.control_dt:.4f} s (sample {sample})')
+            self._end('diverged', sample)
+
+    # --- callbacks --------------------------------------------------------------------------
+
+    def _on_reset(self, request, response):
+        episode = self.start_episode()
+        response.success = True
+        response.message = f'episode {episode} started'
+        return response
+
+    def _on_torques(self, msg) -> None:
+        try:
+            stamp, (tau_right, tau_left) = messages.read_labelled_array(
+                msg, messages.TORQUE_LABELS)
+        except messages.MessageError as error:
+            self.get_logger().warning(f'ignoring /wheel_torques: {error}',
+                                      throttle_duration_sec=2.0)
+            return
+        if self.mode == 'realtime':
+            self.held_torques, self.held_stamp = (tau_right, tau_left), stamp
+        elif self.running and stamp == messages.stamp_ns(self.step, self.control_dt):
+            self._advance(tau_right, tau_left)
+
+    def _on_tick(self) -> None:
+        """
+        Real time: step with the torque held, up to the step the wall clock has reached.
+
+        A late timer is caught up with several steps of the held torque, as a real plant
+        would move on; steps whose torque was not the answer to the step before are counted.
+        """
+        due = int((time.monotonic() - self._started_at) / self.control_dt)
+        while self.running and self.step < due:
+            if self.held_stamp != messages.stamp_ns(self.step, self.control_dt):
+                self.stale_torques += 1
+            self._advance(*self.held_torques)
+
+    def _on_watchdog(self) -> None:
+        """Autostart once the graph is matched; re-publish a step nobody answered."""
+        if not self.running:
+            if self.episode == 0 and self.get_parameter('autostart').value and \
+                    self._graph_matched():
+                self.get_logger().info('controller and trajectory matched: starting episode 1')
+                self.start_episode()
+            return
+        if self.mode != 'lockstep':
+            return
+        timeout = self.get_parameter('retry_timeout').value
+        if time.monotonic() - self._published_at >= timeout:
+            self.retries += 1
+            self.get_logger().info(
+                f'no /wheel_torques for t = {self.step * self.control_dt:.4f} s within '
+                f'{timeout:g} s: publishing it again (is a controller and a trajectory '
+                'node running?)', throttle_duration_sec=5.0)
+            self._publish_step()
+
+    def _graph_matched(self) -> bool:
+        return (self.odom_publisher.get_subscription_count() > 0
+                and self.clock_publisher.get_subscription_count() > 0
+                and self.count_publishers(messages.TORQUE_TOPIC) > 0)
+
+
+def build_parser() -> ArgumentParser:
+    """Return the command-line parser of ``simulator``."""
+    parser = ArgumentParser(prog='simulator', description=__doc__.split('\n\n')[0].strip(),
+                            formatter_class=argparse.RawDescriptionHelpFormatter,
+                            epilog=__doc__.split('\n\n', 2)[2])
+    add_scenario_arguments(parser)
+    parser.add_argument('--mode', default='lockstep', choices=MODES,
+                        help='lockstep (sim time, default) or realtime (100 Hz wall timer)')
+    parser.add_argument('--no-autostart', action='store_true',
+                        help='wait for /simulator/reset instead of starting episode 1 once '
+                             'the controller and trajectory nodes are matched')
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of ``simulator``."""
+    return run_node(lambda args, scenario: SimulatorNode(
+        scenario, mode=args.mode, autostart=not args.no_autostart), build_parser(), argv)

@@ -1,0 +1,63 @@
+# Copyright 2026 The diffdrive_pid Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""Shared by the node-graph tests: gain vectors, the parity check, node processes."""
+
+import os
+import signal
+import subprocess
+import sys
+
+from diffdrive_pid.cli.common import paper_gains
+import pytest
+
+STABLE = {'tuned': [158.51, 30.15, 3.4, 51.19, 196.89, 0.65],
+          'modest': [50.0, 1.0, 0.5, 30.0, 0.0, 0.5],
+          'azimuth_only': [0.0, 0.0, 0.0, 30.0, 0.0, 0.5]}  # finite under paper_literal too
+GAINS = dict(STABLE, ga=paper_gains('ga'), abc=paper_gains('abc'))
+
+
+def assert_same_metrics(graph_record: dict, core_record: dict) -> None:
+    """Check the node graph's metrics against the core's: 1e-9 relative, same divergence."""
+    assert graph_record['diverged'] == core_record['diverged']
+    assert graph_record['t_diverged'] == core_record['t_diverged']
+    for key, value in core_record.items():
+        if key in ('diverged', 't_diverged', 'traces'):
+            continue
+        if value is None:
+            assert graph_record[key] is None, key
+        else:
+            assert graph_record[key] == pytest.approx(value, rel=1e-9, abs=0.0), key
+
+
+def start_node(name: str, *args: str) -> subprocess.Popen:
+    """Start ``python -m diffdrive_pid NAME ARGS`` in its own process group."""
+    return subprocess.Popen([sys.executable, '-m', 'diffdrive_pid', name, *args],
+                            env=os.environ.copy(), start_new_session=True,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+
+
+def stop(processes, sig=signal.SIGINT) -> None:
+    """Signal each process group, then kill what has not exited within 10 s."""
+    for process in processes:
+        try:
+            os.killpg(process.pid, sig)
+        except ProcessLookupError:
+            pass
+    for process in processes:
+        try:
+            process.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            os.killpg(process.pid, signal.SIGKILL)
+            process.wait()

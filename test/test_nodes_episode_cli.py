@@ -1,0 +1,150 @@
+# Copyright 2026 The diffdrive_pid Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""The ``episode`` executable and the node executables, as real processes."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+from diffdrive_pid.core.episode import EpisodeRunner
+from diffdrive_pid.core.scenario import load_scenario
+from diffdrive_pid.nodes import messages
+from graph_helpers import assert_same_metrics, GAINS, start_node, stop
+import pytest
+import rclpy
+from std_msgs.msg import Float64MultiArray
+from std_srvs.srv import Trigger
+
+
+def run(*args, timeout=30):
+    return subprocess.run([sys.executable, '-m', 'diffdrive_pid', *args], env=os.environ.copy(),
+                          capture_output=True, text=True, timeout=timeout)
+
+
+def gains_args(name):
+    return ['--gains'] + [str(g) for g in GAINS[name]]
+
+
+@pytest.mark.parametrize('args, message', [
+    (['episode', '--gains', '1', '2', '3'], 'expected 6 gains'),
+    (['episode', '--paper-gains', 'ga', '--preset', 'nope'], "unknown preset 'nope'"),
+    (['episode', '--paper-gains', 'ga', '--timeout', '0'], '--timeout must be > 0'),
+    (['simulator', '--trajectory', 'square'], "unknown trajectory 'square'"),
+    (['simulator', '--ros-args', '-p', 'sampling.dt:=-0.01'], 'sampling.dt must be > 0'),
+    (['controller', '--ros-args', '-p', 'velocity.kp:=-3.0'], 'velocity.kp must be >= 0'),
+    (['simulator', '--ros-args', '-p', 'mode:=fast'], 'mode must be one of'),
+])
+def test_bad_input_is_one_line_and_exit_2(args, message):
+    result = run(*args)
+    assert result.returncode == 2, result.stderr
+    assert message in result.stderr
+    assert 'Traceback' not in result.stderr
+    assert len(result.stderr.strip().splitlines()) == 1, result.stderr
+
+
+@pytest.fixture(scope='module')
+def ros():
+    rclpy.init()
+    node = rclpy.create_node('cli_test_probe')
+    yield node
+    node.destroy_node()
+    rclpy.shutdown()
+
+
+def spin_until(node, done, timeout):
+    from diffdrive_pid.nodes.node_support import make_executor
+    executor = make_executor()
+    executor.add_node(node)
+    try:
+        deadline = time.monotonic() + timeout
+        while not done() and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.05)
+        return done()
+    finally:
+        executor.remove_node(node)
+        executor.shutdown()
+
+
+@pytest.fixture(scope='module')
+def controller_and_trajectory(ros):
+    processes = [start_node('controller'), start_node('trajectory')]
+    reset = ros.create_client(Trigger, messages.CONTROLLER_RESET)
+    try:
+        assert spin_until(ros, lambda: reset.service_is_ready()
+                          and ros.count_publishers(messages.REFERENCE_TOPIC) > 0, 30)
+        yield processes
+    finally:
+        ros.destroy_client(reset)
+        stop(processes, signal.SIGKILL)
+
+
+def test_episode_without_a_simulator_names_it_within_10_s(controller_and_trajectory):
+    start = time.monotonic()
+    result = run('episode', *gains_args('tuned'), timeout=20)
+    elapsed = time.monotonic() - start
+    assert result.returncode == 2, result.stderr
+    assert elapsed < 10
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1, result.stderr
+    assert 'no simulator node found' in lines[0]
+    assert 'controller' not in lines[0].split('(')[0]
+
+
+def test_episode_on_processes_then_the_simulator_is_killed(controller_and_trajectory, ros,
+                                                           tmp_path):
+    simulator = start_node('simulator', '--no-autostart')
+    try:
+        # A scenario given on the command line is pushed to the graph...
+        result = run('episode', '--paper-gains', 'abc', '--trajectory', 'sine', '--json',
+                     '--wait', '20')
+        assert result.returncode == 0, result.stderr
+        sine = load_scenario('default', None, 'sine')
+        assert_same_metrics(json.loads(result.stdout),
+                            EpisodeRunner(sine).run([GAINS['abc']]).record(0))
+        # ... and without one the graph's scenario (now sine) is used; the table as evaluate's.
+        result = run('episode', *gains_args('tuned'))
+        assert result.returncode == 0, result.stderr
+        core = EpisodeRunner(sine).run([GAINS['tuned']]).record(0)
+        assert result.stdout.startswith('sine, distance_error=signed, 501 samples of 0.01 s')
+        assert f'{core["mse"]:.4e}' in result.stdout
+
+        config = tmp_path / 'long.yaml'
+        config.write_text('trajectory: {t_end: 120.0}\n')
+        stamps = []
+        subscription = ros.create_subscription(
+            Float64MultiArray, messages.ERROR_TOPIC,
+            lambda m: stamps.append(messages.read_labelled_array(m, messages.ERROR_LABELS)[0]),
+            messages.STREAM_QOS)
+        episode = subprocess.Popen(
+            [sys.executable, '-m', 'diffdrive_pid', 'episode', *gains_args('tuned'),
+             '--config', str(config)], env=os.environ.copy(), start_new_session=True,
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        try:
+            assert spin_until(ros, lambda: stamps and stamps[-1] > 200_000_000, 30)
+            os.killpg(simulator.pid, signal.SIGKILL)
+            killed = time.monotonic()
+            _, stderr = episode.communicate(timeout=30)
+            assert time.monotonic() - killed < 15
+            assert episode.returncode == 1, stderr
+            assert 'simulator' in stderr.strip().splitlines()[-1]
+            assert 'no new sample' in stderr
+        finally:
+            ros.destroy_subscription(subscription)
+            stop([episode], signal.SIGKILL)
+    finally:
+        stop([simulator], signal.SIGKILL)

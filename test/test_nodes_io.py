@@ -1,0 +1,303 @@
+# Copyright 2026 The diffdrive_pid Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""Each node's inputs and outputs in one process: controller, simulator, trajectory, client."""
+
+import math
+import time
+
+from diffdrive_pid.core.episode import EpisodeRunner
+from diffdrive_pid.core.scenario import load_scenario, merge, scenario_from_dict
+from diffdrive_pid.nodes import messages
+from diffdrive_pid.nodes.graph import EpisodeClient, GraphError, InProcessGraph
+from diffdrive_pid.nodes.node_support import make_executor
+from diffdrive_pid.nodes.simulator import SimulatorNode
+from diffdrive_pid.nodes.trajectory import TrajectoryNode
+from graph_helpers import assert_same_metrics, STABLE
+from nav_msgs.msg import Odometry, Path
+import numpy as np
+import pytest
+import rclpy
+
+
+@pytest.fixture(scope='module')
+def ros():
+    rclpy.init()
+    yield
+    rclpy.shutdown()
+
+
+def test_real_time_episode_takes_wall_time_and_matches_lockstep(ros):
+    data = merge(load_scenario().to_dict(), {'trajectory': {'t_end': 0.5}})
+    scenario = scenario_from_dict(data)
+    with InProcessGraph(scenario, mode='realtime') as graph:
+        client = graph.client()
+        client.wait_for_graph()
+        start = time.monotonic()
+        record = client.run(STABLE['tuned'])
+        elapsed = time.monotonic() - start
+        end = client.last_episode['end']
+    assert elapsed >= 0.49
+    assert not record['diverged']
+    assert end is None or end['reason'] == 'completed'
+    lockstep = EpisodeRunner(scenario).run([STABLE['tuned']]).record(0)
+    # Every torque fresh: the same episode as lockstep; otherwise a held torque changed it.
+    if end is not None and end['stale_torques'] == 0:
+        assert_same_metrics(record, lockstep)
+    else:
+        assert record['mse'] < 1e-3
+
+
+class Probe:
+    """A test node that plays the simulator and trajectory around a controller."""
+
+    def __init__(self, executor) -> None:
+        self.node = rclpy.create_node('probe')
+        self.executor = executor
+        executor.add_node(self.node)
+        self.odom = self.node.create_publisher(Odometry, messages.ODOM_TOPIC,
+                                               messages.STREAM_QOS)
+        self.reference = self.node.create_publisher(messages.PoseStamped,
+                                                    messages.REFERENCE_TOPIC,
+                                                    messages.CONTROL_QOS)
+        self.torques, self.errors, self.logs = [], [], []
+        self.node.create_subscription(
+            messages.Float64MultiArray, messages.TORQUE_TOPIC,
+            lambda m: self.torques.append(messages.read_labelled_array(
+                m, messages.TORQUE_LABELS)), messages.CONTROL_QOS)
+        self.node.create_subscription(
+            messages.Float64MultiArray, messages.ERROR_TOPIC,
+            lambda m: self.errors.append(messages.read_labelled_array(
+                m, messages.ERROR_LABELS)), messages.STREAM_QOS)
+        from rcl_interfaces.msg import Log
+        self.node.create_subscription(Log, '/rosout', lambda m: self.logs.append(m), 100)
+        self.odometry = messages.OdometryWriter()
+        self.pose = messages.PoseWriter()
+
+    def spin_until(self, done, timeout=5.0) -> bool:
+        deadline = time.monotonic() + timeout
+        while not done() and time.monotonic() < deadline:
+            self.executor.spin_once(timeout_sec=0.02)
+        return done()
+
+    def wait_matched(self) -> None:
+        assert self.spin_until(lambda: self.odom.get_subscription_count() > 0
+                               and self.reference.get_subscription_count() > 0
+                               and self.node.count_publishers(messages.TORQUE_TOPIC) > 0)
+
+    def sample(self, stamp, pose, reference):
+        """Publish one step and return the torque message answering it."""
+        count = len(self.torques)
+        self.odom.publish(self.odometry.message(stamp, *pose, 0.0, 0.0))
+        self.reference.publish(self.pose.message(stamp, *reference))
+        assert self.spin_until(lambda: len(self.torques) > count), f'no answer for {stamp}'
+        self.spin_until(lambda: False, timeout=0.02)  # let a duplicate show up, if any
+        assert len(self.torques) == count + 1
+        return self.torques[-1]
+
+    def close(self):
+        self.executor.remove_node(self.node)
+        self.node.destroy_node()
+
+
+@pytest.fixture
+def controller_and_probe(ros):
+    from diffdrive_pid.nodes.controller import ControllerNode
+    executor = make_executor()
+    controller = ControllerNode(load_scenario(), gains=STABLE['modest'])
+    executor.add_node(controller)
+    probe = Probe(executor)
+    probe.wait_matched()
+    yield controller, probe
+    probe.close()
+    executor.remove_node(controller)
+    controller.destroy_node()
+    executor.shutdown()
+
+
+def set_parameter(probe, name, value):
+    from rclpy.parameter import Parameter
+    from rclpy.parameter_client import AsyncParameterClient
+    client = AsyncParameterClient(probe.node, 'controller')
+    assert probe.spin_until(client.services_are_ready)
+    future = client.set_parameters([Parameter(name, value=value)])
+    assert probe.spin_until(future.done)
+    return future.result().results[0]
+
+
+def test_live_retuning_takes_effect_at_the_next_sample(controller_and_probe):
+    from diffdrive_pid.core.control import PidPair
+    controller, probe = controller_and_probe
+    expected = PidPair(STABLE['modest'], 'signed', 0.01)
+    reference = (0.0, 0.0, 0.0)
+    poses = [(0.0, 0.0, 0.0), (-0.02, 0.01, -0.05), (-0.03, 0.015, -0.08)]
+    for k, pose in enumerate(poses):
+        if k == 2:
+            result = set_parameter(probe, 'azimuth.kp', 55.0)
+            assert result.successful
+            expected.gains[3] = 55.0
+        stamp = messages.stamp_ns(k, 0.01)
+        got_stamp, torques = probe.sample(stamp, pose, reference)
+        errors = expected.errors(*pose, *reference)
+        assert got_stamp == stamp
+        assert torques == pytest.approx(expected.step(errors[3], errors[2]), rel=1e-12)
+    assert controller.get_parameter('azimuth.kp').value == 55.0
+
+
+@pytest.mark.parametrize('name, value, reason', [
+    ('velocity.kp', -1.0, 'must be >= 0'),
+    ('azimuth.kd', math.nan, 'must be finite'),
+    ('velocity.ki', math.inf, 'must be finite'),
+    ('azimuth.ki', 'high', 'must be a number'),
+    ('distance_error', 'sideways', 'distance_error must be one of'),
+    ('sampling.dt', -0.01, 'sampling.dt must be > 0'),
+])
+def test_invalid_parameters_are_rejected_with_a_reason(controller_and_probe, name, value,
+                                                       reason):
+    controller, probe = controller_and_probe
+    before = controller.pair.gains.copy()
+    result = set_parameter(probe, name, value)
+    assert not result.successful
+    assert reason in result.reason
+    np.testing.assert_array_equal(controller.pair.gains, before)
+
+
+def test_repeated_stamp_is_answered_without_stepping_again(controller_and_probe):
+    from diffdrive_pid.core.control import PidPair
+    _, probe = controller_and_probe
+    expected = PidPair(STABLE['modest'], 'signed', 0.01)
+    reference = (0.0, 0.0, 0.0)
+    for k, pose in [(0, (0.0, 0.0, 0.0)), (1, (-0.02, 0.01, -0.05)),
+                    (1, (-0.02, 0.01, -0.05)), (2, (-0.03, 0.02, -0.1))]:
+        answer = probe.sample(messages.stamp_ns(k, 0.01), pose, reference)
+        if k == 1 and answer == probe.torques[-2]:
+            continue  # the repeat: the same message again
+        errors = expected.errors(*pose, *reference)
+        assert answer[1] == pytest.approx(expected.step(errors[3], errors[2]), rel=1e-12)
+    assert probe.torques[1] == probe.torques[2]
+
+
+def test_nan_odometry_is_answered_with_zero_torque(controller_and_probe):
+    controller, probe = controller_and_probe
+    probe.sample(0, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+    stamp = messages.stamp_ns(1, 0.01)
+    got_stamp, torques = probe.sample(stamp, (math.nan, 0.0, 0.0), (0.01, 0.0, 0.0))
+    assert (got_stamp, torques) == (stamp, (0.0, 0.0))
+    assert probe.spin_until(lambda: probe.errors and probe.errors[-1][0] == stamp)
+    assert all(math.isnan(v) for v in probe.errors[-1][1])
+    assert probe.spin_until(lambda: any('non-finite' in log.msg for log in probe.logs))
+    # Still up: the next finite sample gets a real torque.
+    _, torques = probe.sample(messages.stamp_ns(2, 0.01), (0.0, 0.0, 0.0), (0.02, 0.0, 0.1))
+    assert torques != (0.0, 0.0)
+    assert all(math.isfinite(t) for t in torques)
+
+
+def test_malformed_torques_and_retries_leave_the_simulator_waiting(ros):
+    executor = make_executor()
+    simulator = SimulatorNode(load_scenario(), autostart=False, retry_timeout=0.05)
+    executor.add_node(simulator)
+    probe = rclpy.create_node('probe_odom')
+    executor.add_node(probe)
+    odom = []
+    probe.create_subscription(Odometry, messages.ODOM_TOPIC, odom.append, messages.STREAM_QOS)
+    torques = probe.create_publisher(messages.Float64MultiArray, messages.TORQUE_TOPIC,
+                                     messages.CONTROL_QOS)
+    deadline = time.monotonic() + 5
+    while simulator.odom_publisher.get_subscription_count() < 1 or \
+            torques.get_subscription_count() < 1:
+        executor.spin_once(timeout_sec=0.02)
+        assert time.monotonic() < deadline
+    try:
+        assert simulator.start_episode() == 1
+        torques.publish(messages.labelled_array(('a', 'b', 'c'), (1, 2, 3), 0))  # malformed
+        torques.publish(messages.labelled_array(messages.TORQUE_LABELS, (0, 0), 999))  # stale
+        deadline = time.monotonic() + 2
+        while len(odom) < 3 and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.02)
+        assert [messages.read_pose(m)[0] for m in odom[:3]] == [0, 0, 0]  # the retries
+        assert simulator.step == 0
+        msg = odom[0]
+        assert (msg.header.frame_id, msg.child_frame_id) == ('odom', 'base_link')
+        assert msg.twist.twist.linear.x == pytest.approx(1.0)  # matched: v = 1 m/s
+        assert msg.twist.twist.angular.z == pytest.approx(2 * math.pi / 5)
+        torques.publish(messages.labelled_array(messages.TORQUE_LABELS, (0, 0), 0))
+        deadline = time.monotonic() + 2
+        while simulator.step == 0 and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.02)
+        assert simulator.step == 1
+    finally:
+        for node in (simulator, probe):
+            executor.remove_node(node)
+            node.destroy_node()
+        executor.shutdown()
+
+
+def test_reference_path_is_latched_for_late_subscribers(ros):
+    executor = make_executor()
+    trajectory = TrajectoryNode(load_scenario('default', None, 'sine'))
+    executor.add_node(trajectory)
+    late = rclpy.create_node('late_viewer')
+    executor.add_node(late)
+    paths = []
+    late.create_subscription(Path, messages.PATH_TOPIC, paths.append, messages.LATCHED_QOS)
+    try:
+        deadline = time.monotonic() + 5
+        while not paths and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.02)
+        assert len(paths) == 1
+        path = paths[0]
+        assert len(path.poses) == 501 and path.header.frame_id == 'odom'
+        last = path.poses[-1]
+        assert messages.ns_from_time(last.header.stamp) == 5_000_000_000
+        assert last.pose.position.x == pytest.approx(5.0)
+    finally:
+        for node in (trajectory, late):
+            executor.remove_node(node)
+            node.destroy_node()
+        executor.shutdown()
+
+
+def test_wait_for_graph_names_the_missing_nodes(ros):
+    node = rclpy.create_node('lonely_client')
+    client = EpisodeClient(node, load_scenario())
+    try:
+        start = time.monotonic()
+        with pytest.raises(GraphError, match='no simulator, controller, trajectory nodes'):
+            client.wait_for_graph(timeout=0.5)
+        assert time.monotonic() - start < 3
+    finally:
+        client.close()
+        node.destroy_node()
+
+
+def test_collection_skips_the_previous_episode_and_takes_the_simulators_divergence():
+    from diffdrive_pid.nodes.graph import SampleCollection
+    scenario = load_scenario()
+    collection = SampleCollection(scenario)
+    dt = scenario.sampling.dt
+    collection.add_error(messages.stamp_ns(300, dt), (50.0, 0.0, 0.0, 50.0))  # still in flight
+    collection.add_theta(messages.stamp_ns(300, dt), 0.0)
+    assert collection.received == 0
+    for k in range(4):
+        collection.add_error(messages.stamp_ns(k, dt), (1e-3 * k, 0.0, 0.0, 1e-3 * k))
+        collection.add_theta(messages.stamp_ns(k, dt), 0.1 * k)
+    end = {'reason': 'diverged', 'sample': 4}
+    assert not collection.complete(None)
+    assert collection.complete(end)
+    record, traces = collection.record(end)
+    assert record['diverged'] and record['t_diverged'] == pytest.approx(4 * dt)
+    assert len(traces['t']) == 5 and np.isnan(traces['e_x'][-1])
+    collection.add_error(messages.stamp_ns(2, dt), (20.0, 0.0, 0.0, 20.0))  # > 10 m earlier
+    assert collection.complete(None)
+    assert collection.record(None)[0]['t_diverged'] == pytest.approx(2 * dt)

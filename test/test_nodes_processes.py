@@ -1,0 +1,67 @@
+# Copyright 2026 The diffdrive_pid Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""The three nodes as three processes (``python -m diffdrive_pid <node>``) match the core."""
+
+import signal
+
+from diffdrive_pid.core.episode import EpisodeRunner
+from diffdrive_pid.core.scenario import load_scenario
+from diffdrive_pid.nodes.graph import EpisodeClient
+from graph_helpers import assert_same_metrics, GAINS, start_node, stop
+import pytest
+import rclpy
+
+
+@pytest.fixture(scope='module')
+def node_processes():
+    # The simulator starts episode 1 by itself once matched (the hand-started use).
+    processes = {name: start_node(name) for name in ('simulator', 'controller', 'trajectory')}
+    yield processes
+    stop(processes.values(), signal.SIGKILL)
+
+
+@pytest.fixture(scope='module')
+def client(node_processes):
+    rclpy.init()
+    node = rclpy.create_node('test_process_client')
+    client = EpisodeClient(node, load_scenario(), stall_timeout=10.0)
+    client.wait_for_graph(timeout=30.0)
+    yield client
+    client.close()
+    node.destroy_node()
+    rclpy.shutdown()
+
+
+@pytest.mark.parametrize('preset', ['default', 'paper_literal'])
+@pytest.mark.parametrize('shape', ['circle', 'sine'])
+@pytest.mark.parametrize('gains', sorted(GAINS))
+def test_separate_processes_give_the_core_metrics(client, preset, shape, gains):
+    scenario = load_scenario(preset, None, shape)
+    client.configure(scenario)
+    record = client.run(GAINS[gains])
+    assert_same_metrics(record, EpisodeRunner(scenario).run([GAINS[gains]]).record(0))
+
+
+def test_the_nodes_stop_cleanly_on_sigint(client, node_processes):
+    assert all(p.poll() is None for p in node_processes.values())
+    stop(node_processes.values(), signal.SIGINT)
+    outputs = {}
+    for name, process in node_processes.items():
+        outputs[name] = process.stdout.read()
+        assert process.returncode == 0, (name, outputs[name])
+        assert 'Traceback' not in outputs[name], (name, outputs[name])
+    # Started by hand, the simulator ran episode 1 by itself; the client's resets followed.
+    assert 'starting episode 1' in outputs['simulator']
+    assert 'diverged: non-finite state' in outputs['simulator']
