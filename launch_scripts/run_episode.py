@@ -73,15 +73,10 @@ def run_episode(argv: list) -> int:
 
 def start_recorder(graph, client, path, scenario, gains):
     """Return a recorder of the run topics, subscribed and matched."""
-    import time
-    from diffdrive_pid.records.recorder import Recorder, RUN_TOPICS
+    from diffdrive_pid.records.recorder import Recorder, RUN_TOPICS, wait_for_topics
     recorder = Recorder(client.node, path, RUN_TOPICS)
     recorder.add_run_metadata(scenario, gains=list(gains), source='run_episode.py')
-    deadline = time.monotonic() + 10.0
-    while not (recorder.ready and all(recorder.matched(t) for t in recorder.topics)):
-        if time.monotonic() > deadline:
-            break
-        graph.spin_once(0.05)
+    wait_for_topics(graph.executor, recorder)
     return recorder
 
 

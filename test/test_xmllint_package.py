@@ -65,7 +65,8 @@ def imported_modules(folder: str) -> set[str]:
                 modules.update(alias.name.split('.')[0] for alias in node.names)
             elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
                 modules.add(node.module.split('.')[0])
-    first_party = {PACKAGE, '__future__', 'conftest'}
+    local = {path.stem for path in (PACKAGE_ROOT / folder).glob('*.py')}  # e.g. test helpers
+    first_party = {PACKAGE, '__future__'} | local
     return {m for m in modules if m not in sys.stdlib_module_names and m not in first_party}
 
 

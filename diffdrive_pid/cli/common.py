@@ -125,6 +125,9 @@ def write_atomic(path: str | os.PathLike, text: str) -> None:
             stream.write(text)
             stream.flush()
             os.fsync(stream.fileno())
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(temporary, 0o666 & ~umask)  # mkstemp makes it private; use the usual mode
         os.replace(temporary, path)
     except BaseException:
         if os.path.exists(temporary):

@@ -29,6 +29,7 @@ SIGINT/SIGTERM (the best result so far is written either way).
 from __future__ import annotations
 
 import argparse
+from dataclasses import asdict
 from pathlib import Path
 import signal
 import sys
@@ -77,7 +78,9 @@ def build_parser() -> ArgumentParser:
                         help='output folder (default: runs/<date-time>-<algo>-<trajectory>)')
     parser.add_argument('--record', action=argparse.BooleanOptionalAction, default=False,
                         help='also write run.mcap: progress, run parameters and the best '
-                             "gains' episode through the node graph (default: off)")
+                             "gains' episode through the node graph (default: off; the model "
+                             'backend starts an in-process graph on the current ROS domain '
+                             'for that episode)')
     parser.add_argument('--quiet', action='store_true', help='print only the result')
     return parser
 
@@ -173,30 +176,41 @@ def tune_with_node(node, options: dict[str, Any], quiet: bool = False) -> int:
     stop = StopFlag()
     received = install_stop_handlers(stop)
     problem = build_problem(options, scenario, settings, node, stop)
+    recording = None
     try:
         run = TuningRun(algorithm, settings, options['seed'], problem, stop)
+        if options['record']:
+            from diffdrive_pid.records.run_recording import RunRecording
+            recording = RunRecording(node, output / 'run.mcap', scenario, algorithm=algorithm,
+                                     settings=asdict(settings), seed=run.seed,
+                                     backend=options['backend'])
         total = settings.generations if algorithm == 'ga' else settings.cycles
-        run.progress.append(node.publish_progress)
+
+        def progress(record, best_x, elapsed) -> None:
+            message = node.publish_progress(record, best_x, elapsed)
+            if recording is not None:
+                recording.progress(message)
+
+        run.progress.append(progress)
         if not quiet:
             print(f'tuning {scenario.trajectory.shape} with {algorithm} ({options["backend"]} '
                   f'backend), seed {options["seed"]}, {total} iterations', flush=True)
             run.progress.append(lambda r, x, e: print_progress(r, x, e, total))
         result = run.run()
-        metrics = None
-        finite = bool(np.all(np.isfinite(result.best_x)))
-        if finite and result.status != 'failed':
-            try:
-                metrics = problem.metrics(result.best_x)
-            except Exception as error:  # a graph fault after the search still writes results
-                result.status, result.message = 'failed', f'final episode: {error}'
-        files = {'gains_file': 'gains.yaml' if finite else None, 'mcap_file': None}
-        data = summary(run, result, scenario, options['backend'], metrics, files)
+        metrics = final_metrics(problem, result, recording, scenario)
+        extra = {'gains_file': 'gains.yaml' if result_has_gains(result) else None,
+                 'mcap_file': recording.path.name if recording is not None else None,
+                 'graph_samples_per_second': getattr(problem, 'steps_per_second', None)}
+        data = summary(run, result, scenario, options['backend'], metrics, extra)
         write_results(output, result.best_x, data, scenario.distance_error)
     finally:
+        if recording is not None:
+            recording.close(result.best_x if 'result' in locals() and result_has_gains(result)
+                            else None, result.status if 'result' in locals() else 'failed')
         close = getattr(problem, 'close', None)
         if close is not None:
             close()
-    report(output, result, metrics, quiet)
+    report(output, result, metrics, quiet, recording)
     if result.status == 'interrupted':
         return 128 + received.get('signal', signal.SIGINT)
     if result.status == 'failed':
@@ -205,7 +219,42 @@ def tune_with_node(node, options: dict[str, Any], quiet: bool = False) -> int:
     return 0
 
 
-def report(output: Path, result, metrics: dict | None, quiet: bool) -> None:
+def result_has_gains(result) -> bool:
+    """Return True if the run scored at least one candidate."""
+    return bool(np.all(np.isfinite(result.best_x)))
+
+
+def final_metrics(problem, result, recording, scenario) -> dict | None:
+    """
+    Return the best gains' metrics from the problem's own backend (or ``None``).
+
+    With a recording, that final episode runs through the node graph while it is recorded:
+    the graph backend's own graph, or, for the model backend, one started in this process.
+    A stopped run skips the recorded episode so that it ends at once.
+    """
+    if not result_has_gains(result) or result.status == 'failed':
+        return None
+    try:
+        metrics = problem.metrics(result.best_x)
+        if recording is not None and result.status != 'interrupted':
+            client = getattr(problem, 'client', None)
+            if client is not None:
+                recording.episode(client, problem.executor, result.best_x)
+            else:
+                from diffdrive_pid.nodes.graph import InProcessGraph
+                with InProcessGraph(scenario) as graph:
+                    graph.add_node(recording.node)
+                    client = graph.client()
+                    client.wait_for_graph()
+                    recording.episode(client, graph.executor, result.best_x)
+                    client.close()
+        return metrics
+    except Exception as error:  # a graph fault after the search still writes the results
+        result.status, result.message = 'failed', f'final episode: {error}'
+        return None
+
+
+def report(output: Path, result, metrics: dict | None, quiet: bool, recording=None) -> None:
     """Print the best gains, their metrics and where the files went."""
     if result.status == 'interrupted':
         print(f'{result.message}: keeping the best of {result.evaluations} evaluations',
@@ -215,7 +264,10 @@ def report(output: Path, result, metrics: dict | None, quiet: bool) -> None:
               f'{format_gains(result.best_x)}')
         if metrics is not None:
             print(format_metrics_table(metrics))
-    print(f'results: {output}/gains.yaml, {output}/summary.json', flush=True)
+    files = [f'{output}/gains.yaml', f'{output}/summary.json']
+    if recording is not None:
+        files.append(str(recording.path))
+    print(f'results: {", ".join(files)}', flush=True)
 
 
 def main() -> int:

@@ -66,6 +66,19 @@ def sums_from_traces(error_x, error_y, error_theta, theta):
     return sums, -1
 
 
+def ranking_cost(mse, diverged, t_diverged, t_end: float):
+    """Return the optimizer's cost: the MSE, or ``DIVERGED_COST (2 - t_diverged / t_end)``."""
+    return np.where(diverged, DIVERGED_COST * (2.0 - np.asarray(t_diverged, dtype=float) / t_end),
+                    mse)
+
+
+def record_cost(record: dict, t_end: float) -> float:
+    """Return the optimizer's cost of one ``evaluate --json`` object."""
+    diverged = record['diverged']
+    return float(ranking_cost(np.nan if diverged else record['mse'], diverged,
+                              record['t_diverged'] if diverged else np.nan, t_end))
+
+
 def finalize(sums: np.ndarray, diverged_index: np.ndarray, n_samples: int, dt: float,
              t_end: float) -> dict[str, np.ndarray]:
     """Metric arrays for a batch from its sums (N, 5) and diverged indices (N,)."""
@@ -82,7 +95,7 @@ def finalize(sums: np.ndarray, diverged_index: np.ndarray, n_samples: int, dt: f
     t_diverged = np.where(diverged, np.asarray(diverged_index) * dt, np.nan)
     out['diverged'] = diverged
     out['t_diverged'] = t_diverged
-    out['cost'] = np.where(diverged, DIVERGED_COST * (2.0 - t_diverged / t_end), out['mse'])
+    out['cost'] = ranking_cost(out['mse'], diverged, t_diverged, t_end)
     return out
 
 

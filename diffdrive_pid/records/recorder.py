@@ -239,6 +239,16 @@ def make_executor(node: Node) -> Any:
     return executor
 
 
+def wait_for_topics(executor: Any, recorder: Recorder, timeout: float = 10.0) -> bool:
+    """Spin until every wanted topic is subscribed and has a publisher; False on timeout."""
+    deadline = time.monotonic() + timeout
+    while not (recorder.ready and all(recorder.matched(t) for t in recorder.topics)):
+        if time.monotonic() > deadline:
+            return False
+        executor.spin_once(timeout_sec=0.05)
+    return True
+
+
 def drain(executor: Any, recorder: Recorder, quiet: float = 0.1, limit: float = 2.0) -> None:
     """Take the messages already received: spin until none arrives for ``quiet`` seconds."""
     end = time.monotonic() + limit

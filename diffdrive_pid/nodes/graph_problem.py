@@ -1,0 +1,108 @@
+# Copyright 2026 The diffdrive_pid Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The tuning problem on the live node graph: each candidate is one episode through ROS.
+
+For every gain vector the ``EpisodeClient`` sets the controller's gains, resets controller and
+simulator and scores the episode from ``/tracking_error``; the cost is the core's
+``record_cost``, so a candidate costs the same (to 1e-9 relative) on the graph as on the model.
+``inprocess=True`` starts the simulator, controller and trajectory nodes in this process on
+one executor with the tuner node; otherwise any running graph that speaks the same topics and
+services is used.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from diffdrive_pid.core.errors import UsageError
+from diffdrive_pid.core.metrics import record_cost
+from diffdrive_pid.core.optimizers import StopOptimization
+from diffdrive_pid.core.scenario import Scenario
+from diffdrive_pid.nodes.graph import EpisodeClient, GraphError, InProcessGraph
+from diffdrive_pid.nodes.node_support import make_executor
+import numpy as np
+from rclpy.logging import LoggingSeverity
+
+START_TIMEOUT = 10.0  # seconds to find the graph's nodes before naming the missing one
+
+
+class GraphProblem:
+    """Scores gain vectors ``[kp1, ki1, kd1, kp2, ki2, kd2]`` by episodes on the node graph."""
+
+    n_var = 6
+
+    def __init__(self, node, scenario: Scenario, lower: float = 0.0, upper: float = 200.0,
+                 stop: Any = None, inprocess: bool = False, episode_timeout: float = 60.0,
+                 stall_timeout: float = 5.0) -> None:
+        self.scenario = scenario
+        self.lower = np.full(self.n_var, float(lower))
+        self.upper = np.full(self.n_var, float(upper))
+        self.stop = stop
+        self.graph = None
+        if inprocess:
+            self.graph = InProcessGraph(scenario)
+            for graph_node in self.graph.nodes:  # the tuner reports divergence itself
+                graph_node.get_logger().set_level(LoggingSeverity.ERROR)
+            self.graph.add_node(node)
+            self.executor = self.graph.executor
+        else:
+            self.executor = make_executor()
+            self.executor.add_node(node)
+        self.client = EpisodeClient(node, scenario, executor=self.executor,
+                                    timeout=episode_timeout, stall_timeout=stall_timeout)
+        self.samples = 0
+        self.seconds = 0.0
+        try:
+            self.client.wait_for_graph(timeout=START_TIMEOUT)
+        except GraphError as error:
+            self.close()
+            raise UsageError(f'--backend graph: {error}') from None
+
+    def episode(self, gains) -> dict:
+        """Run one episode; a graph fault stops the optimizer with status ``failed``."""
+        if self.stop is not None:
+            self.stop.check()
+        try:
+            record = self.client.run([float(g) for g in gains])
+        except GraphError as error:
+            raise StopOptimization('failed', str(error)) from None
+        self.samples += len(self.client.last_traces['t'])
+        self.seconds += self.client.last_episode['wall_time']
+        return record
+
+    def evaluate(self, candidates: np.ndarray) -> np.ndarray:
+        """Cost per row, one episode after another."""
+        t_end = self.scenario.trajectory.t_end
+        return np.array([record_cost(self.episode(gains), t_end) for gains in candidates])
+
+    def metrics(self, gains) -> dict:
+        """Return the ``evaluate --json`` object of one more episode with ``gains``."""
+        return self.episode(gains)
+
+    @property
+    def steps_per_second(self) -> float | None:
+        """Return the samples collected per wall second of episodes so far (the lockstep rate)."""
+        return self.samples / self.seconds if self.seconds > 0 else None
+
+    def close(self) -> None:
+        """Stop the client (and the in-process graph)."""
+        self.client.close()
+        if self.graph is not None:
+            self.graph.close()
+            self.graph = None
+
+
+__all__ = ['GraphProblem']
