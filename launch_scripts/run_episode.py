@@ -25,12 +25,11 @@ Prints what `evaluate` prints for the same arguments (the core computes the same
 """
 
 import argparse
-import json
 import sys
 
 from diffdrive_pid.cli.common import ArgumentParser, run_main
 from diffdrive_pid.cli.evaluate import (add_gains_arguments, add_scenario_arguments,
-                                        episode_report, gains_from_arguments,
+                                        gains_from_arguments, print_record,
                                         scenario_from_arguments)
 
 
@@ -67,7 +66,7 @@ def run_episode(argv: list) -> int:
                 drain(graph.executor, recorder)
                 recorder.close()
         client.close()
-    print(json.dumps(record) if args.json else episode_report(scenario, gains, record))
+    print_record(record, scenario, gains, args.json)
     return 0
 
 

@@ -14,7 +14,6 @@
 
 """The ROS 2 MCAP writer and reader: format, independent readers, truncation, bad files."""
 
-import array
 import json
 from pathlib import Path
 
@@ -27,6 +26,7 @@ from mcap.reader import make_reader
 from mcap.records import Message
 from mcap.stream_reader import StreamReader
 from mcap.writer import Writer
+from message_compare import assert_same
 from nav_msgs.msg import Odometry, Path as PathMsg
 import numpy as np
 import pytest
@@ -38,21 +38,6 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 TYPES = {'/odom': 'nav_msgs/msg/Odometry', '/reference': 'geometry_msgs/msg/PoseStamped',
          '/wheel_torques': 'std_msgs/msg/Float64MultiArray', '/clock': 'rosgraph_msgs/msg/Clock',
          '/reference_path': 'nav_msgs/msg/Path'}
-
-
-def assert_same(ros, other, where='msg'):
-    """Compare a ROS message with another reader's object, field by field."""
-    if hasattr(type(ros), 'get_fields_and_field_types'):
-        for name in ros.get_fields_and_field_types():
-            assert_same(getattr(ros, name), getattr(other, name), f'{where}.{name}')
-    elif isinstance(ros, (np.ndarray, array.array)):
-        assert np.array_equal(np.asarray(ros), np.asarray(other)), where
-    elif isinstance(ros, list):
-        assert len(ros) == len(other), where
-        for index, (a, b) in enumerate(zip(ros, other)):
-            assert_same(a, b, f'{where}[{index}]')
-    else:
-        assert ros == other, where
 
 
 def stamp(ns):

@@ -14,7 +14,6 @@
 
 """The recorder: library API in one process, the executable under SIGINT, SIGTERM, SIGKILL."""
 
-import array
 import json
 import os
 from pathlib import Path
@@ -30,6 +29,7 @@ from geometry_msgs.msg import PoseStamped
 from mcap.reader import make_reader
 from mcap.records import Message
 from mcap.stream_reader import StreamReader
+from message_compare import assert_same
 from nav_msgs.msg import Odometry, Path as PathMsg
 import numpy as np
 import pytest
@@ -44,21 +44,6 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
 TIMEOUT = 20.0
 LATCHED = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
-
-
-def assert_same(ros, other, where='msg'):
-    """Compare a ROS message with another reader's object, field by field."""
-    if hasattr(type(ros), 'get_fields_and_field_types'):
-        for name in ros.get_fields_and_field_types():
-            assert_same(getattr(ros, name), getattr(other, name), f'{where}.{name}')
-    elif isinstance(ros, (np.ndarray, array.array)):
-        assert np.array_equal(np.asarray(ros), np.asarray(other)), where
-    elif isinstance(ros, list):
-        assert len(ros) == len(other), where
-        for index, (a, b) in enumerate(zip(ros, other)):
-            assert_same(a, b, f'{where}[{index}]')
-    else:
-        assert ros == other, where
 
 
 @pytest.fixture

@@ -31,12 +31,11 @@ Exit status: 0 done, 2 bad input or a node missing (named within --wait seconds)
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 
 from diffdrive_pid.cli.common import (ArgumentParser, EXIT_INTERRUPTED, fail, ros_args_split,
                                       run_main)
-from diffdrive_pid.cli.evaluate import add_gains_arguments, episode_report, gains_from_arguments
+from diffdrive_pid.cli.evaluate import add_gains_arguments, gains_from_arguments, print_record
 from diffdrive_pid.core.scenario import load_scenario
 
 EXIT_GRAPH_FAILED = 1
@@ -97,10 +96,7 @@ def episode(argv: list[str]) -> int:
         node.destroy_node()
         if rclpy.ok():
             rclpy.shutdown()
-    if args.json:
-        print(json.dumps(record))
-    else:
-        print(episode_report(scenario, gains, record))
+    print_record(record, scenario, gains, args.json)
     return 0
 
 

@@ -93,11 +93,13 @@ def evaluate(argv: list[str] | None = None) -> int:
     scenario = scenario_from_arguments(args)
     from diffdrive_pid.core.episode import EpisodeRunner
     record = EpisodeRunner(scenario).run([gains]).record(0)
-    if args.json:
-        print(json.dumps(record))
-    else:
-        print(episode_report(scenario, gains, record))
+    print_record(record, scenario, gains, args.json)
     return 0
+
+
+def print_record(record: dict, scenario, gains, as_json: bool) -> None:
+    """Print an episode's metrics: one JSON object, or the table."""
+    print(json.dumps(record) if as_json else episode_report(scenario, gains, record))
 
 
 def main() -> int:
@@ -106,4 +108,5 @@ def main() -> int:
 
 
 __all__ = ['add_gains_arguments', 'add_scenario_arguments', 'episode_report', 'evaluate',
-           'gains_from_arguments', 'main', 'scenario_from_arguments', 'UsageError']
+           'gains_from_arguments', 'main', 'print_record', 'scenario_from_arguments',
+           'UsageError']

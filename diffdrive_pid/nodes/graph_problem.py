@@ -65,15 +65,17 @@ class GraphProblem:
                                     timeout=episode_timeout, stall_timeout=stall_timeout)
         self.samples = 0
         self.seconds = 0.0
+        self._best_cost = np.inf
+        self._best_records: dict[tuple, dict] = {}  # the records of the lowest cost so far
         try:
             self.client.wait_for_graph(timeout=START_TIMEOUT)
         except GraphError as error:
             self.close()
             raise UsageError(f'--backend graph: {error}') from None
 
-    def episode(self, gains) -> dict:
+    def episode(self, gains, check_stop: bool = True) -> dict:
         """Run one episode; a graph fault stops the optimizer with status ``failed``."""
-        if self.stop is not None:
+        if check_stop and self.stop is not None:
             self.stop.check()
         try:
             record = self.client.run([float(g) for g in gains])
@@ -86,11 +88,26 @@ class GraphProblem:
     def evaluate(self, candidates: np.ndarray) -> np.ndarray:
         """Cost per row, one episode after another."""
         t_end = self.scenario.trajectory.t_end
-        return np.array([record_cost(self.episode(gains), t_end) for gains in candidates])
+        costs = []
+        for gains in candidates:
+            record = self.episode(gains)
+            costs.append(record_cost(record, t_end))
+            if costs[-1] < self._best_cost:
+                self._best_cost, self._best_records = costs[-1], {}
+            if costs[-1] == self._best_cost:
+                self._best_records[tuple(float(g) for g in gains)] = record
+        return np.array(costs)
 
     def metrics(self, gains) -> dict:
-        """Return the ``evaluate --json`` object of one more episode with ``gains``."""
-        return self.episode(gains)
+        """
+        Return the ``evaluate --json`` object of ``gains``.
+
+        The record of the episode that scored them when they are among the best so far (so a
+        stopped run needs no more episodes), else that of one more episode, run even after a
+        stop request.
+        """
+        record = self._best_records.get(tuple(float(g) for g in gains))
+        return dict(record) if record is not None else self.episode(gains, check_stop=False)
 
     @property
     def steps_per_second(self) -> float | None:

@@ -102,6 +102,8 @@ def ns_from_time(time: Time) -> int:
 def yaw_to_quaternion(yaw: float) -> tuple[float, float, float, float]:
     """Return the quaternion ``(x, y, z, w)`` of a rotation by ``yaw`` about z."""
     half = 0.5 * yaw
+    if math.isinf(half):  # a diverged state: NaN, as math.sin(nan) gives, not a ValueError
+        return 0.0, 0.0, math.nan, math.nan
     return 0.0, 0.0, math.sin(half), math.cos(half)
 
 

@@ -30,6 +30,7 @@ import sys
 from typing import Any, Callable, Iterable, Sequence
 
 from diffdrive_pid.cli.common import ArgumentParser, ros_args_split, run_main
+from diffdrive_pid.cli.evaluate import add_scenario_arguments  # noqa: F401 (re-export)
 from diffdrive_pid.core.errors import UsageError
 from diffdrive_pid.core.scenario import load_scenario, Scenario, scenario_from_dict
 
@@ -144,15 +145,6 @@ def spin_until_shutdown(executor, context=None) -> None:
             executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-
-
-def add_scenario_arguments(parser: argparse.ArgumentParser) -> None:
-    """Add ``--preset``, ``--config`` and ``--trajectory`` (defaults of the parameters)."""
-    parser.add_argument('--preset', default='default',
-                        help='scenario preset: default | paper_literal (default: default)')
-    parser.add_argument('--config', metavar='FILE', help='scenario YAML merged over the preset')
-    parser.add_argument('--trajectory', metavar='SHAPE',
-                        help="reference shape: circle | sine (default: the scenario's)")
 
 
 def run_node(build: Callable[[argparse.Namespace, Scenario], Any],
