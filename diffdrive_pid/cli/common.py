@@ -42,6 +42,13 @@ def fail(message: str) -> NoReturn:
 class ArgumentParser(argparse.ArgumentParser):
     """An argparse parser whose errors are one line and exit status 2."""
 
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        """Take the usual arguments; reST literals in the texts are shown plain."""
+        for key in ('description', 'epilog'):
+            if kwargs.get(key):
+                kwargs[key] = kwargs[key].replace('``', '')
+        super().__init__(*args, **kwargs)
+
     def error(self, message: str) -> NoReturn:
         """Report a bad command line in one line."""
         fail(message)
