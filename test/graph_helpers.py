@@ -18,6 +18,7 @@ import os
 import signal
 import subprocess
 import sys
+import tempfile
 
 from diffdrive_pid.cli.common import paper_gains
 import pytest
@@ -42,10 +43,24 @@ def assert_same_metrics(graph_record: dict, core_record: dict) -> None:
 
 
 def start_node(name: str, *args: str) -> subprocess.Popen:
-    """Start ``python -m diffdrive_pid NAME ARGS`` in its own process group."""
-    return subprocess.Popen([sys.executable, '-m', 'diffdrive_pid', name, *args],
-                            env=os.environ.copy(), start_new_session=True,
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    """
+    Start ``python -m diffdrive_pid NAME ARGS`` in its own process group.
+
+    Its output goes to a temporary file (a pipe nobody reads would fill up and block the
+    node); ``output(process)`` reads it.
+    """
+    log = tempfile.TemporaryFile(mode='w+')
+    process = subprocess.Popen([sys.executable, '-m', 'diffdrive_pid', name, *args],
+                               env=os.environ.copy(), start_new_session=True,
+                               stdout=log, stderr=subprocess.STDOUT, text=True)
+    process.log = log
+    return process
+
+
+def output(process: subprocess.Popen) -> str:
+    """Return what a process started by ``start_node`` has printed so far."""
+    process.log.seek(0)
+    return process.log.read()
 
 
 def stop(processes, sig=signal.SIGINT) -> None:

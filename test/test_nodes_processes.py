@@ -19,7 +19,7 @@ import signal
 from diffdrive_pid.core.episode import EpisodeRunner
 from diffdrive_pid.core.scenario import load_scenario
 from diffdrive_pid.nodes.graph import EpisodeClient
-from graph_helpers import assert_same_metrics, GAINS, start_node, stop
+from graph_helpers import assert_same_metrics, GAINS, output, start_node, stop
 import pytest
 import rclpy
 
@@ -59,7 +59,7 @@ def test_the_nodes_stop_cleanly_on_sigint(client, node_processes):
     stop(node_processes.values(), signal.SIGINT)
     outputs = {}
     for name, process in node_processes.items():
-        outputs[name] = process.stdout.read()
+        outputs[name] = output(process)
         assert process.returncode == 0, (name, outputs[name])
         assert 'Traceback' not in outputs[name], (name, outputs[name])
     # Started by hand, the simulator ran episode 1 by itself; the client's resets followed.

@@ -33,9 +33,14 @@ EXIT_USAGE = 2
 EXIT_INTERRUPTED = 130
 
 
+def print_error(message: str) -> None:
+    """Print ``<prog>: error: message`` on stderr."""
+    print(f'{Path(sys.argv[0]).name}: error: {message}', file=sys.stderr, flush=True)
+
+
 def fail(message: str) -> NoReturn:
     """Print ``<prog>: error: message`` on stderr and exit with status 2."""
-    print(f'{Path(sys.argv[0]).name}: error: {message}', file=sys.stderr)
+    print_error(message)
     sys.exit(EXIT_USAGE)
 
 

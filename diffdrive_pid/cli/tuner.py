@@ -35,7 +35,8 @@ import signal
 import sys
 from typing import Any
 
-from diffdrive_pid.cli.common import ArgumentParser, fail, ros_args_split, run_main
+from diffdrive_pid.cli.common import (ArgumentParser, fail, print_error, ros_args_split,
+                                      run_main)
 from diffdrive_pid.cli.report_format import format_gains, format_metrics_table
 from diffdrive_pid.core.errors import UsageError
 from diffdrive_pid.core.metrics import DIVERGED_COST
@@ -214,7 +215,7 @@ def tune_with_node(node, options: dict[str, Any], quiet: bool = False) -> int:
     if result.status == 'interrupted':
         return 128 + received.get('signal', signal.SIGINT)
     if result.status == 'failed':
-        print(f'tuner: error: {result.message}', file=sys.stderr)
+        print_error(result.message)
         return EXIT_FAILED
     return 0
 
@@ -242,7 +243,7 @@ def final_metrics(problem, result, recording, scenario) -> dict | None:
                 recording.episode(client, problem.executor, result.best_x)
             else:
                 from diffdrive_pid.nodes.graph import InProcessGraph
-                with InProcessGraph(scenario) as graph:
+                with InProcessGraph(scenario, quiet=True) as graph:
                     graph.add_node(recording.node)
                     client = graph.client()
                     client.wait_for_graph()

@@ -45,6 +45,7 @@ from diffdrive_pid.nodes.trajectory import TrajectoryNode
 import numpy as np
 
 import rclpy
+from rclpy.logging import LoggingSeverity
 from rclpy.parameter import Parameter, parameter_value_to_python
 from rclpy.parameter_client import AsyncParameterClient
 from std_srvs.srv import Trigger
@@ -67,11 +68,13 @@ class InProcessGraph:
     Initialises rclpy if nobody has (and shuts it down on ``close``). ``executor`` (an
     events executor, else single-threaded, see ``make_executor``) drives all nodes: add
     others with ``add_node`` and spin with ``spin_once``; ``client()`` returns an
-    ``EpisodeClient`` on the same executor. Use as a context manager.
+    ``EpisodeClient`` on the same executor. ``quiet`` logs only the nodes' errors (the
+    per-episode divergence warnings are left to the caller). Use as a context manager.
     """
 
     def __init__(self, scenario: Scenario, gains: Sequence[float] = DEFAULT_GAINS,
-                 mode: str = 'lockstep', autostart: bool = False, executor=None) -> None:
+                 mode: str = 'lockstep', autostart: bool = False, executor=None,
+                 quiet: bool = False) -> None:
         self.scenario = scenario
         self._owns_rclpy = not rclpy.ok()
         if self._owns_rclpy:
@@ -82,6 +85,8 @@ class InProcessGraph:
         self.trajectory = TrajectoryNode(scenario)
         self.executor = executor if executor is not None else make_executor()
         for node in self.nodes:
+            if quiet:  # for a caller that reports the episodes itself, e.g. the tuner
+                node.get_logger().set_level(LoggingSeverity.ERROR)
             self.executor.add_node(node)
 
     @property

@@ -34,7 +34,6 @@ from diffdrive_pid.core.scenario import Scenario
 from diffdrive_pid.nodes.graph import EpisodeClient, GraphError, InProcessGraph
 from diffdrive_pid.nodes.node_support import make_executor
 import numpy as np
-from rclpy.logging import LoggingSeverity
 
 START_TIMEOUT = 10.0  # seconds to find the graph's nodes before naming the missing one
 
@@ -53,9 +52,7 @@ class GraphProblem:
         self.stop = stop
         self.graph = None
         if inprocess:
-            self.graph = InProcessGraph(scenario)
-            for graph_node in self.graph.nodes:  # the tuner reports divergence itself
-                graph_node.get_logger().set_level(LoggingSeverity.ERROR)
+            self.graph = InProcessGraph(scenario, quiet=True)
             self.graph.add_node(node)
             self.executor = self.graph.executor
         else:
