@@ -79,9 +79,7 @@ def build_parser() -> ArgumentParser:
                         help='output folder (default: runs/<date-time>-<algo>-<trajectory>)')
     parser.add_argument('--record', action=argparse.BooleanOptionalAction, default=False,
                         help='also write run.mcap: progress, run parameters and the best '
-                             "gains' episode through the node graph (default: off; the model "
-                             'backend starts an in-process graph on the current ROS domain '
-                             'for that episode)')
+                             "gains' episode through the node graph (default: off)")
     parser.add_argument('--quiet', action='store_true', help='print only the result')
     return parser
 
@@ -238,16 +236,19 @@ def final_metrics(problem, result, recording, scenario) -> dict | None:
     try:
         metrics = problem.metrics(result.best_x)
         if recording is not None and result.status != 'interrupted':
+            graph = getattr(problem, 'graph', None)
             client = getattr(problem, 'client', None)
             if client is not None:
-                recording.episode(client, problem.executor, result.best_x)
+                namespace = graph.namespace if graph is not None else ''
+                recording.episode(client, problem.executor, result.best_x, namespace)
             else:
                 from diffdrive_pid.nodes.graph import InProcessGraph
-                with InProcessGraph(scenario, quiet=True) as graph:
+                from diffdrive_pid.nodes.graph_problem import INPROCESS_NAMESPACE
+                with InProcessGraph(scenario, quiet=True, namespace=INPROCESS_NAMESPACE) as graph:
                     graph.add_node(recording.node)
                     client = graph.client()
                     client.wait_for_graph()
-                    recording.episode(client, graph.executor, result.best_x)
+                    recording.episode(client, graph.executor, result.best_x, graph.namespace)
                     client.close()
         return metrics
     except Exception as error:  # a graph fault after the search still writes the results

@@ -61,6 +61,14 @@ class GraphError(Exception):
     """The node graph is missing a node or stopped answering (a one-line message)."""
 
 
+def namespace_options(namespace: str) -> dict:
+    """Return the node options that move a node, and its ``/clock``, under ``namespace``."""
+    if not namespace:
+        return {}
+    return {'namespace': namespace,
+            'cli_args': ['--ros-args', '-r', f'{messages.CLOCK_TOPIC}:={namespace}/clock']}
+
+
 class InProcessGraph:
     """
     The simulator, controller and trajectory nodes of one scenario in this process, lockstep.
@@ -69,20 +77,24 @@ class InProcessGraph:
     events executor, else single-threaded, see ``make_executor``) drives all nodes: add
     others with ``add_node`` and spin with ``spin_once``; ``client()`` returns an
     ``EpisodeClient`` on the same executor. ``quiet`` logs only the nodes' errors (the
-    per-episode divergence warnings are left to the caller). Use as a context manager.
+    per-episode divergence warnings are left to the caller). ``namespace`` (e.g.
+    ``/tuner_graph``) puts every name, ``/clock`` included, under it, so this graph cannot
+    talk to another one on the same ROS domain. Use as a context manager.
     """
 
     def __init__(self, scenario: Scenario, gains: Sequence[float] = DEFAULT_GAINS,
                  mode: str = 'lockstep', autostart: bool = False, executor=None,
-                 quiet: bool = False) -> None:
+                 quiet: bool = False, namespace: str = '') -> None:
         self.scenario = scenario
         self._owns_rclpy = not rclpy.ok()
         if self._owns_rclpy:
             rclpy.init()
         self._extra_nodes = []
-        self.simulator = SimulatorNode(scenario, mode=mode, autostart=autostart)
-        self.controller = ControllerNode(scenario, gains=gains)
-        self.trajectory = TrajectoryNode(scenario)
+        self.namespace = namespace.rstrip('/')
+        options = namespace_options(self.namespace)
+        self.simulator = SimulatorNode(scenario, mode=mode, autostart=autostart, **options)
+        self.controller = ControllerNode(scenario, gains=gains, **options)
+        self.trajectory = TrajectoryNode(scenario, **options)
         self.executor = executor if executor is not None else make_executor()
         for node in self.nodes:
             if quiet:  # for a caller that reports the episodes itself, e.g. the tuner
@@ -106,7 +118,7 @@ class InProcessGraph:
     def client(self, node=None, **kwargs) -> 'EpisodeClient':
         """Return an ``EpisodeClient`` for this graph (on a new node unless one is given)."""
         if node is None:
-            node = rclpy.create_node('episode_client')
+            node = rclpy.create_node('episode_client', **namespace_options(self.namespace))
             self._extra_nodes.append(node)
         return EpisodeClient(node, self.scenario, executor=self.executor, **kwargs)
 

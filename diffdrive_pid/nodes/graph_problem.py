@@ -19,12 +19,13 @@ For every gain vector the ``EpisodeClient`` sets the controller's gains, resets 
 simulator and scores the episode from ``/tracking_error``; the cost is the core's
 ``record_cost``, so a candidate costs the same (to 1e-9 relative) on the graph as on the model.
 ``inprocess=True`` starts the simulator, controller and trajectory nodes in this process on
-one executor with the tuner node; otherwise any running graph that speaks the same topics and
-services is used.
+one executor with the tuner node, under a namespace of their own; otherwise any running graph
+that speaks the same topics and services is used.
 """
 
 from __future__ import annotations
 
+import os
 from typing import Any
 
 from diffdrive_pid.core.errors import UsageError
@@ -36,6 +37,9 @@ from diffdrive_pid.nodes.node_support import make_executor
 import numpy as np
 
 START_TIMEOUT = 10.0  # seconds to find the graph's nodes before naming the missing one
+# An in-process graph lives under a namespace of its own (``/clock`` included), so it cannot
+# talk to another graph on the same ROS domain.
+INPROCESS_NAMESPACE = f'/diffdrive_pid_tuner_{os.getpid()}'
 
 
 class GraphProblem:
@@ -52,14 +56,16 @@ class GraphProblem:
         self.stop = stop
         self.graph = None
         if inprocess:
-            self.graph = InProcessGraph(scenario, quiet=True)
+            self.graph = InProcessGraph(scenario, quiet=True, namespace=INPROCESS_NAMESPACE)
             self.graph.add_node(node)
             self.executor = self.graph.executor
+            self.client = self.graph.client(timeout=episode_timeout,
+                                            stall_timeout=stall_timeout)
         else:
             self.executor = make_executor()
             self.executor.add_node(node)
-        self.client = EpisodeClient(node, scenario, executor=self.executor,
-                                    timeout=episode_timeout, stall_timeout=stall_timeout)
+            self.client = EpisodeClient(node, scenario, executor=self.executor,
+                                        timeout=episode_timeout, stall_timeout=stall_timeout)
         self.samples = 0
         self.seconds = 0.0
         self._best_cost = np.inf

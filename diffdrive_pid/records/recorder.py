@@ -83,15 +83,18 @@ class Recorder:
 
     Subscriptions are made from ``node``'s graph as publishers appear (checked every
     ``discovery_period`` s on a steady-clock timer); messages arrive when the node's executor
-    spins. ``close()`` finalises the file.
+    spins. ``rename`` maps a subscribed topic to the name it is written under (a namespaced
+    graph recorded under the usual names). ``close()`` finalises the file.
     """
 
     def __init__(self, node: Node, path: str | os.PathLike,
                  topics: Sequence[str] | None = None, *, all_topics: bool = False,
                  depth: int = DEFAULT_DEPTH, chunk_size: int = DEFAULT_CHUNK_SIZE,
                  flush_period: float | None = DEFAULT_FLUSH_PERIOD,
-                 discovery_period: float = DISCOVERY_PERIOD) -> None:
+                 discovery_period: float = DISCOVERY_PERIOD,
+                 rename: Mapping[str, str] | None = None) -> None:
         self.node = node
+        self.rename = dict(rename or {})
         self.writer = McapWriter(path, chunk_size=chunk_size, flush_period=flush_period)
         self.path = self.writer.path
         self.topics = [node.resolve_topic_name(t) for t in (topics or [])]
@@ -150,11 +153,13 @@ class Recorder:
             self.node.get_logger().warning(f'not recording {topic}: {error}')
             self.subscriptions[topic] = None
             return
-        self.writer.add_channel(topic, type_name, offers)
+        recorded = self.rename.get(topic, topic)
+        self.writer.add_channel(recorded, type_name, offers)
 
         def on_message(data: bytes) -> None:
             if not self.writer.closed:
-                self.writer.write_serialized(topic, data, time.time_ns(), type_name=type_name)
+                self.writer.write_serialized(recorded, data, time.time_ns(),
+                                             type_name=type_name)
 
         self.subscriptions[topic] = self.node.create_subscription(
             cls, topic, on_message, request_qos(offers, self.depth), raw=True)

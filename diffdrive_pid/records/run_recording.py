@@ -48,9 +48,14 @@ class RunRecording:
         self.recorder.write(PROGRESS_TOPIC, message)
         self.recorder.flush()
 
-    def episode(self, client, executor, gains: Sequence[float]) -> dict:
-        """Record the graph's topics while ``client`` runs one episode; return its record."""
-        self.recorder.topics = [self.node.resolve_topic_name(t) for t in RUN_TOPICS]
+    def episode(self, client, executor, gains: Sequence[float], namespace: str = '') -> dict:
+        """
+        Record the graph's topics while ``client`` runs one episode; return its record.
+
+        A graph under ``namespace`` is written under the usual names (``/odom``, ...).
+        """
+        self.recorder.topics = [f'{namespace}{topic}' for topic in RUN_TOPICS]
+        self.recorder.rename = {f'{namespace}{topic}': topic for topic in RUN_TOPICS}
         wait_for_topics(executor, self.recorder)
         record = client.run(list(gains))
         drain(executor, self.recorder)
