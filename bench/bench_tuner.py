@@ -73,13 +73,13 @@ def main() -> int:
                                 '--iterations', str(args.graph_iterations))
             data = json.loads((graph / 'summary.json').read_text())
             rate = data['evaluations'] / data['wall_time_s']
-            print(f'graph backend (in-process graph): {data["evaluations"]} evaluations in '
-                  f'{data["wall_time_s"]:.1f} s = {rate:.2f} evaluations/s '
-                  f'({seconds:.1f} s with start-up); a full ABC budget of 4,119 evaluations '
-                  f'would take about {4119 / rate / 60:.0f} min')
-            steps = data.get('graph_steps_per_second')
-            if steps:
-                print(f'node graph lockstep rate during the run: {steps:.0f} steps/s')
+            print(f'graph backend (in-process graph), {args.graph_iterations} iterations: '
+                  f'{data["evaluations"]} evaluations in {data["wall_time_s"]:.1f} s = '
+                  f'{rate:.1f} evaluations/s ({seconds:.1f} s with start-up); '
+                  f'{data["graph_samples_per_second"]:.0f} lockstep samples/s. Early '
+                  'iterations are mostly candidates that diverge within 0.1 s, so a full '
+                  'run, whose later candidates are stable 501-sample episodes, is slower '
+                  'per evaluation.')
     return 0
 
 
