@@ -26,6 +26,8 @@ from diffdrive_pid.cli.common import gains_from_parameter_file
 from diffdrive_pid.core.episode import EpisodeRunner
 from diffdrive_pid.core.scenario import load_scenario
 import pytest
+import rclpy
+from rclpy.parameter_client import AsyncParameterClient
 import yaml
 
 
@@ -125,3 +127,39 @@ def test_bad_input_is_one_line_and_exit_2(args, message):
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and message in lines[0], result.stderr
     assert 'Traceback' not in result.stderr
+
+
+def test_gains_file_loads_into_the_controller_node(tmp_path):
+    out = tmp_path / 'run'
+    assert tuner('--algo', 'ga', '--iterations', '3', '--output', str(out)).returncode == 0
+    best = read_summary(out)['best_gains']
+    rclpy.init()
+    controller = subprocess.Popen(
+        [sys.executable, '-m', 'diffdrive_pid', 'controller', '--ros-args', '--params-file',
+         str(out / 'gains.yaml')], env=os.environ.copy(), start_new_session=True,
+        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        node = rclpy.create_node('gains_check')
+        client = AsyncParameterClient(node, 'controller')
+        deadline = time.monotonic() + 30
+        while not client.services_are_ready():
+            assert time.monotonic() < deadline, 'the controller did not come up'
+            rclpy.spin_once(node, timeout_sec=0.1)
+        names = [f'{loop}.{term}' for loop in ('velocity', 'azimuth')
+                 for term in ('kp', 'ki', 'kd')]
+        future = client.get_parameters(names + ['distance_error'])
+        while not future.done():
+            assert time.monotonic() < deadline, 'no answer from the controller'
+            rclpy.spin_once(node, timeout_sec=0.1)
+        values = [value.double_value for value in future.result().values]
+        assert values[:6] == best
+        assert future.result().values[6].string_value == 'signed'
+        node.destroy_node()
+    finally:
+        os.killpg(controller.pid, signal.SIGINT)
+        try:
+            controller.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            os.killpg(controller.pid, signal.SIGKILL)
+            controller.wait()
+        rclpy.shutdown()
