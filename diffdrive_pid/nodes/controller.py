@@ -35,10 +35,10 @@ from __future__ import annotations
 import argparse
 import math
 
-from diffdrive_pid.cli.common import ArgumentParser, check_gains
+from diffdrive_pid.cli.common import ArgumentParser, check_gains, gains_from_parameter_file
 from diffdrive_pid.core.control import distance_error_mode, DISTANCE_ERROR_MODES, PidPair
 from diffdrive_pid.core.errors import UsageError
-from diffdrive_pid.core.scenario import Scenario
+from diffdrive_pid.core.scenario import config_dir, Scenario
 from diffdrive_pid.nodes import messages
 from diffdrive_pid.nodes.node_support import (add_scenario_arguments, CONTROLLER_SECTIONS,
                                               run_node, ScenarioParameters)
@@ -50,7 +50,7 @@ from std_srvs.srv import Trigger
 
 GAIN_PARAMETERS = ('velocity.kp', 'velocity.ki', 'velocity.kd',
                    'azimuth.kp', 'azimuth.ki', 'azimuth.kd')  # the order of GAIN_NAMES
-DEFAULT_GAINS = (50.0, 1.0, 0.5, 30.0, 0.0, 0.5)
+DEFAULT_GAINS = tuple(gains_from_parameter_file(config_dir() / 'controller.yaml'))
 NAN_ERRORS = (math.nan,) * 4
 
 
