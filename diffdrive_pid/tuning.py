@@ -35,9 +35,9 @@ from diffdrive_pid import __version__
 from diffdrive_pid.cli.common import gains_parameters, write_atomic, write_json_atomic
 from diffdrive_pid.core.errors import UsageError
 from diffdrive_pid.core.optimizers import ALGORITHMS, IterationRecord, OptimizationResult
-from diffdrive_pid.core.optimizers import StopOptimization
 from diffdrive_pid.core.optimizers.base import settings_from_dict
 from diffdrive_pid.core.scenario import config_dir, read_yaml, Scenario
+from diffdrive_pid.stop import StopSignals
 import numpy as np
 import yaml
 
@@ -81,22 +81,6 @@ def prepare_output_dir(path: str | os.PathLike) -> Path:
     return path
 
 
-class StopFlag:
-    """A stop request set from a signal handler and checked by the run."""
-
-    def __init__(self) -> None:
-        self.reason: str | None = None
-
-    def request(self, reason: str) -> None:
-        """Ask the run to stop as soon as it can."""
-        self.reason = reason
-
-    def check(self) -> None:
-        """Raise ``StopOptimization('interrupted')`` if a stop was requested."""
-        if self.reason is not None:
-            raise StopOptimization('interrupted', self.reason)
-
-
 ProgressCallback = Callable[[IterationRecord, np.ndarray, float], None]
 
 
@@ -104,14 +88,14 @@ class TuningRun:
     """One optimizer run over one problem, with progress callbacks and a stop flag."""
 
     def __init__(self, algorithm: str, settings: Any, seed: int, problem: Any,
-                 stop: StopFlag | None = None) -> None:
+                 stop: StopSignals | None = None) -> None:
         optimizer_class, _ = ALGORITHMS[algorithm]
         self.algorithm = algorithm
         self.settings = settings
         self.seed = int(seed)
         self.problem = problem
         self.optimizer = optimizer_class(settings, seed=self.seed)
-        self.stop = stop or StopFlag()
+        self.stop = stop or StopSignals()
         self.progress: list[ProgressCallback] = []
         self.wall_time = 0.0
 
@@ -126,7 +110,7 @@ class TuningRun:
             self.stop.check()
 
         result = self.optimizer.minimize(self.problem, callback)
-        if self.stop.reason is not None and result.status != 'failed':
+        if self.stop.requested and result.status != 'failed':
             result.status, result.message = 'interrupted', self.stop.reason
         self.wall_time = time.perf_counter() - start
         return result

@@ -33,10 +33,11 @@ from __future__ import annotations
 import argparse
 import sys
 
-from diffdrive_pid.cli.common import (ArgumentParser, EXIT_INTERRUPTED, fail, ros_args_split,
-                                      run_main)
+from diffdrive_pid.cli.common import (ArgumentParser, EXIT_INTERRUPTED, fail, print_error,
+                                      ros_args_split, run_main)
 from diffdrive_pid.cli.evaluate import add_gains_arguments, gains_from_arguments, print_record
 from diffdrive_pid.core.scenario import load_scenario
+from diffdrive_pid.stop import StopSignals
 
 EXIT_GRAPH_FAILED = 1
 
@@ -72,23 +73,29 @@ def episode(argv: list[str]) -> int:
             fail(f'--{name} must be > 0, got {getattr(args, name)}')
 
     import rclpy
-    from diffdrive_pid.nodes.graph import EpisodeClient, GraphError
+    from diffdrive_pid.nodes.graph import EpisodeClient, EpisodeInterrupted, GraphError
     from rclpy.executors import ExternalShutdownException
-    rclpy.init(args=['episode'] + ros)
+    from rclpy.signals import SignalHandlerOptions
+    rclpy.init(args=['episode'] + ros, signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node('episode')
     client = None
     try:
-        client = EpisodeClient(node, scenario, timeout=args.timeout)
-        try:
-            scenario = client.wait_for_graph(args.wait)
-        except GraphError as error:
-            fail(str(error))
-        try:
-            record = client.run(gains)
-        except GraphError as error:
-            print(f'episode: error: {error}', file=sys.stderr)
-            return EXIT_GRAPH_FAILED
-    except (KeyboardInterrupt, ExternalShutdownException):
+        with StopSignals() as stop:
+            client = EpisodeClient(node, scenario, timeout=args.timeout, stop=stop)
+            try:
+                scenario = client.wait_for_graph(args.wait)
+            except EpisodeInterrupted:
+                return stop.exit_status
+            except GraphError as error:
+                fail(str(error))
+            try:
+                record = client.run(gains)
+            except EpisodeInterrupted:
+                return stop.exit_status
+            except GraphError as error:
+                print_error(str(error))
+                return EXIT_GRAPH_FAILED
+    except ExternalShutdownException:
         return EXIT_INTERRUPTED
     finally:
         if client is not None:

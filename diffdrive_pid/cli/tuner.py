@@ -31,7 +31,6 @@ from __future__ import annotations
 import argparse
 from dataclasses import asdict
 from pathlib import Path
-import signal
 import sys
 from typing import Any
 
@@ -42,8 +41,9 @@ from diffdrive_pid.core.errors import UsageError
 from diffdrive_pid.core.metrics import DIVERGED_COST
 from diffdrive_pid.core.optimizers import ALGORITHMS
 from diffdrive_pid.core.scenario import load_scenario
+from diffdrive_pid.stop import StopSignals
 from diffdrive_pid.tuning import (algorithm_settings, BACKENDS, default_output_dir,
-                                  prepare_output_dir, StopFlag, summary, TuningRun,
+                                  prepare_output_dir, summary, TuningRun,
                                   write_results)
 import numpy as np
 
@@ -116,20 +116,6 @@ def print_progress(record, best_x, elapsed: float, total_iterations: int) -> Non
           f'{record.evaluations:6d}  best cost {best}  {rate:8.0f} episodes/s', flush=True)
 
 
-def install_stop_handlers(stop: StopFlag) -> dict[int, int]:
-    """Route SIGINT and SIGTERM to the stop flag; return which signal arrived (by number)."""
-    received: dict[int, int] = {}
-
-    def handler(signum, _frame) -> None:
-        received['signal'] = signum
-        stop.request(f'stopped by {signal.Signals(signum).name}')
-        signal.signal(signum, signal.SIG_DFL)  # a second signal ends the process
-
-    signal.signal(signal.SIGINT, handler)
-    signal.signal(signal.SIGTERM, handler)
-    return received
-
-
 def tune(argv: list[str]) -> int:
     """Parse, tune, write the results; returns the exit status."""
     ours, ros_args = ros_args_split(argv)
@@ -152,7 +138,7 @@ def tune(argv: list[str]) -> int:
             rclpy.shutdown()
 
 
-def build_problem(options: dict[str, Any], scenario, settings, node, stop: StopFlag):
+def build_problem(options: dict[str, Any], scenario, settings, node, stop: StopSignals):
     """Return the problem of the chosen backend."""
     if options['backend'] == 'model':
         from diffdrive_pid.core.problem import TrackingProblem
@@ -172,8 +158,13 @@ def tune_with_node(node, options: dict[str, Any], quiet: bool = False) -> int:
                              options['trajectory'] or None)
     output = prepare_output_dir(options['output']
                                 or default_output_dir(algorithm, scenario.trajectory.shape))
-    stop = StopFlag()
-    received = install_stop_handlers(stop)
+    with StopSignals() as stop:
+        return run_tuning(node, options, algorithm, settings, scenario, output, stop, quiet)
+
+
+def run_tuning(node, options: dict[str, Any], algorithm: str, settings, scenario, output: Path,
+               stop: StopSignals, quiet: bool) -> int:
+    """Search, write the results, report; ``stop`` is set by SIGINT or SIGTERM."""
     problem = build_problem(options, scenario, settings, node, stop)
     recording = None
     try:
@@ -211,7 +202,7 @@ def tune_with_node(node, options: dict[str, Any], quiet: bool = False) -> int:
             close()
     report(output, result, metrics, quiet, recording)
     if result.status == 'interrupted':
-        return 128 + received.get('signal', signal.SIGINT)
+        return stop.exit_status
     if result.status == 'failed':
         print_error(result.message)
         return EXIT_FAILED

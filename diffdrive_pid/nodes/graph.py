@@ -61,6 +61,10 @@ class GraphError(Exception):
     """The node graph is missing a node or stopped answering (a one-line message)."""
 
 
+class EpisodeInterrupted(GraphError):
+    """The caller's stop request (e.g. SIGINT) ended the wait."""
+
+
 def namespace_options(namespace: str) -> dict:
     """Return the node options that move a node, and its ``/clock``, under ``namespace``."""
     if not namespace:
@@ -241,12 +245,15 @@ class EpisodeClient:
     running simulator's and controller's). ``executor`` drives ``node`` (and, in one process,
     the graph): the caller's, or a new one when ``None``. ``timeout`` bounds one episode in
     wall seconds; ``stall_timeout`` is how long an episode or a service call may go without
-    progress before the graph is declared broken. Failures raise ``GraphError``.
+    progress before the graph is declared broken. Failures raise ``GraphError``; ``stop`` (an
+    object with ``requested`` and ``reason``, e.g. ``diffdrive_pid.stop.StopSignals``) ends any
+    wait with ``EpisodeInterrupted`` once it is requested.
     """
 
     def __init__(self, node, scenario: Scenario | None = None, executor=None,
-                 timeout: float = 60.0, stall_timeout: float = 5.0) -> None:
+                 timeout: float = 60.0, stall_timeout: float = 5.0, stop=None) -> None:
         self.node = node
+        self.stop = stop
         self.scenario = scenario
         self.timeout = float(timeout)
         self.stall_timeout = float(stall_timeout)
@@ -303,6 +310,8 @@ class EpisodeClient:
         """Spin the executor until ``done()`` or ``timeout`` seconds; returns ``done()``."""
         deadline = time.monotonic() + timeout
         while not done():
+            if self.stop is not None and self.stop.requested:
+                raise EpisodeInterrupted(self.stop.reason or 'interrupted')
             remaining = deadline - time.monotonic()
             if remaining <= 0:
                 return done()

@@ -32,7 +32,8 @@ from diffdrive_pid.core.errors import UsageError
 from diffdrive_pid.core.metrics import record_cost
 from diffdrive_pid.core.optimizers import StopOptimization
 from diffdrive_pid.core.scenario import Scenario
-from diffdrive_pid.nodes.graph import EpisodeClient, GraphError, InProcessGraph
+from diffdrive_pid.nodes.graph import (EpisodeClient, EpisodeInterrupted, GraphError,
+                                       InProcessGraph)
 from diffdrive_pid.nodes.node_support import make_executor
 import numpy as np
 
@@ -60,12 +61,13 @@ class GraphProblem:
             self.graph.add_node(node)
             self.executor = self.graph.executor
             self.client = self.graph.client(timeout=episode_timeout,
-                                            stall_timeout=stall_timeout)
+                                            stall_timeout=stall_timeout, stop=stop)
         else:
             self.executor = make_executor()
             self.executor.add_node(node)
             self.client = EpisodeClient(node, scenario, executor=self.executor,
-                                        timeout=episode_timeout, stall_timeout=stall_timeout)
+                                        timeout=episode_timeout, stall_timeout=stall_timeout,
+                                        stop=stop)
         self.samples = 0
         self.seconds = 0.0
         self._best_cost = np.inf
@@ -82,6 +84,8 @@ class GraphProblem:
             self.stop.check()
         try:
             record = self.client.run([float(g) for g in gains])
+        except EpisodeInterrupted as error:  # SIGINT or SIGTERM during the episode
+            raise StopOptimization('interrupted', str(error)) from None
         except GraphError as error:
             raise StopOptimization('failed', str(error)) from None
         self.samples += len(self.client.last_traces['t'])

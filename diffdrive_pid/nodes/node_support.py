@@ -33,11 +33,13 @@ from diffdrive_pid.cli.common import ArgumentParser, ros_args_split, run_main
 from diffdrive_pid.cli.evaluate import add_scenario_arguments  # noqa: F401 (re-export)
 from diffdrive_pid.core.errors import UsageError
 from diffdrive_pid.core.scenario import load_scenario, Scenario, scenario_from_dict
+from diffdrive_pid.stop import StopSignals
 
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 import rclpy
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.signals import SignalHandlerOptions
 
 SIMULATOR_SECTIONS = ('robot', 'trajectory', 'sampling', 'initial_state')
 TRAJECTORY_SECTIONS = ('trajectory', 'sampling')
@@ -138,12 +140,12 @@ def make_executor(context=None):
     return SingleThreadedExecutor(context=context)
 
 
-def spin_until_shutdown(executor, context=None) -> None:
-    """Drive ``executor`` with ``spin_once`` until the context shuts down or Ctrl-C."""
+def spin_until_shutdown(executor, stop: StopSignals, context=None) -> None:
+    """Drive ``executor`` with ``spin_once`` until the context shuts down or a stop signal."""
     try:
-        while rclpy.ok(context=context):
+        while rclpy.ok(context=context) and not stop.requested:
             executor.spin_once(timeout_sec=0.1)
-    except (KeyboardInterrupt, ExternalShutdownException):
+    except ExternalShutdownException:
         pass
 
 
@@ -160,14 +162,15 @@ def run_node(build: Callable[[argparse.Namespace, Scenario], Any],
     def body() -> int:
         args = parser.parse_args(ours)
         scenario = load_scenario(args.preset, args.config, args.trajectory)
-        rclpy.init(args=['node'] + ros)
+        rclpy.init(args=['node'] + ros, signal_handler_options=SignalHandlerOptions.NO)
         node = None
         executor = None
         try:
-            node = build(args, scenario)
-            executor = make_executor()
-            executor.add_node(node)
-            spin_until_shutdown(executor)
+            with StopSignals() as stop:
+                node = build(args, scenario)
+                executor = make_executor()
+                executor.add_node(node)
+                spin_until_shutdown(executor, stop)
         finally:
             if node is not None:
                 node.destroy_node()

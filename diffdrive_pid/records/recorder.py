@@ -35,7 +35,6 @@ other key is free. Values that are not strings are stored as JSON.
 from __future__ import annotations
 
 import os
-import signal
 import sys
 import time
 from typing import Any, Mapping, Sequence
@@ -44,6 +43,7 @@ from diffdrive_pid.cli.common import ArgumentParser, ros_args_split, run_main
 from diffdrive_pid.records.mcap_ros2 import (DEFAULT_CHUNK_SIZE, DEFAULT_FLUSH_PERIOD,
                                              McapWriter, message_class, RecordError,
                                              type_name_of)
+from diffdrive_pid.stop import StopSignals
 import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
@@ -206,34 +206,6 @@ class Recorder:
 
     def __exit__(self, *exc_info: Any) -> None:
         self.close()
-
-
-class StopSignals:
-    """
-    While active, SIGINT and SIGTERM set :attr:`requested` instead of ending the process.
-
-    Loops check ``requested`` between ``spin_once`` calls and then finalise their files.
-    """
-
-    def __init__(self, signals: Sequence[int] = (signal.SIGINT, signal.SIGTERM)) -> None:
-        self.signals = tuple(signals)
-        self.requested = False
-        self.signal: int | None = None
-        self._previous: dict[int, Any] = {}
-
-    def _handle(self, number: int, frame: Any) -> None:
-        self.requested = True
-        self.signal = number
-
-    def __enter__(self) -> 'StopSignals':
-        for number in self.signals:
-            self._previous[number] = signal.signal(number, self._handle)
-        return self
-
-    def __exit__(self, *exc_info: Any) -> None:
-        for number, previous in self._previous.items():
-            signal.signal(number, previous)
-        self._previous.clear()
 
 
 def make_executor(node: Node) -> Any:

@@ -53,7 +53,8 @@ from diffdrive_pid.core.scenario import Scenario, scenario_from_dict
 from diffdrive_pid.nodes.messages import read_pose, STAMP_PREFIX
 from diffdrive_pid.records.mcap_ros2 import (McapReader, message_class, RecordError,
                                              sim_time_ns, stamp_kind)
-from diffdrive_pid.records.recorder import RUN_METADATA, StopSignals
+from diffdrive_pid.records.recorder import RUN_METADATA
+from diffdrive_pid.stop import StopSignals
 import numpy as np
 
 ODOM_TOPIC = '/odom'
