@@ -33,7 +33,7 @@ setup(
         (f'share/{package_name}/config/presets', glob('config/presets/*.yaml')),
         (f'share/{package_name}/launch_scripts', glob('launch_scripts/*.py')),
     ],
-    install_requires=['setuptools', 'numpy', 'numba', 'pyyaml', 'mcap'],
+    install_requires=['setuptools', 'numpy', 'numba', 'pyyaml', 'mcap', 'matplotlib', 'scipy'],
     zip_safe=True,
     maintainer='diffdrive_pid maintainers',
     maintainer_email='maintainers@diffdrive-pid.invalid',

@@ -32,11 +32,12 @@ import time
 from typing import Any, Callable
 
 from diffdrive_pid import __version__
-from diffdrive_pid.cli.common import gains_parameters, write_atomic, write_json_atomic
 from diffdrive_pid.core.errors import UsageError
+from diffdrive_pid.core.gains import gains_parameters
 from diffdrive_pid.core.optimizers import ALGORITHMS, IterationRecord, OptimizationResult
 from diffdrive_pid.core.optimizers.base import settings_from_dict
 from diffdrive_pid.core.scenario import config_dir, read_yaml, Scenario
+from diffdrive_pid.files import write_atomic, write_json_atomic
 from diffdrive_pid.stop import StopSignals
 import numpy as np
 import yaml
@@ -62,10 +63,20 @@ def algorithm_settings(algorithm: str, config_file: str | None = None,
     return settings
 
 
-def default_output_dir(algorithm: str, shape: str) -> Path:
-    """Return ``runs/<date-time>-<algo>-<trajectory>`` under the current directory."""
+def default_output_dir(*words: str) -> Path:
+    """
+    Return a new ``runs/<date-time>-<words>`` folder name under the current directory.
+
+    A folder of that name that already exists gets a ``-2``, ``-3``, ... suffix instead, so
+    runs started within the same second never share a folder.
+    """
     stamp = datetime.datetime.now().strftime('%Y%m%d-%H%M%S')
-    return Path('runs') / f'{stamp}-{algorithm}-{shape}'
+    base = Path('runs') / '-'.join((stamp,) + words)
+    candidate, number = base, 1
+    while candidate.exists():
+        number += 1
+        candidate = base.with_name(f'{base.name}-{number}')
+    return candidate
 
 
 def prepare_output_dir(path: str | os.PathLike) -> Path:
@@ -149,6 +160,10 @@ def write_results(output: Path, gains: np.ndarray, summary_data: dict,
     if summary_data['best_gains'] is not None:
         text = ('# Best gains of a diffdrive_pid tuner run; load with\n'
                 '#   --ros-args --params-file gains.yaml\n')
+        metrics = summary_data.get('metrics')
+        if metrics is not None and metrics['diverged']:
+            text += ('# WARNING: every candidate diverged; these are the least bad gains, and '
+                     f'they diverge at t = {metrics["t_diverged"]:g} s.\n')
         text += yaml.safe_dump(gains_parameters(gains, distance_error), sort_keys=False)
         write_atomic(output / 'gains.yaml', text)
     write_json_atomic(output / 'summary.json', summary_data)

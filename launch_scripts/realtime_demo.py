@@ -27,10 +27,11 @@ import argparse
 import sys
 import time
 
-from diffdrive_pid.cli.common import ArgumentParser, check_gains, run_main
+from diffdrive_pid.cli.common import ArgumentParser, run_main
 from diffdrive_pid.cli.evaluate import (add_scenario_arguments, episode_report,
                                         gains_from_parameter_file, paper_gains,
                                         scenario_from_arguments)
+from diffdrive_pid.core.gains import check_gains
 
 DEMO_GAINS = [158.51, 30.15, 3.4, 51.19, 196.89, 0.65]
 

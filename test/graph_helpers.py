@@ -20,7 +20,7 @@ import subprocess
 import sys
 import tempfile
 
-from diffdrive_pid.cli.common import paper_gains
+from diffdrive_pid.core.gains import paper_gains
 import pytest
 
 STABLE = {'tuned': [158.51, 30.15, 3.4, 51.19, 196.89, 0.65],

@@ -19,9 +19,9 @@ import os
 import subprocess
 import sys
 
-from diffdrive_pid.cli.common import paper_gains
 from diffdrive_pid.core.control import PidPair, wrap_angle
 from diffdrive_pid.core.episode import EpisodeRunner, run_episodes, TRACE_KEYS
+from diffdrive_pid.core.gains import paper_gains
 from diffdrive_pid.core.metrics import DIVERGED_COST, METRIC_KEYS, metrics_from_traces
 from diffdrive_pid.core.model import rk4_step
 from diffdrive_pid.core.references import reference

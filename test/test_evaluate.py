@@ -20,8 +20,8 @@ import subprocess
 import sys
 
 from diffdrive_pid.__main__ import main as dispatch
-from diffdrive_pid.cli.common import paper_gains
 from diffdrive_pid.core.episode import EpisodeRunner
+from diffdrive_pid.core.gains import paper_gains
 from diffdrive_pid.core.scenario import load_scenario
 import pytest
 

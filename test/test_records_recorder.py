@@ -22,9 +22,10 @@ import subprocess
 import sys
 import time
 
+from diffdrive_pid.core.errors import RunFailure
 from diffdrive_pid.core.scenario import load_scenario
 from diffdrive_pid.records.mcap_ros2 import McapReader
-from diffdrive_pid.records.recorder import Recorder, RUN_METADATA
+from diffdrive_pid.records.recorder import Recorder, RUN_METADATA, wait_for_topics
 from geometry_msgs.msg import PoseStamped
 from mcap.reader import make_reader
 from mcap.records import Message
@@ -251,6 +252,20 @@ def test_recorder_killed_leaves_its_finished_chunks_readable(tmp_path, ros_conte
         except Exception:  # noqa: B902
             pass
     assert count == reader.message_count
+
+
+def test_waiting_for_a_topic_nobody_publishes_names_it(tmp_path, ros_context):
+    node = rclpy.create_node('waiting', context=ros_context)
+    executor = SingleThreadedExecutor(context=ros_context)
+    executor.add_node(node)
+    recorder = Recorder(node, tmp_path / 'nothing.mcap', ['/nobody_publishes_this'])
+    try:
+        with pytest.raises(RunFailure, match='cannot record /nobody_publishes_this'):
+            wait_for_topics(executor, recorder, timeout=0.5)
+    finally:
+        recorder.close()
+        executor.shutdown()
+        node.destroy_node()
 
 
 def test_recorder_bad_arguments_exit_2(tmp_path):

@@ -21,8 +21,8 @@ import subprocess
 import sys
 import time
 
-from diffdrive_pid.cli.common import paper_gains
 from diffdrive_pid.core.episode import EpisodeRunner
+from diffdrive_pid.core.gains import paper_gains
 from diffdrive_pid.core.scenario import load_scenario
 from diffdrive_pid.nodes import messages
 from diffdrive_pid.nodes.graph import InProcessGraph
@@ -152,6 +152,15 @@ def test_replay_plot_writes_the_figures(graph_run, tmp_path):
     for name in names:
         data = (tmp_path / 'figures' / name).read_bytes()
         assert data.startswith(b'\x89PNG\r\n\x1a\n') and len(data) > 10_000, name
+
+
+def test_replay_plot_into_an_unwritable_folder_fails_first(graph_run, tmp_path):
+    blocker = tmp_path / 'a-file'
+    blocker.write_text('')
+    result = replay(graph_run[0], '--plot', blocker / 'figures')
+    assert result.returncode == 2 and result.stdout == ''
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and 'is not writable' in lines[0], result.stderr
 
 
 def test_replay_without_metadata_uses_the_stamps(tmp_path):

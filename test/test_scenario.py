@@ -182,3 +182,14 @@ def test_unknown_preset_and_shape():
         load_scenario('fast')
     with pytest.raises(UsageError, match="unknown trajectory 'square' \\(known: circle, sine\\)"):
         load_scenario(shape='square')
+
+
+def test_numbers_yaml_leaves_as_strings_are_read_as_numbers(tmp_path):
+    config = tmp_path / 'fine.yaml'
+    config.write_text('sampling: {dt: 1e-3}\ntrajectory: {t_end: 1e0}\n')  # YAML 1.1 strings
+    scenario = load_scenario(config_file=config)
+    assert scenario.sampling.dt == 0.001 and scenario.trajectory.t_end == 1.0
+    assert scenario.n_steps == 1000
+    config.write_text('sampling: {dt: fast}\n')
+    with pytest.raises(UsageError, match="sampling.dt must be a number, got 'fast'"):
+        load_scenario(config_file=config)

@@ -22,9 +22,10 @@ import subprocess
 import sys
 import time
 
-from diffdrive_pid.cli.common import gains_from_parameter_file
 from diffdrive_pid.core.episode import EpisodeRunner
+from diffdrive_pid.core.gains import gains_from_parameter_file
 from diffdrive_pid.core.scenario import load_scenario
+from diffdrive_pid.tuning import default_output_dir, prepare_output_dir
 import pytest
 import rclpy
 from rclpy.parameter_client import AsyncParameterClient
@@ -120,6 +121,8 @@ def test_signal_keeps_best_so_far(tmp_path, signum, status):
     (['--algo', 'abc', '--ros-args', '-p', 'algo:=pso'], 'unknown algorithm'),
     (['--algo', 'abc', '--output', '/proc/diffdrive_pid_cannot_write'], 'not writable'),
     (['--algo'], 'expected one argument'),
+    (['--algo', 'abc', '--seed', '-1'], '--seed must be >= 0'),
+    (['--algo', 'abc', '--ros-args', '-p', 'seed:=abc'], "parameter 'seed' to 'abc'"),
 ])
 def test_bad_input_is_one_line_and_exit_2(args, message):
     result = tuner(*args)
@@ -163,3 +166,22 @@ def test_gains_file_loads_into_the_controller_node(tmp_path):
             os.killpg(controller.pid, signal.SIGKILL)
             controller.wait()
         rclpy.shutdown()
+
+
+def test_default_folders_never_collide(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    first = prepare_output_dir(default_output_dir('abc', 'circle', 'seed0'))
+    second = default_output_dir('abc', 'circle', 'seed0')
+    assert first != second and not second.exists()
+    assert first.parent == second.parent == Path('runs')
+
+
+def test_all_diverged_run_says_so(tmp_path):
+    out = tmp_path / 'run'
+    result = tuner('--algo', 'ga', '--iterations', '1', '--output', str(out))
+    assert result.returncode == 0, result.stderr
+    summary = read_summary(out)
+    assert summary['metrics']['diverged'] is True
+    assert 'every candidate diverged' in result.stdout
+    assert 'WARNING: every candidate diverged' in (out / 'gains.yaml').read_text()
+    assert gains_from_parameter_file(out / 'gains.yaml') == summary['best_gains']

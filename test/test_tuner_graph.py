@@ -31,8 +31,8 @@ import sys
 import threading
 import time
 
-from diffdrive_pid.cli.common import gains_from_parameter_file
 from diffdrive_pid.core.episode import EpisodeRunner
+from diffdrive_pid.core.gains import gains_from_parameter_file
 from diffdrive_pid.core.metrics import DIVERGED_COST, record_cost
 from diffdrive_pid.core.scenario import config_dir, load_scenario
 from graph_helpers import assert_same_metrics, stop

@@ -27,10 +27,10 @@ import argparse
 import json
 import sys
 
-from diffdrive_pid.cli.common import (ArgumentParser, check_gains, gains_from_parameter_file,
-                                      paper_gains, run_main)
+from diffdrive_pid.cli.common import ArgumentParser, run_main
 from diffdrive_pid.cli.report_format import format_gains, format_metrics_table
 from diffdrive_pid.core.errors import UsageError
+from diffdrive_pid.core.gains import check_gains, gains_from_parameter_file, paper_gains
 from diffdrive_pid.core.scenario import load_scenario
 
 

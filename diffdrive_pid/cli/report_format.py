@@ -19,6 +19,7 @@ from __future__ import annotations
 from typing import Sequence
 
 from diffdrive_pid.core.control import GAIN_NAMES
+from diffdrive_pid.core.metrics import DIVERGENCE_DISTANCE
 
 ROWS = (('e_x', 'mse_x'), ('e_y', 'mse_y'), ('e_theta', 'mse_theta'),
         ('total (eq 12)', 'mse'), ('along-track', 'mse_along'), ('lateral', 'mse_lateral'))
@@ -34,7 +35,7 @@ def format_metrics_table(record: dict, title: str = '') -> str:
     lines = [title] if title else []
     if record['diverged']:
         lines.append(f'  DIVERGED at t = {record["t_diverged"]:.2f} s (position error above '
-                     '10 m or non-finite): no MSE')
+                     f'{DIVERGENCE_DISTANCE:g} m or non-finite): no MSE')
         return '\n'.join(lines)
     lines.append(f'  {"MSE":<16}{"value":>14}')
     for label, key in ROWS:

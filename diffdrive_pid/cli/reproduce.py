@@ -24,13 +24,11 @@ Runs GA and ABC with the paper's budgets on the circle and the sine over N seeds
 from __future__ import annotations
 
 import argparse
-import datetime
-from pathlib import Path
 import sys
 
 from diffdrive_pid.cli.common import ArgumentParser, run_main
 from diffdrive_pid.core.errors import UsageError
-from diffdrive_pid.tuning import prepare_output_dir
+from diffdrive_pid.tuning import default_output_dir, prepare_output_dir
 
 
 def reproduce(argv: list[str]) -> int:
@@ -44,8 +42,7 @@ def reproduce(argv: list[str]) -> int:
     args = parser.parse_args(argv)
     if args.seeds < 1:
         raise UsageError(f'--seeds must be at least 1, got {args.seeds}')
-    stamp = datetime.datetime.now().strftime('%Y%m%d-%H%M%S')
-    output = prepare_output_dir(args.output or Path('runs') / f'{stamp}-reproduce')
+    output = prepare_output_dir(args.output or default_output_dir('reproduce'))
     from diffdrive_pid.records.paper_report import run_experiment, write_report
     experiment = run_experiment(args.seeds, args.preset, log=lambda line: print(line, flush=True))
     report = write_report(experiment, output)

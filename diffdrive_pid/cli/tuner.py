@@ -21,7 +21,8 @@
 
 Every option is also a ROS parameter of the ``tuner`` node (``--ros-args -p seed:=3``).
 Writes ``gains.yaml`` (a controller parameter file), ``summary.json`` and, with
-``--record``, ``run.mcap`` into the output folder (default ``runs/<date-time>-<algo>-<shape>``).
+``--record``, ``run.mcap`` into the output folder (default
+``runs/<date-time>-<algo>-<shape>-seed<N>``).
 Exit status: 0 done, 2 bad input, 1 a graph fault ended the run, 130/143 stopped by
 SIGINT/SIGTERM (the best result so far is written either way).
 """
@@ -76,7 +77,8 @@ def build_parser() -> ArgumentParser:
     parser.add_argument('--population', type=int, default=-1,
                         help='population (ga) or colony size (abc) (default -1: 30 or 40)')
     parser.add_argument('--output', default='', metavar='DIR',
-                        help='output folder (default: runs/<date-time>-<algo>-<trajectory>)')
+                        help='output folder (default: '
+                             'runs/<date-time>-<algo>-<trajectory>-seed<N>)')
     parser.add_argument('--record', action=argparse.BooleanOptionalAction, default=False,
                         help='also write run.mcap: progress, run parameters and the best '
                              "gains' episode through the node graph (default: off)")
@@ -103,6 +105,8 @@ def check_options(options: dict[str, Any]) -> None:
         raise UsageError(f'unknown --graph {options["graph"]!r} (known: inprocess)')
     if options['graph'] and options['backend'] != 'graph':
         raise UsageError('--graph inprocess needs --backend graph')
+    if options['seed'] < 0:
+        raise UsageError(f'--seed must be >= 0, got {options["seed"]}')
 
 
 def print_progress(record, best_x, elapsed: float, total_iterations: int) -> None:
@@ -157,7 +161,8 @@ def tune_with_node(node, options: dict[str, Any], quiet: bool = False) -> int:
     scenario = load_scenario(options['preset'], options['config'] or None,
                              options['trajectory'] or None)
     output = prepare_output_dir(options['output']
-                                or default_output_dir(algorithm, scenario.trajectory.shape))
+                                or default_output_dir(algorithm, scenario.trajectory.shape,
+                                                      f'seed{options["seed"]}'))
     with StopSignals() as stop:
         return run_tuning(node, options, algorithm, settings, scenario, output, stop, quiet)
 
@@ -252,12 +257,18 @@ def report(output: Path, result, metrics: dict | None, quiet: bool, recording=No
     if result.status == 'interrupted':
         print(f'{result.message}: keeping the best of {result.evaluations} evaluations',
               flush=True)
-    if np.all(np.isfinite(result.best_x)):
+    files = [f'{output}/summary.json']
+    if result_has_gains(result):
         print(f'best gains after {result.evaluations} evaluations: '
               f'{format_gains(result.best_x)}')
         if metrics is not None:
             print(format_metrics_table(metrics))
-    files = [f'{output}/gains.yaml', f'{output}/summary.json']
+            if metrics['diverged']:
+                print('warning: every candidate diverged; gains.yaml holds the least bad '
+                      'ones. The stable region is small (see docs/model.md): try more '
+                      'iterations, another seed or narrower bounds (lower/upper in the '
+                      'algorithm settings).', flush=True)
+        files.insert(0, f'{output}/gains.yaml')
     if recording is not None:
         files.append(str(recording.path))
     print(f'results: {", ".join(files)}', flush=True)

@@ -16,4 +16,8 @@
 
 
 class UsageError(Exception):
-    """Bad input from a user: a config key, a value, a file, an argument."""
+    """Bad input from a user: a config key, a value, a file, an argument (exit status 2)."""
+
+
+class RunFailure(Exception):
+    """A run that could not finish for a reason outside the input (exit status 1)."""

@@ -158,7 +158,18 @@ class Scenario:
                 'initial_state': self.initial_state}
 
 
+def numeric(value: Any) -> Any:
+    """Return ``value`` as a float if it is a string YAML 1.1 left unparsed, like ``1e-3``."""
+    if isinstance(value, str):
+        try:
+            return float(value)
+        except ValueError:
+            return value
+    return value
+
+
 def _number(path: str, value: Any, *, integer: bool = False) -> float | int:
+    value = numeric(value)
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise UsageError(f'{path} must be a number, got {value!r}')
     if not math.isfinite(value):

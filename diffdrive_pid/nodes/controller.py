@@ -35,14 +35,14 @@ from __future__ import annotations
 import argparse
 import math
 
-from diffdrive_pid.cli.common import ArgumentParser, check_gains, gains_from_parameter_file
+from diffdrive_pid.cli.common import ArgumentParser
 from diffdrive_pid.core.control import distance_error_mode, DISTANCE_ERROR_MODES, PidPair
 from diffdrive_pid.core.errors import UsageError
+from diffdrive_pid.core.gains import check_gains, gain_error, gains_from_parameter_file
 from diffdrive_pid.core.scenario import config_dir, Scenario
 from diffdrive_pid.nodes import messages
 from diffdrive_pid.nodes.node_support import (add_scenario_arguments, CONTROLLER_SECTIONS,
                                               run_node, ScenarioParameters)
-
 from geometry_msgs.msg import PoseStamped
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.node import Node
@@ -52,17 +52,6 @@ GAIN_PARAMETERS = ('velocity.kp', 'velocity.ki', 'velocity.kd',
                    'azimuth.kp', 'azimuth.ki', 'azimuth.kd')  # the order of GAIN_NAMES
 DEFAULT_GAINS = tuple(gains_from_parameter_file(config_dir() / 'controller.yaml'))
 NAN_ERRORS = (math.nan,) * 4
-
-
-def gain_problem(name: str, value) -> str | None:
-    """Return why ``value`` is not a valid gain for parameter ``name``, or ``None``."""
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        return f'{name} must be a number, got {value!r}'
-    if not math.isfinite(value):
-        return f'{name} must be finite, got {value}'
-    if value < 0:
-        return f'{name} must be >= 0, got {value}'
-    return None
 
 
 class ControllerNode(Node):
@@ -78,7 +67,7 @@ class ControllerNode(Node):
             self.declare_parameter(parameter, value, descriptor)
         values = [self.get_parameter(p).value for p in GAIN_PARAMETERS]
         for parameter, value in zip(GAIN_PARAMETERS, values):
-            problem = gain_problem(parameter, value)
+            problem = gain_error(parameter, value)
             if problem:
                 raise UsageError(f'{name}: {problem}')
         scenario = self.scenario_parameters.scenario
@@ -116,7 +105,7 @@ class ControllerNode(Node):
     def _on_set_parameters(self, parameters) -> SetParametersResult:
         for parameter in parameters:
             if parameter.name in GAIN_PARAMETERS:
-                problem = gain_problem(parameter.name, parameter.value)
+                problem = gain_error(parameter.name, parameter.value)
                 if problem:
                     return SetParametersResult(successful=False, reason=problem)
             if parameter.name == 'distance_error' and parameter.value not in DISTANCE_ERROR_MODES:

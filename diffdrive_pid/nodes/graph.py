@@ -32,18 +32,18 @@ from __future__ import annotations
 import time
 from typing import Callable, Sequence
 
+from diffdrive_pid.core.errors import RunFailure
+from diffdrive_pid.core.gains import gain_error
 from diffdrive_pid.core.metrics import metrics_from_traces, sample_diverged
 from diffdrive_pid.core.scenario import Scenario
 from diffdrive_pid.nodes import messages
-from diffdrive_pid.nodes.controller import (ControllerNode, DEFAULT_GAINS, GAIN_PARAMETERS,
-                                            gain_problem)
+from diffdrive_pid.nodes.controller import ControllerNode, DEFAULT_GAINS, GAIN_PARAMETERS
 from diffdrive_pid.nodes.node_support import (CONTROLLER_SECTIONS, make_executor,
                                               scenario_parameters, scenario_with_parameters,
                                               SIMULATOR_SECTIONS, TRAJECTORY_SECTIONS)
 from diffdrive_pid.nodes.simulator import SimulatorNode
 from diffdrive_pid.nodes.trajectory import TrajectoryNode
 import numpy as np
-
 import rclpy
 from rclpy.logging import LoggingSeverity
 from rclpy.parameter import Parameter, parameter_value_to_python
@@ -57,7 +57,7 @@ SPIN_PERIOD = 0.05  # longest single spin_once wait while polling, s
 END_GRACE = 1.0  # how long to wait for samples still in flight after the episode end, s
 
 
-class GraphError(Exception):
+class GraphError(RunFailure):
     """The node graph is missing a node or stopped answering (a one-line message)."""
 
 
@@ -99,6 +99,7 @@ class InProcessGraph:
         self.simulator = SimulatorNode(scenario, mode=mode, autostart=autostart, **options)
         self.controller = ControllerNode(scenario, gains=gains, **options)
         self.trajectory = TrajectoryNode(scenario, **options)
+        self._owns_executor = executor is None
         self.executor = executor if executor is not None else make_executor()
         for node in self.nodes:
             if quiet:  # for a caller that reports the episodes itself, e.g. the tuner
@@ -135,7 +136,8 @@ class InProcessGraph:
                 pass
             node.destroy_node()
         self._extra_nodes = []
-        self.executor.shutdown()
+        if self._owns_executor:
+            self.executor.shutdown()
         if self._owns_rclpy and rclpy.ok():
             rclpy.shutdown()
 
@@ -270,12 +272,13 @@ class EpisodeClient:
                                      messages.CONTROL_QOS)]
         self._resets = {'simulator': node.create_client(Trigger, messages.SIMULATOR_RESET),
                         'controller': node.create_client(Trigger, messages.CONTROLLER_RESET)}
+        before = set(node.clients)
         self._parameters = {name: AsyncParameterClient(node, name) for name in NODE_NAMES}
+        self._parameter_service_clients = [c for c in node.clients if c not in before]
         self._collection: SampleCollection | None = None
         self._ends: dict[int, dict] = {}
         self._odom_at = 0.0
         self._ready = False
-        self._gains: list[float] | None = None
         self.last_traces: dict | None = None
         self.last_episode: dict | None = None
 
@@ -388,7 +391,6 @@ class EpisodeClient:
                                   f'setting the scenario of /{name}')
             if not result.result.successful:
                 raise GraphError(f'/{name} rejected the scenario: {result.result.reason}')
-        self._gains = None
         return self.scenario
 
     def _get_parameters(self, name: str, sections: Sequence[str]) -> dict:
@@ -405,17 +407,14 @@ class EpisodeClient:
         if len(gains) != len(GAIN_PARAMETERS):
             raise ValueError(f'expected 6 gains, got {len(gains)}')
         for name, value in zip(GAIN_PARAMETERS, gains):
-            problem = gain_problem(name, value)
+            problem = gain_error(name, value)
             if problem:
                 raise ValueError(problem)
-        if gains == self._gains:
-            return
         parameters = [Parameter(name, value=value) for name, value in zip(GAIN_PARAMETERS, gains)]
         result = self._result(self._parameters['controller'].set_parameters_atomically(
             parameters), 'setting the gains of /controller')
         if not result.result.successful:
             raise GraphError(f'/controller rejected the gains: {result.result.reason}')
-        self._gains = gains
 
     def _reset(self, name: str) -> str:
         response = self._result(self._resets[name].call_async(Trigger.Request()),
@@ -499,7 +498,12 @@ class EpisodeClient:
             self.node.destroy_subscription(subscription)
         for client in self._resets.values():
             self.node.destroy_client(client)
+        for client in self._parameter_service_clients:
+            self.node.destroy_client(client)
+        self._parameter_service_clients = []
         self._subscriptions = []
+        self._resets = {}
+        self._parameters = {}
         if self._owns_executor:
             self.executor.remove_node(self.node)
             self.executor.shutdown()

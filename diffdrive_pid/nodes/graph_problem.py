@@ -122,11 +122,13 @@ class GraphProblem:
         return self.samples / self.seconds if self.seconds > 0 else None
 
     def close(self) -> None:
-        """Stop the client (and the in-process graph)."""
+        """Stop the client, and the in-process graph or the executor made here."""
         self.client.close()
         if self.graph is not None:
             self.graph.close()
             self.graph = None
+        else:
+            self.executor.shutdown()
 
 
 __all__ = ['GraphProblem']

@@ -38,6 +38,7 @@ import math
 from typing import Sequence
 
 from builtin_interfaces.msg import Time
+from diffdrive_pid.core.control import ERROR_LABELS  # noqa: F401 (the /tracking_error layout)
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry, Path
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -52,13 +53,13 @@ REFERENCE_TOPIC = 'reference'
 PATH_TOPIC = 'reference_path'
 ERROR_TOPIC = 'tracking_error'
 EPISODE_END_TOPIC = 'simulator/episode_end'
+PROGRESS_TOPIC = '/tuner/progress'
 SIMULATOR_RESET = 'simulator/reset'
 CONTROLLER_RESET = 'controller/reset'
 
 ODOM_FRAME = 'odom'
 BASE_FRAME = 'base_link'
 TORQUE_LABELS = ('tau_right', 'tau_left')
-ERROR_LABELS = ('ex', 'ey', 'etheta', 'ed')
 STAMP_PREFIX = 't_ns:'
 END_REASONS = ('completed', 'diverged', 'interrupted')
 

@@ -34,7 +34,6 @@ from diffdrive_pid.cli.evaluate import add_scenario_arguments  # noqa: F401 (re-
 from diffdrive_pid.core.errors import UsageError
 from diffdrive_pid.core.scenario import load_scenario, Scenario, scenario_from_dict
 from diffdrive_pid.stop import StopSignals
-
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 import rclpy
 from rclpy.exceptions import ParameterException
@@ -43,7 +42,7 @@ from rclpy.signals import SignalHandlerOptions
 
 SIMULATOR_SECTIONS = ('robot', 'trajectory', 'sampling', 'initial_state')
 TRAJECTORY_SECTIONS = ('trajectory', 'sampling')
-CONTROLLER_SECTIONS = ('controller', 'sampling')
+CONTROLLER_SECTIONS = ('controller', 'trajectory', 'sampling')  # t_end/dt is checked whole
 EXECUTOR_ENV = 'DIFFDRIVE_PID_EXECUTOR'  # 'events' (default) or 'single'
 
 
@@ -172,10 +171,10 @@ def run_node(build: Callable[[argparse.Namespace, Scenario], Any],
                 executor.add_node(node)
                 spin_until_shutdown(executor, stop)
         finally:
-            if node is not None:
-                node.destroy_node()
             if executor is not None:
                 executor.shutdown()
+            if node is not None:
+                node.destroy_node()
             if rclpy.ok():
                 rclpy.shutdown()
         return 0

@@ -44,8 +44,8 @@ from diffdrive_pid.core.scenario import Scenario
 from diffdrive_pid.nodes import messages
 from diffdrive_pid.nodes.node_support import (add_scenario_arguments, run_node,
                                               ScenarioParameters, SIMULATOR_SECTIONS)
-
 from rcl_interfaces.msg import SetParametersResult
+from rclpy import clock as rclpy_clock
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from std_srvs.srv import Trigger
@@ -93,8 +93,10 @@ class SimulatorNode(Node):
         self._started_at = 0.0
         self._load(self.scenario_parameters.scenario)
         self._realtime_timer = None
+        # steady, not ROS time: with use_sim_time that would wait for our own /clock
+        self._wall = rclpy_clock.Clock(clock_type=rclpy_clock.ClockType.STEADY_TIME)
         self._watchdog = self.create_timer(self.get_parameter('retry_timeout').value,
-                                           self._on_watchdog)
+                                           self._on_watchdog, clock=self._wall)
 
     # --- parameters -------------------------------------------------------------------------
 
@@ -142,7 +144,8 @@ class SimulatorNode(Node):
         self._publish_step()
         if self.mode == 'realtime':
             self._started_at = time.monotonic()
-            self._realtime_timer = self.create_timer(self.control_dt, self._on_tick)
+            self._realtime_timer = self.create_timer(self.control_dt, self._on_tick,
+                                                     clock=self._wall)
         return self.episode
 
     def _end(self, reason: str, sample: int) -> None:
@@ -196,6 +199,10 @@ class SimulatorNode(Node):
             return
         if self.mode == 'realtime':
             self.held_torques, self.held_stamp = (tau_right, tau_left), stamp
+        elif stamp is None:
+            self.get_logger().warning('ignoring /wheel_torques without a t_ns: stamp in its '
+                                      'layout: in lockstep a torque must name its step',
+                                      throttle_duration_sec=2.0)
         elif self.running and stamp == messages.stamp_ns(self.step, self.control_dt):
             self._advance(tau_right, tau_left)
 

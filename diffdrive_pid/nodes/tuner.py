@@ -25,11 +25,11 @@ from typing import Any
 
 from diffdrive_pid.core.control import GAIN_NAMES
 from diffdrive_pid.core.optimizers import IterationRecord
+from diffdrive_pid.nodes import messages
 import numpy as np
 from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
-PROGRESS_TOPIC = '/tuner/progress'
 PROGRESS_LABELS = ('iteration', 'evaluations', 'best_cost', 'elapsed_s') + GAIN_NAMES
 
 
@@ -53,7 +53,8 @@ class TunerNode(Node):
         super().__init__('tuner')
         for name, value in defaults.items():
             self.declare_parameter(name, value)
-        self.progress_publisher = self.create_publisher(Float64MultiArray, PROGRESS_TOPIC, 10)
+        self.progress_publisher = self.create_publisher(Float64MultiArray,
+                                                        messages.PROGRESS_TOPIC, 10)
 
     def settings(self) -> dict[str, Any]:
         """Return every declared parameter's current value (``--ros-args -p`` wins)."""

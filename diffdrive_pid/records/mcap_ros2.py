@@ -234,11 +234,6 @@ def stamp_kind(type_name: str) -> str | None:
     return 'time' if _stamp_path(message_class(name)) else None
 
 
-def has_stamp(type_name: str) -> bool:
-    """Return True if messages of ``type_name`` may carry a sim time (see ``stamp_kind``)."""
-    return stamp_kind(type_name) is not None
-
-
 def cdr_stamp_ns(data: bytes) -> int:
     """Return the ``builtin_interfaces/Time`` at the start of a CDR message, in ns."""
     byte_order = '<' if data[1] & 1 else '>'

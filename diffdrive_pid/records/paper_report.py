@@ -27,10 +27,10 @@ from pathlib import Path
 import time
 from typing import Callable
 
-from diffdrive_pid.cli.common import paper_gains
 from diffdrive_pid.core.control import GAIN_NAMES
 from diffdrive_pid.core.episode import EpisodeRunner
-from diffdrive_pid.core.metrics import DIVERGED_COST
+from diffdrive_pid.core.gains import paper_gains
+from diffdrive_pid.core.metrics import DIVERGED_COST, DIVERGENCE_DISTANCE
 from diffdrive_pid.core.problem import TrackingProblem
 from diffdrive_pid.core.scenario import config_dir, load_scenario, read_yaml
 from diffdrive_pid.tuning import algorithm_settings, TuningRun
@@ -179,7 +179,7 @@ def _cost(value: float) -> str:
 
 def write_report(experiment: Experiment, output: Path) -> Path:
     """Write ``report.md`` and its figures into ``output``; return the report's path."""
-    from diffdrive_pid.cli.common import write_atomic
+    from diffdrive_pid.files import write_atomic
     output.mkdir(parents=True, exist_ok=True)
     tables = read_yaml(config_dir() / 'paper_tables.yaml')
     lines = ["# The paper's experiment, reproduced", '',
@@ -212,7 +212,8 @@ def write_report(experiment: Experiment, output: Path) -> Path:
                   '~ 121 rad/s^2 per N m, and a loop with the published kp2 ~ 200 and kd2 ~ 9 '
                   'sampled at 0.01 s is unstable (see docs/model.md for the measured '
                   'stability limits). The optimizers find stable gains instead.', '']
-    lines += interpretation_notes()
+    lines += interpretation_notes(load_scenario(experiment.preset), algorithm_settings('ga'),
+                                  algorithm_settings('abc'))
     path = output / 'report.md'
     write_atomic(path, '\n'.join(lines) + '\n')
     return path
@@ -264,26 +265,35 @@ def _published(record: dict) -> str:
     return f'MSE {record["mse"]:.4e}'
 
 
-def interpretation_notes() -> list[str]:
-    """Return the report's section on interpretation choices and the paper's gaps."""
+def interpretation_notes(scenario, ga, abc) -> list[str]:
+    """Return the report's section on interpretation choices, for these settings."""
+    samples = scenario.n_steps + 1
+    t_end, dt = scenario.trajectory.t_end, scenario.sampling.dt
+    full_ga = ga.population + ga.generations * (ga.population - 1)
+    abc_budget = abc.food_sources + abc.cycles * (2 * abc.food_sources + abc.max_scouts)
     return [
         "## Interpretation choices and the paper's inconsistencies", '',
         "- `L` is half the wheel separation (the paper's 2L is the track width); "
         'Ic = 0, k = 1, c = 0 where the paper gives no value.',
         '- theta_dot = R (wR - wL) / (2L) as in eq 4; eqs 2 and 6 print the opposite sign.',
         '- Eq 9 is not usable as printed (no "=", the wheel-space M applied to [v, omega]); '
-        'eq 8 is integrated in wheel space by RK4 with the torques held over each 0.01 s sample.',
+        'eq 8 is integrated in wheel space by RK4 with the torques held over each '
+        f'{dt:g} s sample.',
         '- The distance error is signed by the along-track error by default; eq 11 taken '
         'literally (preset `paper_literal`) cannot brake once the robot is ahead.',
-        '- The cost is eq 12 over the 501 samples t = 0 ... 5 s with the unsigned distance, '
+        f'- The cost is eq 12 over the {samples} samples t = 0 ... {t_end:g} s with the unsigned '
+        'distance, '
         'i.e. mse_x + mse_y + mse_theta.',
         "- The sine path's speed is sqrt(1 + (2 pi / t_end cos phi)^2), 1 to 1.61 m/s, not "
         'the 1 m/s the paper states.',
-        "- GA: Haupt & Haupt's continuous GA, keeping 15 of 30 (selection 0.5); only "
-        'changed individuals are evaluated, so it uses fewer than the 30 + 100 x 29 = 2,930 '
-        "evaluations of a full re-evaluation. ABC: Karaboga's algorithm, 20 food sources, "
-        'limit 5, one scout per cycle (about 4,120 evaluations). The two budgets differ, as '
-        'in the paper; the tables state the evaluations each used.',
-        '- A diverged episode (position error above 10 m or non-finite) has no MSE; it ranks '
+        f"- GA: Haupt & Haupt's continuous GA, keeping {ga.keep} of {ga.population} (selection "
+        f'{ga.keep_fraction:g}); only changed individuals are evaluated, so it uses fewer than '
+        f'the {ga.population} + {ga.generations} x {ga.population - 1} = {full_ga:,} evaluations '
+        f"of a full re-evaluation. ABC: Karaboga's algorithm, {abc.food_sources} food sources, "
+        f'limit {abc.limit}, at most {abc.max_scouts} scout per cycle (at most {abc_budget:,} '
+        'evaluations). The two budgets differ, as in the paper; the tables state the '
+        'evaluations each used.',
+        f'- A diverged episode (position error above {DIVERGENCE_DISTANCE:g} m or non-finite) '
+        'has no MSE; it ranks '
         'below every finite episode, earlier divergence worse.',
     ]

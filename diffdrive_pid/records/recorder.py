@@ -40,6 +40,7 @@ import time
 from typing import Any, Mapping, Sequence
 
 from diffdrive_pid.cli.common import ArgumentParser, ros_args_split, run_main
+from diffdrive_pid.core.errors import RunFailure
 from diffdrive_pid.records.mcap_ros2 import (DEFAULT_CHUNK_SIZE, DEFAULT_FLUSH_PERIOD,
                                              McapWriter, message_class, RecordError,
                                              type_name_of)
@@ -216,14 +217,15 @@ def make_executor(node: Node) -> Any:
     return executor
 
 
-def wait_for_topics(executor: Any, recorder: Recorder, timeout: float = 10.0) -> bool:
-    """Spin until every wanted topic is subscribed and has a publisher; False on timeout."""
+def wait_for_topics(executor: Any, recorder: Recorder, timeout: float = 10.0) -> None:
+    """Spin until every wanted topic is subscribed and has a publisher, or raise RunFailure."""
     deadline = time.monotonic() + timeout
     while not (recorder.ready and all(recorder.matched(t) for t in recorder.topics)):
         if time.monotonic() > deadline:
-            return False
+            missing = [t for t in recorder.topics if not recorder.matched(t)]
+            raise RunFailure(f'cannot record {", ".join(missing)}: no publisher within '
+                             f'{timeout:g} s')
         executor.spin_once(timeout_sec=0.05)
-    return True
 
 
 def drain(executor: Any, recorder: Recorder, quiet: float = 0.1, limit: float = 2.0) -> None:

@@ -50,17 +50,17 @@ from diffdrive_pid.core.control import distance_error_mode, tracking_errors
 from diffdrive_pid.core.errors import UsageError
 from diffdrive_pid.core.metrics import DIVERGED_COST, metrics_from_traces, sample_diverged
 from diffdrive_pid.core.scenario import Scenario, scenario_from_dict
-from diffdrive_pid.nodes.messages import read_pose, STAMP_PREFIX
+from diffdrive_pid.nodes.messages import PROGRESS_TOPIC, read_pose, STAMP_PREFIX
 from diffdrive_pid.records.mcap_ros2 import (McapReader, message_class, RecordError,
                                              sim_time_ns, stamp_kind)
 from diffdrive_pid.records.recorder import RUN_METADATA
 from diffdrive_pid.stop import StopSignals
+from diffdrive_pid.tuning import prepare_output_dir
 import numpy as np
 
 ODOM_TOPIC = '/odom'
 REFERENCE_TOPIC = '/reference'
 TORQUE_TOPIC = '/wheel_torques'
-PROGRESS_TOPIC = '/tuner/progress'
 PATH_TOPIC = '/reference_path'
 CLOCK_TOPIC = '/clock'
 PROGRESS_LABELS = ('iteration', 'evaluations', 'best_cost')
@@ -518,6 +518,8 @@ def warn(message: str) -> None:
 def replay(argv: Sequence[str], ros_args: Sequence[str]) -> int:
     """Run ``replay``; returns the exit status."""
     args = parse_args(argv)
+    if args.plot:
+        prepare_output_dir(args.plot)  # an unwritable folder fails before any output
     reader = McapReader(args.file)
     if reader.warning:
         warn(reader.warning)

@@ -27,9 +27,8 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any, Sequence
 
+from diffdrive_pid.nodes import messages
 from diffdrive_pid.records.recorder import drain, Recorder, RUN_TOPICS, wait_for_topics
-
-PROGRESS_TOPIC = '/tuner/progress'
 
 
 class RunRecording:
@@ -45,7 +44,7 @@ class RunRecording:
 
     def progress(self, message) -> None:
         """Write one ``/tuner/progress`` message."""
-        self.recorder.write(PROGRESS_TOPIC, message)
+        self.recorder.write(messages.PROGRESS_TOPIC, message)
         self.recorder.flush()
 
     def episode(self, client, executor, gains: Sequence[float], namespace: str = '') -> dict:

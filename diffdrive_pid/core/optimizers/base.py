@@ -28,6 +28,7 @@ import math
 from typing import Any, Callable, Protocol
 
 from diffdrive_pid.core.errors import UsageError
+from diffdrive_pid.core.scenario import numeric
 import numpy as np
 
 
@@ -90,6 +91,7 @@ def settings_from_dict(cls: type, data: Any, where: str) -> Any:
             if isinstance(value, bool) or not isinstance(value, int):
                 raise UsageError(f'{where}: {key} must be a whole number, got {value!r}')
         elif kind == 'float':
+            value = numeric(value)
             if isinstance(value, bool) or not isinstance(value, (int, float)) \
                     or not math.isfinite(value):
                 raise UsageError(f'{where}: {key} must be a finite number, got {value!r}')

@@ -1,0 +1,95 @@
+# Copyright 2026 The diffdrive_pid Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The six gains ``[kp1, ki1, kd1, kp2, ki2, kd2]``: the rule they obey and their files.
+
+Loop 1 (velocity, ``kp1 ki1 kd1``) acts on ``e_d``, loop 2 (azimuth, ``kp2 ki2 kd2``) on
+``e_theta``. A gains file is a ROS parameter file of the controller node::
+
+    controller:
+      ros__parameters:
+        velocity: {kp: ..., ki: ..., kd: ...}
+        azimuth: {kp: ..., ki: ..., kd: ...}
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from typing import Any, Sequence
+
+from diffdrive_pid.core.control import GAIN_NAMES
+from diffdrive_pid.core.errors import UsageError
+from diffdrive_pid.core.scenario import config_dir, read_yaml
+
+
+def gain_error(name: str, value: Any) -> str | None:
+    """Return why ``value`` is not a valid gain (a finite number >= 0), or ``None``."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return f'{name} must be a number, got {value!r}'
+    if not math.isfinite(value):
+        return f'{name} must be finite, got {value}'
+    if value < 0:
+        return f'{name} must be >= 0, got {value}'
+    return None
+
+
+def check_gains(values: Sequence[Any], where: str = 'gains') -> list[float]:
+    """Return six finite, non-negative gains or raise ``UsageError``."""
+    if len(values) != len(GAIN_NAMES):
+        raise UsageError(f'{where}: expected 6 gains ({" ".join(GAIN_NAMES)}), got {len(values)}')
+    gains = []
+    for name, value in zip(GAIN_NAMES, values):
+        try:
+            number = float(value)
+        except (TypeError, ValueError):
+            raise UsageError(f'{where}: {name} is not a number: {value!r}') from None
+        problem = gain_error(name, number)
+        if problem:
+            raise UsageError(f'{where}: {problem}')
+        gains.append(number)
+    return gains
+
+
+def paper_gains(which: str) -> list[float]:
+    """Return the published gains: ``ga`` (Table 3) or ``abc`` (Table 5)."""
+    table = read_yaml(config_dir() / 'paper_gains.yaml')
+    if which not in table:
+        raise UsageError(f'unknown published gains {which!r} (known: {", ".join(table)})')
+    return check_gains(table[which], f'paper gains {which}')
+
+
+def gains_from_parameter_file(path: str | os.PathLike) -> list[float]:
+    """Read the six gains from a controller parameter file (as the tuner writes it)."""
+    data = read_yaml(path)
+    try:
+        params = data['controller']['ros__parameters']
+        values = [params['velocity'][g] for g in ('kp', 'ki', 'kd')]
+        values += [params['azimuth'][g] for g in ('kp', 'ki', 'kd')]
+    except (KeyError, TypeError):
+        raise UsageError(f'{path}: not a controller parameter file (expected controller: '
+                         'ros__parameters: velocity/azimuth: {kp, ki, kd})') from None
+    return check_gains(values, str(path))
+
+
+def gains_parameters(gains: Sequence[float], distance_error: str | None = None) -> dict:
+    """Return the controller parameter file structure for ``gains``."""
+    params: dict[str, Any] = {
+        'velocity': dict(zip(('kp', 'ki', 'kd'), map(float, gains[:3]))),
+        'azimuth': dict(zip(('kp', 'ki', 'kd'), map(float, gains[3:]))),
+    }
+    if distance_error is not None:
+        params['distance_error'] = distance_error
+    return {'controller': {'ros__parameters': params}}
