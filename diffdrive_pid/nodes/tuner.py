@@ -51,6 +51,7 @@ class TunerNode(Node):
 
     def __init__(self, defaults: dict[str, Any]) -> None:
         super().__init__('tuner')
+        self.option_names = list(defaults)
         for name, value in defaults.items():
             self.declare_parameter(name, value)
         self.progress_publisher = self.create_publisher(Float64MultiArray,
@@ -58,8 +59,8 @@ class TunerNode(Node):
 
     def settings(self) -> dict[str, Any]:
         """Return every declared parameter's current value (``--ros-args -p`` wins)."""
-        return {name: parameter.value for name, parameter in self._parameters.items()
-                if name != 'use_sim_time'}
+        return {parameter.name: parameter.value
+                for parameter in self.get_parameters(self.option_names)}
 
     def publish_progress(self, record: IterationRecord, best_x: np.ndarray | None,
                          elapsed: float) -> Float64MultiArray:
