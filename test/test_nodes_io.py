@@ -29,6 +29,7 @@ from nav_msgs.msg import Odometry, Path
 import numpy as np
 import pytest
 import rclpy
+from rclpy.qos import DurabilityPolicy, QoSProfile
 
 
 @pytest.fixture(scope='module')
@@ -81,7 +82,9 @@ class Probe:
             lambda m: self.errors.append(messages.read_labelled_array(
                 m, messages.ERROR_LABELS)), messages.STREAM_QOS)
         from rcl_interfaces.msg import Log
-        self.node.create_subscription(Log, '/rosout', lambda m: self.logs.append(m), 100)
+        # /rosout is transient-local: a late match still delivers the lines logged before it
+        rosout = QoSProfile(depth=100, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self.node.create_subscription(Log, '/rosout', lambda m: self.logs.append(m), rosout)
         self.odometry = messages.OdometryWriter()
         self.pose = messages.PoseWriter()
 
