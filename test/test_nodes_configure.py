@@ -22,6 +22,7 @@ from diffdrive_pid.nodes.graph import InProcessGraph
 from graph_helpers import assert_same_metrics, GAINS
 import pytest
 import rclpy
+from rclpy.logging import LoggingSeverity
 from rclpy.parameter import Parameter
 
 
@@ -60,3 +61,13 @@ def test_simulator_with_use_sim_time_still_steps(ros):
         record = client.run(GAINS['tuned'])
         client.close()
     assert_same_metrics(record, EpisodeRunner(scenario).run([GAINS['tuned']]).record(0))
+
+
+def test_a_quiet_graph_gives_the_log_levels_back(ros):
+    with InProcessGraph(load_scenario(), quiet=True) as graph:
+        assert graph.controller.get_logger().get_effective_level() == LoggingSeverity.ERROR
+    node = rclpy.create_node('controller')  # levels belong to the name, process-wide
+    try:
+        assert node.get_logger().get_effective_level() < LoggingSeverity.WARN
+    finally:
+        node.destroy_node()

@@ -101,6 +101,7 @@ class InProcessGraph:
         self.trajectory = TrajectoryNode(scenario, **options)
         self._owns_executor = executor is None
         self.executor = executor if executor is not None else make_executor()
+        self._quiet = quiet
         for node in self.nodes:
             if quiet:  # for a caller that reports the episodes itself, e.g. the tuner
                 node.get_logger().set_level(LoggingSeverity.ERROR)
@@ -130,6 +131,9 @@ class InProcessGraph:
     def close(self) -> None:
         """Destroy the nodes (and the executor and rclpy if this graph created them)."""
         for node in self._extra_nodes + list(self.nodes):
+            if self._quiet and node in self.nodes:
+                # levels belong to the logger's name, process-wide: give it back
+                node.get_logger().set_level(LoggingSeverity.UNSET)
             try:
                 self.executor.remove_node(node)
             except Exception:  # already removed or the executor is gone
