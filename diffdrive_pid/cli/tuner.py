@@ -109,15 +109,24 @@ def check_options(options: dict[str, Any]) -> None:
         raise UsageError(f'--seed must be >= 0, got {options["seed"]}')
 
 
-def print_progress(record, best_x, elapsed: float, total_iterations: int) -> None:
-    """Print one progress line every ``PRINT_EVERY`` iterations and at the last."""
-    if record.iteration % PRINT_EVERY and record.iteration != total_iterations:
-        return
-    rate = record.evaluations / elapsed if elapsed > 0 else float('nan')
-    best = ('   (all diverged)' if record.best_cost >= DIVERGED_COST
-            else f'{record.best_cost:.4e}')
-    print(f'iteration {record.iteration:4d}/{total_iterations}  evaluations '
-          f'{record.evaluations:6d}  best cost {best}  {rate:8.0f} episodes/s', flush=True)
+class ProgressPrinter:
+    """Print a progress line every ``PRINT_EVERY`` iterations and at the last one."""
+
+    def __init__(self, total_iterations: int) -> None:
+        self.total = total_iterations
+        self.last = (0, 0.0)  # evaluations and elapsed seconds at the previous line
+
+    def __call__(self, record, best_x, elapsed: float) -> None:
+        """Print the line of ``record`` if it is due; the rate is since the previous line."""
+        if record.iteration % PRINT_EVERY and record.iteration != self.total:
+            return
+        evaluations, seconds = record.evaluations - self.last[0], elapsed - self.last[1]
+        self.last = (record.evaluations, elapsed)
+        rate = evaluations / seconds if seconds > 0 else float('nan')
+        best = ('   (all diverged)' if record.best_cost >= DIVERGED_COST
+                else f'{record.best_cost:.4e}')
+        print(f'iteration {record.iteration:4d}/{self.total}  evaluations '
+              f'{record.evaluations:6d}  best cost {best}  {rate:8.0f} episodes/s', flush=True)
 
 
 def tune(argv: list[str]) -> int:
@@ -190,7 +199,7 @@ def run_tuning(node, options: dict[str, Any], algorithm: str, settings, scenario
         if not quiet:
             print(f'tuning {scenario.trajectory.shape} with {algorithm} ({options["backend"]} '
                   f'backend), seed {options["seed"]}, {total} iterations', flush=True)
-            run.progress.append(lambda r, x, e: print_progress(r, x, e, total))
+            run.progress.append(ProgressPrinter(total))
         result = run.run()
         metrics = final_metrics(problem, result, recording, scenario)
         extra = {'gains_file': 'gains.yaml' if result_has_gains(result) else None,
