@@ -20,7 +20,9 @@ import subprocess
 import sys
 import tempfile
 
+from diffdrive_pid.core.episode import EpisodeRunner
 from diffdrive_pid.core.gains import paper_gains
+from diffdrive_pid.core.scenario import load_scenario
 import pytest
 
 STABLE = {'tuned': [158.51, 30.15, 3.4, 51.19, 196.89, 0.65],
@@ -40,6 +42,16 @@ def assert_same_metrics(graph_record: dict, core_record: dict) -> None:
             assert graph_record[key] is None, key
         else:
             assert graph_record[key] == pytest.approx(value, rel=1e-9, abs=0.0), key
+
+
+def assert_graph_episode_is_the_core(client, preset: str, shape: str, gains: str) -> dict:
+    """Run ``GAINS[gains]`` on ``preset`` / ``shape`` through ``client``; return the core's."""
+    scenario = load_scenario(preset, None, shape)
+    client.configure(scenario)
+    record = client.run(GAINS[gains])
+    core = EpisodeRunner(scenario).run([GAINS[gains]]).record(0)
+    assert_same_metrics(record, core)
+    return core
 
 
 def start_node(name: str, *args: str) -> subprocess.Popen:

@@ -17,7 +17,7 @@
 from diffdrive_pid.core.episode import EpisodeRunner
 from diffdrive_pid.core.scenario import load_scenario, merge, scenario_from_dict
 from diffdrive_pid.nodes.graph import InProcessGraph
-from graph_helpers import assert_same_metrics, GAINS, STABLE
+from graph_helpers import assert_graph_episode_is_the_core, assert_same_metrics, GAINS, STABLE
 import numpy as np
 import pytest
 import rclpy
@@ -48,11 +48,7 @@ def client(graph):
 @pytest.mark.parametrize('shape', ['circle', 'sine'])
 @pytest.mark.parametrize('gains', sorted(GAINS))
 def test_graph_metrics_equal_the_core(client, preset, shape, gains):
-    scenario = load_scenario(preset, None, shape)
-    client.configure(scenario)
-    record = client.run(GAINS[gains])
-    core = EpisodeRunner(scenario).run([GAINS[gains]]).record(0)
-    assert_same_metrics(record, core)
+    core = assert_graph_episode_is_the_core(client, preset, shape, gains)
     if preset == 'default':
         assert core['diverged'] == (gains in ('ga', 'abc'))
 

@@ -16,10 +16,9 @@
 
 import signal
 
-from diffdrive_pid.core.episode import EpisodeRunner
 from diffdrive_pid.core.scenario import load_scenario
 from diffdrive_pid.nodes.graph import EpisodeClient
-from graph_helpers import assert_same_metrics, GAINS, output, start_node, stop
+from graph_helpers import assert_graph_episode_is_the_core, GAINS, output, start_node, stop
 import pytest
 import rclpy
 
@@ -48,10 +47,7 @@ def client(node_processes):
 @pytest.mark.parametrize('shape', ['circle', 'sine'])
 @pytest.mark.parametrize('gains', sorted(GAINS))
 def test_separate_processes_give_the_core_metrics(client, preset, shape, gains):
-    scenario = load_scenario(preset, None, shape)
-    client.configure(scenario)
-    record = client.run(GAINS[gains])
-    assert_same_metrics(record, EpisodeRunner(scenario).run([GAINS[gains]]).record(0))
+    assert_graph_episode_is_the_core(client, preset, shape, gains)
 
 
 def test_the_nodes_stop_cleanly_on_sigint(client, node_processes):
