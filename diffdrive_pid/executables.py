@@ -26,6 +26,8 @@ EXECUTABLES = {
     'replay': 'diffdrive_pid.records.replay:main',
     'reproduce': 'diffdrive_pid.cli.reproduce:main',
     'simulator': 'diffdrive_pid.nodes.simulator:main',
+    'mujoco_simulator': 'diffdrive_pid.nodes.mujoco_simulator:main',
+    'validate': 'diffdrive_pid.cli.validate:main',
     'controller': 'diffdrive_pid.nodes.controller:main',
     'trajectory': 'diffdrive_pid.nodes.trajectory:main',
     'episode': 'diffdrive_pid.cli.episode:main',

@@ -38,3 +38,9 @@ cost:
   smoothness_weight: 0.0   #       + smoothness_weight mean(dtau_R^2 + dtau_L^2)
 initial_state: matched     # matched | v1 | rest
 initial_offset: {x: 0.0, y: 0.0, theta: 0.0}   # added to the start pose [m, m, rad]
+plant:                     # the MuJoCo plant, used with --plant mujoco (docs/mujoco.md)
+  mjcf: ''                 # your own MJCF file; '' = generated from robot.*
+  timestep: 0.001          # MuJoCo's timestep [s]; must divide the control step dt / substeps
+  right_actuator: right_motor   # the wheel motors and the chassis body (base_link, free joint)
+  left_actuator: left_motor     # of the MJCF
+  chassis_body: chassis

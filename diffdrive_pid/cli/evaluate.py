@@ -16,7 +16,7 @@
 ``evaluate``: one closed-loop episode on the core model, as a table or one JSON object.
 
     evaluate --gains KP1 KI1 KD1 KP2 KI2 KD2 [--trajectory circle|sine]
-             [--config FILE] [--preset NAME] [--json]
+             [--config FILE] [--preset NAME] [--plant model|mujoco] [--json]
     evaluate --paper-gains ga|abc ...     # Table 3 / Table 5
     evaluate --gains-file gains.yaml ...  # a controller parameter file (tuner output)
     evaluate ... --scenarios SET.yaml [--holdout] [--aggregate mean|worst|cvar:ALPHA]
@@ -25,6 +25,8 @@ One episode prints the MSE and effort tables and the margins of both linearised 
 (``core.margins``; in ``--json`` under ``margins``). With ``--scenarios`` every training
 scenario of the set (or, with ``--holdout``, every held-out one) is run: one row each, then
 the aggregate and the held-out style summary (diverged fraction, MSE quantiles, peak torque).
+``--plant mujoco`` runs the episodes on MuJoCo (``diffdrive_pid.physics``) instead of the
+core's model; the margins are always the model's linearised loops.
 """
 
 from __future__ import annotations
@@ -98,9 +100,10 @@ def switches_line(scenario) -> str:
     return 'switches: ' + (', '.join(parts) if parts else "none (the paper's ideal loop)")
 
 
-def episode_report(scenario, gains, record: dict) -> str:
-    """Return the table ``evaluate`` and ``episode`` print."""
-    title = (f'{scenario.trajectory.shape}, distance_error={scenario.distance_error}, '
+def episode_report(scenario, gains, record: dict, plant: str = 'model') -> str:
+    """Return the table ``evaluate`` and ``episode`` print (``plant`` named unless the model)."""
+    on = '' if plant == 'model' else f' on {plant}'
+    title = (f'{scenario.trajectory.shape}{on}, distance_error={scenario.distance_error}, '
              f'{scenario.n_steps + 1} samples of {scenario.sampling.dt:g} s\n'
              f'  {switches_line(scenario)}\n'
              f'  gains: {format_gains(gains)}')
@@ -120,6 +123,8 @@ def build_parser() -> ArgumentParser:
                         help="with --scenarios: the set's held-out scenarios")
     parser.add_argument('--aggregate', default='mean', metavar='mean|worst|cvar:ALPHA',
                         help='with --scenarios: how the costs fold into one (default: mean)')
+    parser.add_argument('--plant', default='model', metavar='model|mujoco',
+                        help="the robot: the core's model (default) or MuJoCo")
     parser.add_argument('--json', action='store_true', help='print one JSON object')
     return parser
 
@@ -127,20 +132,21 @@ def build_parser() -> ArgumentParser:
 def evaluate(argv: list[str] | None = None) -> int:
     """Parse, run the episodes on the core, print the result."""
     args = build_parser().parse_args(argv)
+    from diffdrive_pid.physics import check_plant, episode_runner
+    check_plant(args.plant)
     gains = gains_from_arguments(args)
     if args.scenarios:
         return evaluate_set(args, gains)
     if args.holdout:
         raise UsageError('--holdout needs --scenarios')
     scenario = scenario_from_arguments(args)
-    from diffdrive_pid.core.episode import EpisodeRunner
     from diffdrive_pid.core.margins import loop_margins, margins_record
-    record = EpisodeRunner(scenario).run([gains]).record(0)
+    record = episode_runner(scenario, args.plant).run([gains]).record(0)
     margins = margins_record(loop_margins(scenario, gains))
     if args.json:
         print(json.dumps(dict(record, margins=margins)))
     else:
-        print(episode_report(scenario, gains, record))
+        print(episode_report(scenario, gains, record, args.plant))
         print(format_margins_table(margins))
     return 0
 
@@ -164,13 +170,15 @@ def evaluate_set(args: argparse.Namespace, gains: list[float]) -> int:
     labels = scenario_set.holdout_labels if args.holdout else scenario_set.training_labels
     overrides = (scenario_set.holdout_overrides if args.holdout
                  else scenario_set.training_overrides)
-    records = evaluate_scenarios(scenarios, gains)
+    from diffdrive_pid.physics import runner_factory
+    records = evaluate_scenarios(scenarios, gains, runner_factory(args.plant))
     costs = [record_cost(record, scenario.trajectory.t_end)
              for record, scenario in zip(records, scenarios)]
     aggregate_cost = float(how([costs])[0])
     summary = holdout_summary(records)
     if args.json:
-        print(json.dumps({'set': scenario_set.name, 'which': which, 'gains': gains,
+        print(json.dumps({'set': scenario_set.name, 'which': which, 'plant': args.plant,
+                          'gains': gains,
                           'aggregate': str(how), 'aggregate_cost': aggregate_cost,
                           'summary': summary,
                           'results': labelled_results(labels, overrides, records)}))

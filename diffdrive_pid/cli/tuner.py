@@ -19,7 +19,8 @@
           [--config FILE] [--preset NAME] [--algo-config FILE]
           [--scenarios SET.yaml [--aggregate mean|worst|cvar:ALPHA]]
           [--min-phase-margin DEG] [--min-delay-margin S]
-          [--seed N] [--backend model|graph] [--graph inprocess] [--iterations N]
+          [--seed N] [--backend model|graph] [--graph inprocess] [--plant model|mujoco]
+          [--iterations N]
           [--population N] [--evaluations N] [--warm-start K K K K K K]
           [--output DIR] [--record | --no-record] [--ros-args ...]
 
@@ -31,7 +32,9 @@ first member or sample, the CMA-ES mean, the Nelder-Mead start).
 
 With ``--scenarios`` the cost is the aggregate over the set's training scenarios, and the best
 gains are checked on its held-out sample at the end (``holdout`` in summary.json, always on
-the core model). ``--min-phase-margin`` / ``--min-delay-margin`` rank every candidate whose
+the tuning's plant). ``--plant mujoco`` scores every episode on MuJoCo instead of the core's
+model (``diffdrive_pid.physics``; with ``--backend graph --graph inprocess`` the graph's
+simulator is ``mujoco_simulator``). ``--min-phase-margin`` / ``--min-delay-margin`` rank every candidate whose
 linearised loops miss them below every candidate that meets them.
 
 Every option is also a ROS parameter of the ``tuner`` node (``--ros-args -p seed:=3``).
@@ -61,6 +64,7 @@ from diffdrive_pid.core.robust import CONSTRAINED_COST
 from diffdrive_pid.core.scenario import load_scenario
 from diffdrive_pid.core.scenario_set import (holdout_line, holdout_summary, load_scenario_set,
                                              parse_aggregate)
+from diffdrive_pid.physics import check_plant, episode_runner, runner_factory
 from diffdrive_pid.stop import StopSignals
 from diffdrive_pid.tuning import (algorithm_settings, BACKENDS, default_output_dir,
                                   ITERATION_KEYS, prepare_output_dir, summary, TuningRun,
@@ -95,6 +99,9 @@ def build_parser() -> ArgumentParser:
                              'episodes on the ROS node graph')
     parser.add_argument('--graph', default='', metavar='inprocess',
                         help='with --backend graph: start the three nodes in this process')
+    parser.add_argument('--plant', default='model', metavar='model|mujoco',
+                        help="the robot the episodes run on: the core's model (default) or "
+                             'MuJoCo')
     parser.add_argument('--iterations', type=int, default=-1,
                         help="generations (ga) or cycles (abc) (default -1: the table's 100)")
     parser.add_argument('--population', type=int, default=-1,
@@ -131,7 +138,8 @@ def parameter_defaults(args: argparse.Namespace) -> dict[str, Any]:
     """Return the node parameters, with the command line's values as their defaults."""
     return {'algo': args.algo, 'trajectory': args.trajectory, 'config': args.config,
             'preset': args.preset, 'algo_config': args.algo_config, 'seed': args.seed,
-            'backend': args.backend, 'graph': args.graph, 'iterations': args.iterations,
+            'backend': args.backend, 'graph': args.graph, 'plant': args.plant,
+            'iterations': args.iterations,
             'population': args.population, 'evaluations': args.evaluations,
             'warm_start': (list(args.warm_start) if args.warm_start is not None
                            else list(NO_WARM_START)),
@@ -152,6 +160,10 @@ def check_options(options: dict[str, Any]) -> None:
         raise UsageError(f'unknown --graph {options["graph"]!r} (known: inprocess)')
     if options['graph'] and options['backend'] != 'graph':
         raise UsageError('--graph inprocess needs --backend graph')
+    check_plant(options['plant'])
+    if options['plant'] != 'model' and options['backend'] == 'graph' and not options['graph']:
+        raise UsageError('--plant with --backend graph needs --graph inprocess (a running '
+                         "graph's plant is whichever simulator node it runs)")
     if options['seed'] < 0:
         raise UsageError(f'--seed must be >= 0, got {options["seed"]}')
     if options['evaluations'] < -1:
@@ -250,13 +262,15 @@ def build_problem(options: dict[str, Any], scenario, settings, node, stop: StopS
     from diffdrive_pid.core.robust import fast_runner, MarginConstraints, RobustProblem
     constraints = MarginConstraints(**required_margins(options, scenario_set))
     scenarios = scenario_set.training if scenario_set is not None else [scenario]
+    plant = options['plant']
     if options['backend'] == 'model':
         from diffdrive_pid.core.problem import TrackingProblem
-        problems = [TrackingProblem(s, settings.lower, settings.upper) for s in scenarios]
+        problems = [TrackingProblem(s, settings.lower, settings.upper, episode_runner(s, plant))
+                    for s in scenarios]
     else:
         from diffdrive_pid.nodes.graph_problem import GraphProblem
         graph = GraphProblem(node, scenario, settings.lower, settings.upper, stop=stop,
-                             inprocess=options['graph'] == 'inprocess')
+                             inprocess=options['graph'] == 'inprocess', plant=plant)
         if scenario_set is None and not constraints.active:
             return graph
         problems = graph.views(scenarios)
@@ -265,7 +279,7 @@ def build_problem(options: dict[str, Any], scenario, settings, node, stop: StopS
     labels = scenario_set.training_labels if scenario_set is not None else [
         scenario.trajectory.shape]
     nominal = scenario_set.nominal if scenario_set is not None else [scenario]
-    fast = fast_runner(scenarios) if options['backend'] == 'model' else None
+    fast = fast_runner(scenarios) if options['backend'] == 'model' and plant == 'model' else None
     return RobustProblem(problems, labels, options['aggregate'], settings.lower, settings.upper,
                          constraints, nominal, fast)
 
@@ -334,13 +348,14 @@ def run_tuning(node, options: dict[str, Any], algorithm: str, settings, scenario
                     f'scenarios, aggregate {options["aggregate"]})' if scenario_set is not None
                     else scenario.trajectory.shape)
             length = f'{budget} evaluations' if budget else f'{total} iterations'
+            on = '' if options['plant'] == 'model' else f', {options["plant"]} plant'
             print(f'tuning {what} with {algorithm} ({options["backend"]} '
-                  f'backend), seed {options["seed"]}, {length}', flush=True)
+                  f'backend{on}), seed {options["seed"]}, {length}', flush=True)
             run.progress.append(ProgressPrinter(total, len(getattr(problem, 'problems', [0])),
                                                 budget))
         result = run.run()
-        metrics = final_metrics(problem, result, recording, scenario)
-        extra = {'gains_file': 'gains.yaml' if result_has_gains(result) else None,
+        metrics = final_metrics(problem, result, recording, scenario, options['plant'])
+        extra = {'plant': options['plant'], 'gains_file': 'gains.yaml' if result_has_gains(result) else None,
                  'mcap_file': recording.path.name if recording is not None else None,
                  'graph_samples_per_second': getattr(problem, 'steps_per_second', None)}
         if result_has_gains(result) and result.status != 'failed':
@@ -374,8 +389,8 @@ def robust_results(problem, gains, scenario, scenario_set, options: dict[str, An
 
     ``margins``: both loops' margins about each nominal path (``core.margins``); with a set,
     ``scenario_set``, ``aggregate``, ``training`` (the record on each training scenario, from
-    the problem's backend) and ``holdout`` (the core's records on the held-out sample, with
-    their ``holdout_summary``).
+    the problem's backend) and ``holdout`` (the records on the held-out sample, on the core's
+    model or with ``--plant mujoco`` on MuJoCo, with their ``holdout_summary``).
     """
     from diffdrive_pid.core.margins import loop_margins, margins_record
     from diffdrive_pid.core.robust import evaluate_scenarios, labelled_results
@@ -386,7 +401,7 @@ def robust_results(problem, gains, scenario, scenario_set, options: dict[str, An
     if scenario_set is None:
         return out
     training = problem.scenario_records(gains)
-    holdout = evaluate_scenarios(scenario_set.holdout, gains)
+    holdout = evaluate_scenarios(scenario_set.holdout, gains, runner_factory(options['plant']))
     out.update({
         'scenario_set': {'name': scenario_set.name, 'source': scenario_set.source,
                          'preset': scenario_set.preset},
@@ -395,7 +410,7 @@ def robust_results(problem, gains, scenario, scenario_set, options: dict[str, An
                                      scenario_set.training_overrides, training),
         'training_summary': holdout_summary(training),
         'holdout': None if not holdout else dict(
-            holdout_summary(holdout), backend='model',
+            holdout_summary(holdout), backend=options['plant'],
             results=labelled_results(scenario_set.holdout_labels,
                                      scenario_set.holdout_overrides, holdout))})
     return out
@@ -419,7 +434,7 @@ def result_has_gains(result) -> bool:
     return bool(np.all(np.isfinite(result.best_x)))
 
 
-def final_metrics(problem, result, recording, scenario) -> dict | None:
+def final_metrics(problem, result, recording, scenario, plant: str = 'model') -> dict | None:
     """
     Return the best gains' metrics from the problem's own backend (or ``None``).
 
@@ -440,7 +455,8 @@ def final_metrics(problem, result, recording, scenario) -> dict | None:
             else:
                 from diffdrive_pid.nodes.graph import InProcessGraph
                 from diffdrive_pid.nodes.graph_problem import INPROCESS_NAMESPACE
-                with InProcessGraph(scenario, quiet=True, namespace=INPROCESS_NAMESPACE) as graph:
+                with InProcessGraph(scenario, quiet=True, namespace=INPROCESS_NAMESPACE,
+                                    plant=plant) as graph:
                     graph.add_node(recording.node)
                     client = graph.client()
                     client.wait_for_graph()

@@ -22,13 +22,19 @@ import numpy as np
 
 
 class TrackingProblem:
-    """Scores gain vectors ``[kp1, ki1, kd1, kp2, ki2, kd2]`` by episodes on the core model."""
+    """
+    Scores gain vectors ``[kp1, ki1, kd1, kp2, ki2, kd2]`` by episodes on the core model.
+
+    ``runner`` (default ``EpisodeRunner(scenario)``) may be any object with its ``run``, such
+    as ``physics.episode_runner(scenario, 'mujoco')``.
+    """
 
     n_var = 6
 
-    def __init__(self, scenario: Scenario, lower: float = 0.0, upper: float = 200.0) -> None:
+    def __init__(self, scenario: Scenario, lower: float = 0.0, upper: float = 200.0,
+                 runner=None) -> None:
         self.scenario = scenario
-        self.runner = EpisodeRunner(scenario)
+        self.runner = runner if runner is not None else EpisodeRunner(scenario)
         self.lower = np.full(self.n_var, float(lower))
         self.upper = np.full(self.n_var, float(upper))
 

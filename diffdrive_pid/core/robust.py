@@ -28,7 +28,7 @@ with the shortfall, so an optimizer still sees a slope towards the feasible regi
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Sequence
+from typing import Callable, Sequence
 
 from diffdrive_pid.core.episode import EpisodeRunner
 from diffdrive_pid.core.fast_episode import BLOCK, FastRunner
@@ -108,20 +108,25 @@ class RobustProblem:
     @classmethod
     def for_set(cls, scenario_set, aggregate: str | Aggregate = 'mean',
                 constraints: MarginConstraints | None = None,
-                bounds: tuple[float, float] | None = None) -> 'RobustProblem':
+                bounds: tuple[float, float] | None = None,
+                make_runner: Callable | None = None) -> 'RobustProblem':
         """
-        Return the problem a ``ScenarioSet`` poses on the core model.
+        Return the problem a ``ScenarioSet`` poses on the core model (or ``make_runner``'s).
 
         ``bounds`` and ``constraints`` default to the set's own (``bounds``, ``constraints``),
-        else ``[0, 200]`` and none.
+        else ``[0, 200]`` and none. ``make_runner(scenario)`` gives another plant's runner
+        (e.g. ``physics.runner_factory('mujoco')``); the vectorised kernel is the core's only.
         """
         from diffdrive_pid.core.problem import TrackingProblem
         lower, upper = bounds or scenario_set.bounds or (0.0, 200.0)
         if constraints is None:
             constraints = MarginConstraints(**scenario_set.constraints)
-        problems = [TrackingProblem(s, lower, upper) for s in scenario_set.training]
+        problems = [TrackingProblem(s, lower, upper,
+                                    None if make_runner is None else make_runner(s))
+                    for s in scenario_set.training]
+        fast = fast_runner(scenario_set.training) if make_runner is None else None
         return cls(problems, scenario_set.training_labels, aggregate, lower, upper,
-                   constraints, scenario_set.nominal, fast_runner(scenario_set.training))
+                   constraints, scenario_set.nominal, fast)
 
     def cost_matrix(self, candidates: np.ndarray) -> np.ndarray:
         """
@@ -181,6 +186,7 @@ def labelled_results(labels: Sequence[str], overrides: Sequence[dict],
             for label, values, record in zip(labels, overrides, records)]
 
 
-def evaluate_scenarios(scenarios: Sequence[Scenario], gains: Sequence[float]) -> list[dict]:
-    """Return the core's metrics record of ``gains`` on each scenario (a held-out check)."""
-    return [EpisodeRunner(scenario).run([gains]).record(0) for scenario in scenarios]
+def evaluate_scenarios(scenarios: Sequence[Scenario], gains: Sequence[float],
+                       make_runner: Callable = EpisodeRunner) -> list[dict]:
+    """Return the metrics record of ``gains`` on each scenario (the core's, by default)."""
+    return [make_runner(scenario).run([gains]).record(0) for scenario in scenarios]

@@ -27,6 +27,8 @@ optional user file merged over that. Keys::
     cost:           {effort_weight, smoothness_weight}
     initial_state:  matched                  # matched | v1 | rest
     initial_offset: {x, y, theta}            # added to the start pose [m, m, rad]
+    plant:          {mjcf, timestep, right_actuator, left_actuator, chassis_body}
+                                             # the MuJoCo plant (``--plant mujoco``)
 
 ``controller.torque_limit`` left out (or ``null``) takes ``robot.tau_max``.
 """
@@ -52,7 +54,7 @@ import yaml
 INITIAL_STATES = ('matched', 'v1', 'rest')
 PACKAGE = 'diffdrive_pid'
 SECTIONS = ('robot', 'trajectory', 'sampling', 'controller', 'sensing', 'cost', 'initial_state',
-            'initial_offset')
+            'initial_offset', 'plant')
 MAX_SEED = 2 ** 63 - 1
 QUOTE_LIMIT = 60  # at most this many characters of a user value in a message
 MAX_YAML_BYTES = 16 * 2 ** 20  # a config or set file larger than this is refused
@@ -181,6 +183,23 @@ class InitialOffset:
 
 
 @dataclass(frozen=True)
+class PlantParams:
+    """
+    The MuJoCo plant (``diffdrive_pid.physics``), used when ``--plant mujoco`` is chosen.
+
+    ``mjcf`` '' means the robot's MJCF generated from ``robot.*``; a user's file names its two
+    wheel motors (``right_actuator``, ``left_actuator``) and the chassis body (its frame is
+    ``base_link``, with a free joint). ``timestep`` (s) must divide the control step.
+    """
+
+    mjcf: str = ''
+    timestep: float = 0.001
+    right_actuator: str = 'right_motor'
+    left_actuator: str = 'left_motor'
+    chassis_body: str = 'chassis'
+
+
+@dataclass(frozen=True)
 class Scenario:
     """Everything an episode depends on."""
 
@@ -192,6 +211,7 @@ class Scenario:
     cost: CostParams = field(default_factory=CostParams)
     initial_state: str = 'matched'
     initial_offset: InitialOffset = field(default_factory=InitialOffset)
+    plant: PlantParams = field(default_factory=PlantParams)
 
     @property
     def distance_error(self) -> str:
@@ -272,7 +292,7 @@ class Scenario:
                 'sampling': asdict(self.sampling), 'controller': asdict(self.controller),
                 'sensing': asdict(self.sensing), 'cost': asdict(self.cost),
                 'initial_state': self.initial_state,
-                'initial_offset': asdict(self.initial_offset)}
+                'initial_offset': asdict(self.initial_offset), 'plant': asdict(self.plant)}
 
 
 def numeric(value: Any) -> Any:
@@ -337,6 +357,12 @@ def _optional_number(path: str, value: Any) -> float | None:
     return None if value is None else _number(path, value)
 
 
+def _text(path: str, value: Any) -> str:
+    if not isinstance(value, str) or len(value) > 4096 or '\0' in value:
+        raise UsageError(f'{path} must be a string, got {quote(value)}')
+    return value
+
+
 def scenario_from_dict(data: Any) -> Scenario:
     """Build and validate a scenario from its YAML structure (unknown keys are errors)."""
     if not isinstance(data, dict):
@@ -364,6 +390,9 @@ def scenario_from_dict(data: Any) -> Scenario:
                                               data.get('initial_state', 'matched')),
         initial_offset=_section('initial_offset', data.get('initial_offset', {}),
                                 InitialOffset),
+        plant=_section('plant', data.get('plant', {}), PlantParams,
+                       {name: _text for name in ('mjcf', 'right_actuator', 'left_actuator',
+                                                 'chassis_body')}),
     )
     return validated(scenario)
 
@@ -408,6 +437,8 @@ def validated(scenario: Scenario) -> Scenario:
     for name, value in non_negative.items():
         if not value >= 0:
             raise UsageError(f'{name} must be >= 0, got {value}')
+    if not scenario.plant.timestep > 0:
+        raise UsageError(f'plant.timestep must be > 0, got {scenario.plant.timestep}')
     if scenario.sensing.seed > MAX_SEED:
         raise UsageError(f'sensing.seed must be < 2^63, got {scenario.sensing.seed}')
     if scenario.sensing.delay_samples > scenario.n_steps:

@@ -86,12 +86,13 @@ class InProcessGraph:
     ``EpisodeClient`` on the same executor. ``quiet`` logs only the nodes' errors (the
     per-episode divergence warnings are left to the caller). ``namespace`` (e.g.
     ``/tuner_graph``) puts every name, ``/clock`` included, under it, so this graph cannot
-    talk to another one on the same ROS domain. Use as a context manager.
+    talk to another one on the same ROS domain. ``plant`` ``mujoco`` starts
+    ``mujoco_simulator``'s node instead of ``simulator``'s. Use as a context manager.
     """
 
     def __init__(self, scenario: Scenario, gains: Sequence[float] = DEFAULT_GAINS,
                  mode: str = 'lockstep', autostart: bool = False, executor=None,
-                 quiet: bool = False, namespace: str = '') -> None:
+                 quiet: bool = False, namespace: str = '', plant: str = 'model') -> None:
         self.scenario = scenario
         self._owns_rclpy = not rclpy.ok()
         if self._owns_rclpy:
@@ -99,7 +100,10 @@ class InProcessGraph:
         self._extra_nodes = []
         self.namespace = namespace.rstrip('/')
         options = namespace_options(self.namespace)
-        self.simulator = SimulatorNode(scenario, mode=mode, autostart=autostart, **options)
+        simulator = SimulatorNode
+        if plant == 'mujoco':
+            from diffdrive_pid.nodes.mujoco_simulator import MujocoSimulatorNode as simulator
+        self.simulator = simulator(scenario, mode=mode, autostart=autostart, **options)
         self.controller = ControllerNode(scenario, gains=gains, **options)
         self.trajectory = TrajectoryNode(scenario, **options)
         self._owns_executor = executor is None

@@ -50,14 +50,15 @@ class GraphProblem:
 
     def __init__(self, node, scenario: Scenario, lower: float = 0.0, upper: float = 200.0,
                  stop: Any = None, inprocess: bool = False, episode_timeout: float = 60.0,
-                 stall_timeout: float = 5.0) -> None:
+                 stall_timeout: float = 5.0, plant: str = 'model') -> None:
         self.scenario = scenario
         self.lower = np.full(self.n_var, float(lower))
         self.upper = np.full(self.n_var, float(upper))
         self.stop = stop
         self.graph = None
         if inprocess:
-            self.graph = InProcessGraph(scenario, quiet=True, namespace=INPROCESS_NAMESPACE)
+            self.graph = InProcessGraph(scenario, quiet=True, namespace=INPROCESS_NAMESPACE,
+                                        plant=plant)
             self.graph.add_node(node)
             self.executor = self.graph.executor
             self.client = self.graph.client(timeout=episode_timeout,

@@ -159,6 +159,11 @@ class ScenarioParameters:
             return SetParametersResult(successful=False, reason=str(error))
         return SetParametersResult(successful=True)
 
+    @property
+    def pending(self) -> Scenario | None:
+        """Return the scenario that the last successful ``check`` would make current."""
+        return self._pending
+
     def commit(self, parameters) -> bool:
         """Make the checked scenario current; returns True if it changed."""
         if self._pending is None or not any(p.name in self.names for p in parameters):

@@ -44,7 +44,8 @@ import time
 
 from diffdrive_pid.cli.common import ArgumentParser
 from diffdrive_pid.core.errors import UsageError
-from diffdrive_pid.core.model import body_velocity, limit_torque, rk4_step
+from diffdrive_pid.core.model import body_velocity, limit_torque
+from diffdrive_pid.core.plant import ModelPlant, Plant
 from diffdrive_pid.core.scenario import Scenario
 from diffdrive_pid.core.sensing import PoseSensor
 from diffdrive_pid.nodes import messages
@@ -60,14 +61,21 @@ MODES = ('lockstep', 'realtime')
 
 
 class SimulatorNode(Node):
-    """The robot of eq 8: state ``[x, y, theta, omega_R, omega_L]``, one RK4 step per torque."""
+    """
+    The robot of eq 8: state ``[x, y, theta, omega_R, omega_L]``, one RK4 step per torque.
+
+    The plant is ``make_plant(scenario)`` (a ``core.plant.Plant``); ``mujoco_simulator``
+    subclasses this node with MuJoCo's. ``SECTIONS`` are the scenario sections it declares.
+    """
+
+    SECTIONS = SIMULATOR_SECTIONS
 
     def __init__(self, scenario: Scenario | None = None, mode: str = 'lockstep',
                  autostart: bool = True, retry_timeout: float = 0.1,
                  name: str = 'simulator', **kwargs) -> None:
         super().__init__(name, **kwargs)
         self.scenario_parameters = ScenarioParameters(self, scenario or Scenario(),
-                                                      SIMULATOR_SECTIONS)
+                                                      self.SECTIONS)
         self.declare_parameter('mode', mode)
         self.declare_parameter('autostart', autostart)
         self.declare_parameter('retry_timeout', float(retry_timeout))
@@ -126,20 +134,33 @@ class SimulatorNode(Node):
             self._check_own({p.name: p.value for p in parameters})
         except UsageError as error:
             return SetParametersResult(successful=False, reason=str(error))
-        return self.scenario_parameters.check(parameters) or SetParametersResult(successful=True)
+        result = self.scenario_parameters.check(parameters)
+        if result is not None and result.successful:
+            try:
+                self.check_plant(self.scenario_parameters.pending)
+            except UsageError as error:
+                return SetParametersResult(successful=False, reason=str(error))
+        return result or SetParametersResult(successful=True)
+
+    def make_plant(self, scenario: Scenario) -> Plant:
+        """Return the plant of ``scenario``: the core's RK4 model."""
+        return ModelPlant(scenario)
+
+    def check_plant(self, scenario: Scenario) -> None:
+        """Raise ``UsageError`` if ``scenario`` has no plant (the model has one always)."""
 
     def _load(self, scenario: Scenario) -> None:
         """Take the scenario's model, sampling and initial state (at the start of an episode)."""
         self.scenario = scenario
         self.params = scenario.robot.packed()
         self.tau_max = scenario.robot.tau_max
+        self.plant = self.make_plant(scenario)
         self.sensor = PoseSensor(scenario)
         self.initial = tuple(float(v) for v in scenario.initial_state_vector())
         self.control_dt = scenario.control_dt
         self.substeps = scenario.sampling.substeps
         self.last_step = scenario.n_steps * self.substeps
         self.mode = self.get_parameter('mode').value
-        rk4_step(*self.initial, 0.0, 0.0, self.params, self.control_dt)  # compiled before t = 0
 
     # --- episodes ---------------------------------------------------------------------------
 
@@ -151,7 +172,7 @@ class SimulatorNode(Node):
         self.episode += 1
         self.running = True
         self.step = 0
-        self.state = self.initial
+        self.state = self.plant.reset(self.initial)
         self.seen = self.sensor.measure(0, self.state)
         self.held_torques = (0.0, 0.0)
         self.held_stamp = None
@@ -194,7 +215,7 @@ class SimulatorNode(Node):
         self.joint_publisher.publish(self.joints.message(
             messages.stamp_ns(self.step, self.control_dt), self.state[3], self.state[4],
             tau_right, tau_left))
-        self.state = rk4_step(*self.state, tau_right, tau_left, self.params, self.control_dt)
+        self.state = self.plant.step(tau_right, tau_left)
         self.step += 1
         self.seen = self.sensor.measure(self.step, self.state)
         self._publish_step()

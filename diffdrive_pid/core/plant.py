@@ -1,0 +1,185 @@
+# Copyright 2026 The diffdrive_pid Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Plants as objects, and the closed-loop episode over any plant, one control step at a time.
+
+A plant has ``reset(state) -> state`` and ``step(tau_right, tau_left) -> state`` (one control
+step ``h`` with the torques held; ``state = (x, y, theta, omega_R, omega_L)``, ``theta``
+continuous). ``ModelPlant`` is the core's RK4 model (what the ``simulator`` node steps);
+``diffdrive_pid.physics.MujocoPlant`` is MuJoCo. ``PlantEpisodeRunner`` runs the episode of
+``core.episode`` in Python over such a plant with the same jitted pieces (errors, sensing
+rule, PID pair, limits, metrics), so a plant the batch kernel cannot call is scored the same
+way; over ``ModelPlant`` it gives the kernel's numbers (tested to 1e-12).
+"""
+
+from __future__ import annotations
+
+from concurrent.futures import ThreadPoolExecutor
+from typing import Callable, Protocol
+
+from diffdrive_pid.core.control import (distance_error_mode, GAIN_NAMES, MEMORY_SIZE,
+                                        pid_pair_step, tracking_errors)
+from diffdrive_pid.core.episode import _RECORDED, EpisodeBatch, TRACE_KEYS
+from diffdrive_pid.core.metrics import (accumulate_distance_error, accumulate_sample,
+                                        accumulate_torques, finalize, sample_diverged,
+                                        SUM_SIZE)
+from diffdrive_pid.core.model import limit_torque, rk4_step
+from diffdrive_pid.core.references import reference
+from diffdrive_pid.core.scenario import Scenario
+from diffdrive_pid.core.sensing import PoseSensor
+import numpy as np
+
+State = tuple[float, float, float, float, float]
+
+
+class Plant(Protocol):
+    """What the episode loop and the simulator nodes need of a plant."""
+
+    def reset(self, state: State) -> State:
+        """Put the robot in ``state`` (at rest on the floor); return the state it is in."""
+
+    def step(self, tau_right: float, tau_left: float) -> State:
+        """Hold the torques over one control step; return the new state."""
+
+
+class ModelPlant:
+    """The core's model of eq 8, one RK4 step of ``h`` per control step."""
+
+    def __init__(self, scenario: Scenario) -> None:
+        self.params = scenario.robot.packed()
+        self.h = scenario.control_dt
+        self.state: State = tuple(float(v) for v in scenario.initial_state_vector())
+        rk4_step(*self.state, 0.0, 0.0, self.params, self.h)  # compiled before t = 0
+
+    def reset(self, state: State) -> State:
+        """Take ``state`` as it is."""
+        self.state = tuple(float(v) for v in state)
+        return self.state
+
+    def step(self, tau_right: float, tau_left: float) -> State:
+        """One RK4 step of ``h``."""
+        self.state = rk4_step(*self.state, tau_right, tau_left, self.params, self.h)
+        return self.state
+
+
+class PlantEpisodeRunner:
+    """
+    ``EpisodeRunner``'s interface over a plant object: ``run(gains) -> EpisodeBatch``.
+
+    ``make_plant(scenario)`` builds one plant per worker thread; ``threads`` episodes run at
+    once (worth it when the plant releases the GIL, as MuJoCo does).
+    """
+
+    def __init__(self, scenario: Scenario, make_plant: Callable[[Scenario], Plant],
+                 threads: int = 1) -> None:
+        self.scenario = scenario
+        ref = reference(scenario.trajectory, scenario.control_times())
+        self.ref_x, self.ref_y, self.ref_theta = (np.asarray(ref.x, dtype=float),
+                                                  np.asarray(ref.y, dtype=float),
+                                                  np.asarray(ref.theta, dtype=float))
+        self.initial = tuple(float(v) for v in scenario.initial_state_vector())
+        self.mode = distance_error_mode(scenario.distance_error)
+        self.settings = scenario.controller.packed()
+        self.make_plant = make_plant
+        self.threads = max(1, int(threads))
+        self._plants = [make_plant(scenario)]
+
+    def _plant(self, worker: int) -> Plant:
+        while len(self._plants) <= worker:
+            self._plants.append(self.make_plant(self.scenario))
+        return self._plants[worker]
+
+    def episode(self, gains, plant: Plant, traces: np.ndarray | None = None
+                ) -> tuple[np.ndarray, int]:
+        """
+        Run one episode of ``gains`` on ``plant``: ``core.episode._episode`` step for step.
+
+        Returns the metric sums and the diverged sample (-1: none); fills ``traces``
+        (``N + 1, len(TRACE_KEYS) - 1``) if given.
+        """
+        scenario = self.scenario
+        gains = np.ascontiguousarray(gains, dtype=float)
+        h, substeps, n_steps, mode = (scenario.control_dt, scenario.sampling.substeps,
+                                      scenario.n_steps, self.mode)
+        tau_max, saturation_limit = scenario.robot.tau_max, scenario.saturation_limit
+        sensor = PoseSensor(scenario) if scenario.sensing.active else None
+        ref_x, ref_y, ref_theta, settings = self.ref_x, self.ref_y, self.ref_theta, self.settings
+        memory = np.zeros(MEMORY_SIZE)
+        sums = np.zeros(SUM_SIZE)
+        state = plant.reset(self.initial)
+        for k in range(n_steps + 1):
+            for s in range(substeps):
+                j = k * substeps + s
+                x, y, theta = state[0], state[1], state[2]
+                error_x, error_y, error_theta, distance_error = tracking_errors(
+                    x, y, theta, ref_x[j], ref_y[j], ref_theta[j], mode)
+                seen_theta_error, seen_distance_error = error_theta, distance_error
+                if sensor is not None:
+                    seen = sensor.measure(j, state)
+                    _, _, seen_theta_error, seen_distance_error = tracking_errors(
+                        seen[0], seen[1], seen[2], ref_x[j], ref_y[j], ref_theta[j], mode)
+                tau_right, tau_left, _, _ = pid_pair_step(
+                    gains, seen_distance_error, seen_theta_error, memory, h, settings)
+                tau_right = limit_torque(tau_right, tau_max)
+                tau_left = limit_torque(tau_left, tau_max)
+                if s == 0:
+                    if traces is not None:
+                        traces[k] = (x, y, theta, ref_x[j], ref_y[j], ref_theta[j], error_x,
+                                     error_y, error_theta, seen_distance_error, tau_right,
+                                     tau_left)
+                    if sample_diverged(error_x, error_y, error_theta):
+                        return sums, k
+                    accumulate_sample(sums, error_x, error_y, error_theta, theta)
+                    accumulate_distance_error(sums, seen_distance_error)
+                    if k == n_steps:
+                        return sums, -1
+                accumulate_torques(sums, tau_right, tau_left, saturation_limit)
+                state = plant.step(tau_right, tau_left)
+        return sums, -1
+
+    def run(self, gains, traces: bool = False, parallel: bool | None = None) -> EpisodeBatch:
+        """Run one episode per row of ``gains`` (N, 6); ``parallel`` False: one thread."""
+        gains = np.ascontiguousarray(np.atleast_2d(np.asarray(gains, dtype=float)))
+        if gains.ndim != 2 or gains.shape[1] != len(GAIN_NAMES):
+            raise ValueError(f'gains must have shape (N, 6), got {gains.shape}')
+        n, scenario = gains.shape[0], self.scenario
+        n_steps = scenario.n_steps
+        trace_array = np.full((n, n_steps + 1, _RECORDED), np.nan) if traces else None
+        sums = np.zeros((n, SUM_SIZE))
+        diverged_index = np.full(n, -1, dtype=np.int64)
+        workers = 1 if parallel is False else min(self.threads, n)
+
+        def work(worker: int) -> None:
+            plant = self._plant(worker)
+            for i in range(worker, n, workers):
+                sums[i], diverged_index[i] = self.episode(
+                    gains[i], plant, None if trace_array is None else trace_array[i])
+
+        if workers == 1:
+            work(0)
+        else:
+            for worker in range(workers):
+                self._plant(worker)  # built here, not in the threads
+            with ThreadPoolExecutor(workers) as pool:
+                list(pool.map(work, range(workers)))
+        metrics = finalize(sums, diverged_index, n_steps + 1, scenario.sampling.dt,
+                           scenario.trajectory.t_end, scenario.cost.effort_weight,
+                           scenario.cost.smoothness_weight)
+        trace_dict = None
+        if traces:
+            trace_dict = {'t': np.broadcast_to(scenario.sample_times(), (n, n_steps + 1))}
+            for column, key in enumerate(TRACE_KEYS[1:]):
+                trace_dict[key] = trace_array[:, :, column]
+        return EpisodeBatch(metrics=metrics, traces=trace_dict)
