@@ -34,8 +34,8 @@ With ``--scenarios`` the cost is the aggregate over the set's training scenarios
 gains are checked on its held-out sample at the end (``holdout`` in summary.json, always on
 the tuning's plant). ``--plant mujoco`` scores every episode on MuJoCo instead of the core's
 model (``diffdrive_pid.physics``; with ``--backend graph --graph inprocess`` the graph's
-simulator is ``mujoco_simulator``). ``--min-phase-margin`` / ``--min-delay-margin`` rank every candidate whose
-linearised loops miss them below every candidate that meets them.
+simulator is ``mujoco_simulator``). ``--min-phase-margin`` / ``--min-delay-margin`` rank
+every candidate whose linearised loops miss them below every candidate that meets them.
 
 Every option is also a ROS parameter of the ``tuner`` node (``--ros-args -p seed:=3``).
 Writes ``gains.yaml`` (a controller parameter file), ``summary.json`` and, with
@@ -355,7 +355,8 @@ def run_tuning(node, options: dict[str, Any], algorithm: str, settings, scenario
                                                 budget))
         result = run.run()
         metrics = final_metrics(problem, result, recording, scenario, options['plant'])
-        extra = {'plant': options['plant'], 'gains_file': 'gains.yaml' if result_has_gains(result) else None,
+        extra = {'plant': options['plant'],
+                 'gains_file': 'gains.yaml' if result_has_gains(result) else None,
                  'mcap_file': recording.path.name if recording is not None else None,
                  'graph_samples_per_second': getattr(problem, 'steps_per_second', None)}
         if result_has_gains(result) and result.status != 'failed':

@@ -88,7 +88,7 @@ def robot_mjcf(robot: RobotParams, timestep: float) -> str:
              if robot.tau_max > 0 else '')
 
     def wheel(name: str, side: float) -> str:
-        return f'''
+        return f"""
       <body name="{name}_wheel" pos="0 {side * L!r} 0">
         <joint name="{name}_wheel_joint" type="hinge" axis="0 1 0" damping="{robot.c!r}"/>
         <inertial pos="0 0 0" mass="{robot.mw!r}"
@@ -97,9 +97,10 @@ def robot_mjcf(robot: RobotParams, timestep: float) -> str:
               condim="3" group="3"/>
         <geom name="{name}_wheel_visual" type="cylinder" size="{R!r} {WHEEL_WIDTH / 2!r}"
               zaxis="0 1 0" contype="0" conaffinity="0" group="1"/>
-      </body>'''
+      </body>"""
 
-    return f'''<mujoco model="diffdrive_pid">
+    wheels = wheel('right', -1.0) + wheel('left', 1.0)
+    return f"""<mujoco model="diffdrive_pid">
   <compiler angle="radian"/>
   <option timestep="{timestep!r}" integrator="implicitfast" cone="elliptic" impratio="100"
           noslip_iterations="{NOSLIP_ITERATIONS}"/>
@@ -116,7 +117,7 @@ def robot_mjcf(robot: RobotParams, timestep: float) -> str:
             pos="{ahead * caster_x!r} 0 {caster_z!r}" friction="0 0 0" condim="1"/>
       <geom name="anti_tip_caster" type="sphere" size="{caster_radius!r}"
             pos="{-ahead * caster_x!r} 0 {caster_z + ANTI_TIP_CLEARANCE!r}" friction="0 0 0"
-            condim="1"/>{wheel("right", -1.0)}{wheel("left", 1.0)}
+            condim="1"/>{wheels}
     </body>
   </worldbody>
   <actuator>
@@ -124,4 +125,4 @@ def robot_mjcf(robot: RobotParams, timestep: float) -> str:
     <motor name="left_motor" joint="left_wheel_joint" gear="{robot.k!r}"{limit}/>
   </actuator>
 </mujoco>
-'''
+"""

@@ -165,7 +165,7 @@ class MujocoPlant:
         return self.state
 
     def step(self, tau_right: float, tau_left: float) -> State:
-        """Hold the torques for one control step (``MujocoModel.steps`` MuJoCo steps)."""
+        """Hold both torques over one control step: ``MujocoModel.steps`` MuJoCo steps."""
         model, data = self.mujoco_model, self.data
         data.ctrl[model.actuators[0]] = tau_right
         data.ctrl[model.actuators[1]] = tau_left
