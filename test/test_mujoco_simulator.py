@@ -24,6 +24,7 @@ from diffdrive_pid.nodes.graph import InProcessGraph
 from diffdrive_pid.physics import episode_runner
 from graph_helpers import assert_same_metrics, output, start_node, stop
 import pytest
+from rcl_interfaces.srv import GetParameters
 import rclpy
 from rclpy.parameter import Parameter
 
@@ -54,10 +55,24 @@ def test_the_mujoco_graph_gives_the_plant_mujoco_metrics(client, preset, shape):
         assert_same_metrics(record, expected)
 
 
+def wait_for_parameters(node_name: str, timeout: float) -> None:
+    """Wait until ``node_name`` answers parameter requests (its own rclpy context)."""
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    try:
+        node = rclpy.create_node('test_wait_for_simulator', context=context)
+        client = node.create_client(GetParameters, f'{node_name}/get_parameters')
+        assert client.wait_for_service(timeout_sec=timeout), f'{node_name} did not start'
+        node.destroy_node()
+    finally:
+        rclpy.shutdown(context=context)
+
+
 def test_mujoco_simulator_runs_as_a_process_under_the_episode_cli():
     processes = [start_node('mujoco_simulator', '--no-autostart'), start_node('controller'),
                  start_node('trajectory')]
     try:
+        wait_for_parameters('/simulator', timeout=60.0)  # importing MuJoCo takes its time
         result = subprocess.run([sys.executable, '-m', 'diffdrive_pid', 'episode', '--gains',
                                  *map(str, GAINS['robust']), '--json'],
                                 capture_output=True, text=True, timeout=120)

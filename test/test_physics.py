@@ -50,8 +50,8 @@ def test_generated_mjcf_has_the_model_mass_inertia_and_wheel_loads():
     for body in range(1, model.nbody):
         offset = model.body_pos[body] if body != chassis else np.zeros(3)
         centre = offset + model.body_ipos[body]
-        yaw += model.body_inertia[body][2] + model.body_mass[body] * (centre[0] ** 2
-                                                                        + centre[1] ** 2)
+        arm = centre[0] ** 2 + centre[1] ** 2
+        yaw += model.body_inertia[body][2] + model.body_mass[body] * arm
     assert yaw == pytest.approx(robot.inertia, rel=1e-6)
     # at rest each wheel carries g (mw + mc / 4) (the caster at 2 d carries the rest)
     data = mujoco.MjData(model)
