@@ -1,0 +1,93 @@
+# Copyright 2026 The diffdrive_pid Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""``validate``: the model against MuJoCo, open and closed loop, written as a report."""
+
+import json
+import subprocess
+import sys
+
+from diffdrive_pid.core.scenario import load_scenario
+from diffdrive_pid.core.scenario_set import load_scenario_set
+from diffdrive_pid.physics import episode_runner
+from diffdrive_pid.records.validation import open_loop
+import pytest
+
+
+@pytest.fixture(scope='module')
+def validation(tmp_path_factory):
+    output = tmp_path_factory.mktemp('validate')
+    result = subprocess.run([sys.executable, '-m', 'diffdrive_pid', 'validate', '--output',
+                             str(output), '--json'], capture_output=True, text=True,
+                            timeout=600)
+    assert result.returncode == 0, result.stderr
+    return output, json.loads(result.stdout)
+
+
+def test_open_loop_mujoco_stays_within_millimetres_of_the_model(validation):
+    _, data = validation
+    for shape in ('circle', 'sine'):
+        summary = data['open_loop']['nominal-tuned'][shape]
+        assert summary['final_position_difference_m'] < 0.02  # 4.6-5.6 mm measured
+        assert summary['max_heading_difference_rad'] < 0.05
+
+
+def test_robust_gains_hold_on_mujoco_and_nominal_ones_lose_more(validation):
+    _, data = validation
+    rows = {(r['gains_label'], r['scenario'], r['path']): r for r in data['closed_loop']}
+    for shape in ('circle', 'sine'):
+        for where in ('default', 'robust_default nominal'):
+            robust = rows[('robust-tuned', where, shape)]
+            assert not robust['mujoco']['diverged'], (where, shape)
+            assert robust['mse_ratio'] < 5.0, (where, shape)
+        # the paper's idealised gains, at the edge of stability, lose most on MuJoCo's circle
+        assert rows[('nominal-tuned', 'default', 'circle')]['mse_ratio'] > \
+            rows[('robust-tuned', 'default', 'circle')]['mse_ratio']
+        assert rows[('published ABC', 'default', shape)]['model']['diverged']
+
+
+def test_the_report_holds_what_the_code_computes(validation):
+    output, data = validation
+    report = (output / 'report.md').read_text()
+    for name in ('open_loop_position_difference.png', 'paths_circle.png', 'paths_sine.png'):
+        assert (output / name).stat().st_size > 1000
+        assert f']({name})' in report
+    assert json.loads((output / 'validation.json').read_text()) == data
+    gains = data['gains']['robust-tuned']['sine']
+    scenario = load_scenario_set('robust_default').nominal[1]
+    assert scenario.trajectory.shape == 'sine'
+    mujoco = episode_runner(scenario, 'mujoco', threads=1).run([gains]).record(0)
+    row = [r for r in data['closed_loop'] if r['gains_label'] == 'robust-tuned'
+           and r['scenario'] == 'robust_default nominal' and r['path'] == 'sine'][0]
+    assert row['mujoco']['mse'] == pytest.approx(mujoco['mse'], rel=1e-12)
+    assert f'{row["mujoco"]["mse"]:.3e}' in report
+
+
+def test_open_loop_refuses_diverging_gains():
+    with pytest.raises(ValueError, match='do not diverge'):
+        open_loop(load_scenario(), [100.0, 0.0, 4.5167, 200.0, 0.0, 9.0333])
+
+
+@pytest.mark.parametrize('argv, message', [
+    (['--scenarios', 'no_such_set'], 'no_such_set'),
+    (['--seed', '-1'], '--seed must be in'),
+])
+def test_bad_input_is_one_line_and_exit_2(tmp_path, argv, message):
+    result = subprocess.run([sys.executable, '-m', 'diffdrive_pid', 'validate', '--output',
+                             str(tmp_path / 'out'), *argv], capture_output=True, text=True,
+                            timeout=120)
+    assert result.returncode == 2
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and message in lines[0], result.stderr
+    assert not (tmp_path / 'out').exists()
