@@ -17,11 +17,13 @@ Run one lockstep episode through the simulator, controller and trajectory nodes 
 
     python launch_scripts/run_episode.py --gains KP1 KI1 KD1 KP2 KI2 KD2
         | --paper-gains ga|abc | --gains-file FILE
-        [--trajectory circle|sine] [--config FILE] [--preset NAME] [--json] [--record FILE]
+        [--trajectory circle|sine] [--config FILE] [--preset NAME] [--plant model|mujoco]
+        [--json] [--record FILE]
 
 Prints what `evaluate` prints for the same arguments (the core computes the same numbers);
 --record writes the episode's topics (/clock, /odom, /reference, /reference_path,
-/wheel_torques, /tracking_error) to an MCAP file with the run metadata.
+/wheel_torques, /tracking_error) to an MCAP file with the run metadata. --plant mujoco starts
+mujoco_simulator's node instead of simulator's (the MuJoCo graph in this process).
 """
 
 import argparse
@@ -40,6 +42,8 @@ def build_parser() -> ArgumentParser:
                             epilog=__doc__.split('\n\n', 2)[2])
     add_gains_arguments(parser)
     add_scenario_arguments(parser)
+    parser.add_argument('--plant', default='model', choices=('model', 'mujoco'),
+                        help="the simulator's plant: the core's model (default) or MuJoCo")
     parser.add_argument('--json', action='store_true', help='print one JSON object')
     parser.add_argument('--record', metavar='FILE',
                         help="also record the episode's topics to this MCAP file")
@@ -52,7 +56,7 @@ def run_episode(argv: list) -> int:
     gains = gains_from_arguments(args)
     scenario = scenario_from_arguments(args)
     from diffdrive_pid.nodes.graph import InProcessGraph
-    with InProcessGraph(scenario) as graph:
+    with InProcessGraph(scenario, plant=args.plant) as graph:
         client = graph.client()
         client.wait_for_graph()
         recorder = None
@@ -66,7 +70,7 @@ def run_episode(argv: list) -> int:
                 drain(graph.executor, recorder)
                 recorder.close()
         client.close()
-    print_record(record, scenario, gains, args.json)
+    print_record(record, scenario, gains, args.json, args.plant)
     return 0
 
 

@@ -222,9 +222,9 @@ def format_margins_table(margins: dict) -> str:
     return '\n'.join(lines)
 
 
-def print_record(record: dict, scenario, gains, as_json: bool) -> None:
+def print_record(record: dict, scenario, gains, as_json: bool, plant: str = 'model') -> None:
     """Print an episode's metrics: one JSON object, or the table."""
-    print(json.dumps(record) if as_json else episode_report(scenario, gains, record))
+    print(json.dumps(record) if as_json else episode_report(scenario, gains, record, plant))
 
 
 def main() -> int:

@@ -200,8 +200,8 @@ def write_validation(validation: Validation, output: Path) -> Path:
              f'{validation.seed} --scenarios {validation.scenario_set}`; every number below is '
              'what that run printed. MuJoCo runs the MJCF generated from `robot.*` '
              '(`diffdrive_pid.physics.mjcf`, timestep `plant.timestep`); both plants get the '
-             "same PID code, sensing rule and limits (`core.plant`).", '',
-             '## Open loop: the model\'s torques replayed on MuJoCo', '',
+             'same PID code, sensing rule and limits (`core.plant`).', '',
+             "## Open loop: the model's torques replayed on MuJoCo", '',
              '| torques of | path | max position diff [mm] | at t_end [mm] | '
              'max heading diff [mrad] |', '|---|---|---|---|---|']
     for label, runs in validation.open_loop.items():
