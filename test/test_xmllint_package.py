@@ -43,6 +43,7 @@ ROSDEP_KEYS = {
     'cma': 'python3-cma-pip',
     'pymoo': 'python3-pymoo-pip',
     'mujoco': 'python3-mujoco-pip',
+    'ray': 'python3-ray-pip',
 }
 ROS_MODULES = ('rclpy', 'ament_index_python', 'ament_flake8', 'ament_pep257', 'builtin_interfaces',
                'rcl_interfaces', 'rosgraph_msgs', 'std_srvs')

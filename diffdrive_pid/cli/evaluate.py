@@ -24,7 +24,8 @@
 One episode prints the MSE and effort tables and the margins of both linearised loops
 (``core.margins``; in ``--json`` under ``margins``). With ``--scenarios`` every training
 scenario of the set (or, with ``--holdout``, every held-out one) is run: one row each, then
-the aggregate and the held-out style summary (diverged fraction, MSE quantiles, peak torque).
+the aggregate and the held-out style summary (diverged fraction, MSE quantiles, peak torque);
+``--cluster ray`` runs them as Ray tasks, one per scenario (the same records).
 ``--plant mujoco`` runs the episodes on MuJoCo (``diffdrive_pid.physics``) instead of the
 core's model; the margins are always the model's linearised loops.
 """
@@ -37,7 +38,7 @@ import sys
 
 from diffdrive_pid.cli.common import ArgumentParser, run_main
 from diffdrive_pid.cli.report_format import format_gains, format_metrics_table
-from diffdrive_pid.core.errors import UsageError
+from diffdrive_pid.core.errors import RunFailure, UsageError
 from diffdrive_pid.core.gains import check_gains, gains_from_parameter_file, paper_gains
 from diffdrive_pid.core.scenario import load_scenario
 
@@ -125,6 +126,10 @@ def build_parser() -> ArgumentParser:
                         help='with --scenarios: how the costs fold into one (default: mean)')
     parser.add_argument('--plant', default='model', metavar='model|mujoco',
                         help="the robot: the core's model (default) or MuJoCo")
+    parser.add_argument('--cluster', default='none', metavar='none|ray',
+                        help='with --scenarios: one Ray task per scenario (default: none)')
+    parser.add_argument('--ray-address', default='', metavar='auto|HOST:PORT',
+                        help='with --cluster ray: join this cluster (default: a local one)')
     parser.add_argument('--json', action='store_true', help='print one JSON object')
     return parser
 
@@ -132,8 +137,14 @@ def build_parser() -> ArgumentParser:
 def evaluate(argv: list[str] | None = None) -> int:
     """Parse, run the episodes on the core, print the result."""
     args = build_parser().parse_args(argv)
+    from diffdrive_pid.cluster import check_cluster
     from diffdrive_pid.physics import check_plant, episode_runner
     check_plant(args.plant)
+    check_cluster(args.cluster)
+    if args.cluster != 'none' and not args.scenarios:
+        raise UsageError('--cluster ray needs --scenarios (one episode is not worth a cluster)')
+    if args.ray_address and args.cluster != 'ray':
+        raise UsageError('--ray-address needs --cluster ray')
     gains = gains_from_arguments(args)
     if args.scenarios:
         return evaluate_set(args, gains)
@@ -170,8 +181,19 @@ def evaluate_set(args: argparse.Namespace, gains: list[float]) -> int:
     labels = scenario_set.holdout_labels if args.holdout else scenario_set.training_labels
     overrides = (scenario_set.holdout_overrides if args.holdout
                  else scenario_set.training_overrides)
-    from diffdrive_pid.physics import runner_factory
-    records = evaluate_scenarios(scenarios, gains, runner_factory(args.plant))
+    if args.cluster == 'ray':
+        from diffdrive_pid.cluster import RayCluster, RayEvaluator
+        from diffdrive_pid.core.optimizers import StopOptimization
+        cluster = RayCluster(args.ray_address)
+        try:
+            records = RayEvaluator(cluster, scenarios, args.plant).records(gains)
+        except StopOptimization as error:
+            raise RunFailure(error.message) from None
+        finally:
+            cluster.close()
+    else:
+        from diffdrive_pid.physics import runner_factory
+        records = evaluate_scenarios(scenarios, gains, runner_factory(args.plant))
     costs = [record_cost(record, scenario.trajectory.t_end)
              for record, scenario in zip(records, scenarios)]
     aggregate_cost = float(how([costs])[0])

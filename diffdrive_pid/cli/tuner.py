@@ -20,7 +20,7 @@
           [--scenarios SET.yaml [--aggregate mean|worst|cvar:ALPHA]]
           [--min-phase-margin DEG] [--min-delay-margin S]
           [--seed N] [--backend model|graph] [--graph inprocess] [--plant model|mujoco]
-          [--iterations N]
+          [--cluster none|ray [--ray-address auto|HOST:PORT]] [--iterations N]
           [--population N] [--evaluations N] [--warm-start K K K K K K]
           [--output DIR] [--record | --no-record] [--ros-args ...]
 
@@ -34,7 +34,9 @@ With ``--scenarios`` the cost is the aggregate over the set's training scenarios
 gains are checked on its held-out sample at the end (``holdout`` in summary.json, always on
 the tuning's plant). ``--plant mujoco`` scores every episode on MuJoCo instead of the core's
 model (``diffdrive_pid.physics``; with ``--backend graph --graph inprocess`` the graph's
-simulator is ``mujoco_simulator``). ``--min-phase-margin`` / ``--min-delay-margin`` rank
+simulator is ``mujoco_simulator``). ``--cluster ray`` scores each batch as Ray tasks (a local
+Ray instance sized to this machine, or the cluster at ``--ray-address``); the results are the
+same bit for bit. ``--min-phase-margin`` / ``--min-delay-margin`` rank
 every candidate whose linearised loops miss them below every candidate that meets them.
 
 Every option is also a ROS parameter of the ``tuner`` node (``--ros-args -p seed:=3``).
@@ -57,6 +59,7 @@ from typing import Any
 from diffdrive_pid.cli.common import (ArgumentParser, fail, print_error, ros_args_split,
                                       run_main)
 from diffdrive_pid.cli.report_format import format_gains, format_metrics_table
+from diffdrive_pid.cluster import check_cluster
 from diffdrive_pid.core.errors import UsageError
 from diffdrive_pid.core.metrics import DIVERGED_COST
 from diffdrive_pid.core.optimizers import ALGORITHMS
@@ -102,6 +105,11 @@ def build_parser() -> ArgumentParser:
     parser.add_argument('--plant', default='model', metavar='model|mujoco',
                         help="the robot the episodes run on: the core's model (default) or "
                              'MuJoCo')
+    parser.add_argument('--cluster', default='none', metavar='none|ray',
+                        help='ray: run the episodes of each batch as Ray tasks (default: none)')
+    parser.add_argument('--ray-address', default='', metavar='auto|HOST:PORT',
+                        help='with --cluster ray: join this cluster (default: start a local '
+                             'Ray instance sized to the machine)')
     parser.add_argument('--iterations', type=int, default=-1,
                         help="generations (ga) or cycles (abc) (default -1: the table's 100)")
     parser.add_argument('--population', type=int, default=-1,
@@ -139,6 +147,7 @@ def parameter_defaults(args: argparse.Namespace) -> dict[str, Any]:
     return {'algo': args.algo, 'trajectory': args.trajectory, 'config': args.config,
             'preset': args.preset, 'algo_config': args.algo_config, 'seed': args.seed,
             'backend': args.backend, 'graph': args.graph, 'plant': args.plant,
+            'cluster': args.cluster, 'ray_address': args.ray_address,
             'iterations': args.iterations,
             'population': args.population, 'evaluations': args.evaluations,
             'warm_start': (list(args.warm_start) if args.warm_start is not None
@@ -164,6 +173,12 @@ def check_options(options: dict[str, Any]) -> None:
     if options['plant'] != 'model' and options['backend'] == 'graph' and not options['graph']:
         raise UsageError('--plant with --backend graph needs --graph inprocess (a running '
                          "graph's plant is whichever simulator node it runs)")
+    check_cluster(options['cluster'])
+    if options['cluster'] != 'none' and options['backend'] != 'model':
+        raise UsageError('--cluster ray needs --backend model (a graph backend runs its '
+                         'episodes on its node graph)')
+    if options['ray_address'] and options['cluster'] != 'ray':
+        raise UsageError('--ray-address needs --cluster ray')
     if options['seed'] < 0:
         raise UsageError(f'--seed must be >= 0, got {options["seed"]}')
     if options['evaluations'] < -1:
@@ -263,6 +278,15 @@ def build_problem(options: dict[str, Any], scenario, settings, node, stop: StopS
     constraints = MarginConstraints(**required_margins(options, scenario_set))
     scenarios = scenario_set.training if scenario_set is not None else [scenario]
     plant = options['plant']
+    remote = None
+    if options['cluster'] == 'ray':
+        from diffdrive_pid.cluster import RayCluster, RayEvaluator
+        vectorised = plant == 'model' and fast_runner(scenarios) is not None
+        remote = RayEvaluator(RayCluster(options['ray_address']), scenarios, plant,
+                              vectorised=vectorised, stop=stop)
+        if scenario_set is None and not constraints.active:
+            from diffdrive_pid.core.problem import TrackingProblem
+            return TrackingProblem(scenario, settings.lower, settings.upper, remote.runner(0))
     if options['backend'] == 'model':
         from diffdrive_pid.core.problem import TrackingProblem
         problems = [TrackingProblem(s, settings.lower, settings.upper, episode_runner(s, plant))
@@ -279,9 +303,22 @@ def build_problem(options: dict[str, Any], scenario, settings, node, stop: StopS
     labels = scenario_set.training_labels if scenario_set is not None else [
         scenario.trajectory.shape]
     nominal = scenario_set.nominal if scenario_set is not None else [scenario]
-    fast = fast_runner(scenarios) if options['backend'] == 'model' and plant == 'model' else None
+    local = options['backend'] == 'model' and plant == 'model' and remote is None
+    fast = fast_runner(scenarios) if local else None
     return RobustProblem(problems, labels, options['aggregate'], settings.lower, settings.upper,
-                         constraints, nominal, fast)
+                         constraints, nominal, fast, remote)
+
+
+def cluster_evaluator(problem):
+    """Return the problem's ``cluster.RayEvaluator``, or ``None``."""
+    runner = getattr(problem, 'runner', None)
+    return getattr(problem, 'remote', None) or getattr(runner, 'evaluator', None)
+
+
+def cluster_summary(problem) -> dict | None:
+    """Return the Ray evaluator's summary (CPUs, tasks, address) if the problem used one."""
+    remote = cluster_evaluator(problem)
+    return remote.summary() if remote is not None else None
 
 
 def required_margins(options: dict[str, Any], scenario_set=None) -> dict[str, float]:
@@ -349,13 +386,15 @@ def run_tuning(node, options: dict[str, Any], algorithm: str, settings, scenario
                     else scenario.trajectory.shape)
             length = f'{budget} evaluations' if budget else f'{total} iterations'
             on = '' if options['plant'] == 'model' else f', {options["plant"]} plant'
+            if options['cluster'] != 'none':
+                on += f', {options["cluster"]} cluster'
             print(f'tuning {what} with {algorithm} ({options["backend"]} '
                   f'backend{on}), seed {options["seed"]}, {length}', flush=True)
             run.progress.append(ProgressPrinter(total, len(getattr(problem, 'problems', [0])),
                                                 budget))
         result = run.run()
         metrics = final_metrics(problem, result, recording, scenario, options['plant'])
-        extra = {'plant': options['plant'],
+        extra = {'plant': options['plant'], 'cluster': cluster_summary(problem),
                  'gains_file': 'gains.yaml' if result_has_gains(result) else None,
                  'mcap_file': recording.path.name if recording is not None else None,
                  'graph_samples_per_second': getattr(problem, 'steps_per_second', None)}
@@ -402,7 +441,14 @@ def robust_results(problem, gains, scenario, scenario_set, options: dict[str, An
     if scenario_set is None:
         return out
     training = problem.scenario_records(gains)
-    holdout = evaluate_scenarios(scenario_set.holdout, gains, runner_factory(options['plant']))
+    remote = cluster_evaluator(problem)
+    if remote is not None and scenario_set.holdout:
+        from diffdrive_pid.cluster import RayEvaluator
+        holdout = RayEvaluator(remote.cluster, scenario_set.holdout, options['plant']).records(
+            gains)
+    else:
+        holdout = evaluate_scenarios(scenario_set.holdout, gains,
+                                     runner_factory(options['plant']))
     out.update({
         'scenario_set': {'name': scenario_set.name, 'source': scenario_set.source,
                          'preset': scenario_set.preset},

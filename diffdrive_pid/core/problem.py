@@ -45,3 +45,9 @@ class TrackingProblem:
     def metrics(self, gains) -> dict:
         """Return the ``evaluate --json`` object of one gain vector."""
         return self.runner.run([gains]).record(0)
+
+    def close(self) -> None:
+        """Close the runner if it holds resources (a cluster connection)."""
+        close = getattr(self.runner, 'close', None)
+        if close is not None:
+            close()

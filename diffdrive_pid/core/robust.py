@@ -93,9 +93,10 @@ class RobustProblem:
     def __init__(self, problems: Sequence, labels: Sequence[str],
                  aggregate: str | Aggregate = 'mean', lower: float = 0.0, upper: float = 200.0,
                  constraints: MarginConstraints | None = None,
-                 nominal: Sequence[Scenario] = (), fast_runner=None) -> None:
+                 nominal: Sequence[Scenario] = (), fast_runner=None, remote=None) -> None:
         self.problems = list(problems)
         self.fast_runner = fast_runner  # a FastRunner over the problems' scenarios, or None
+        self.remote = remote  # an object whose cost_matrix runs elsewhere (a Ray cluster)
         self.labels = list(labels)
         self.aggregate = parse_aggregate(aggregate)
         self.lower = np.full(self.n_var, float(lower))
@@ -133,9 +134,12 @@ class RobustProblem:
         Return each candidate's cost on each scenario: ``(n_candidates, n_scenarios)``.
 
         With a ``fast_runner`` (the core model) every (candidate, scenario) pair runs in one
-        call of the vectorised kernel (``core.fast_episode``), else each problem scores the
-        batch in turn (the node graph).
+        call of the vectorised kernel (``core.fast_episode``); with ``remote`` (e.g.
+        ``cluster.RayEvaluator``) its ``cost_matrix``; else each problem scores the batch in
+        turn (the node graph).
         """
+        if self.remote is not None:
+            return self.remote.cost_matrix(candidates)
         if self.fast_runner is not None:
             lanes = len(candidates) * len(self.problems)
             return self.fast_runner.run(candidates, parallel=lanes > BLOCK)['cost']
@@ -165,7 +169,7 @@ class RobustProblem:
 
     def close(self) -> None:
         """Close the per-scenario problems that hold resources (a node graph)."""
-        for problem in self.problems:
+        for problem in self.problems + [self.remote]:
             close = getattr(problem, 'close', None)
             if close is not None:
                 close()
