@@ -111,7 +111,7 @@ def test_paper_gains_are_tables_3_and_5():
     (['--gains', '1', '-2', '3', '4', '5', '6'], {}, 'ki1 must be >= 0'),
     (['--gains', '1', '2', 'x', '4', '5', '6'], {}, 'kd1 is not a number'),
     (['--paper-gains', 'pso'], {}, "invalid choice: 'pso'"),
-    ([], {}, 'one of the arguments --gains --paper-gains --gains-file is required'),
+    ([], {}, 'one of the arguments --gains --paper-gains --gains-file --rule-gains is required'),
     (['--trajectory', 'square'], {}, "unknown trajectory 'square'"),
     (['--preset', 'nope'], {}, "unknown preset 'nope'"),
     (['--config', 'missing.yaml'], {}, 'missing.yaml: no such file'),

@@ -19,12 +19,16 @@
              [--config FILE] [--preset NAME] [--json]
     evaluate --paper-gains ga|abc ...     # Table 3 / Table 5
     evaluate --gains-file gains.yaml ...  # a controller parameter file (tuner output)
+    evaluate --rule-gains ...             # the no-search rule of core.rule (margin-based)
     evaluate ... --scenarios SET.yaml [--holdout] [--aggregate mean|worst|cvar:ALPHA]
 
 One episode prints the MSE and effort tables and the margins of both linearised loops
 (``core.margins``; in ``--json`` under ``margins``). With ``--scenarios`` every training
 scenario of the set (or, with ``--holdout``, every held-out one) is run: one row each, then
 the aggregate and the held-out style summary (diverged fraction, MSE quantiles, peak torque).
+``--rule-gains`` takes the gains of ``core.rule`` (pole placement on the linearised loops, the
+fastest bandwidth with a 45 deg phase margin) for the scenario, or for a set's nominal paths
+within its bounds and delay margin, and prints the rule's bandwidths and margins first.
 """
 
 from __future__ import annotations
@@ -49,8 +53,8 @@ def add_scenario_arguments(parser: argparse.ArgumentParser) -> None:
                         help='scenario preset: default | paper_literal (default: default)')
 
 
-def add_gains_arguments(parser: argparse.ArgumentParser) -> None:
-    """Add the mutually exclusive ``--gains``, ``--paper-gains`` and ``--gains-file``."""
+def add_gains_arguments(parser: argparse.ArgumentParser, rule: bool = False) -> None:
+    """Add the exclusive ``--gains``, ``--paper-gains``, ``--gains-file`` (``--rule-gains``)."""
     group = parser.add_mutually_exclusive_group(required=True)
     group.add_argument('--gains', nargs='+', metavar='K',
                        help='six gains: kp1 ki1 kd1 kp2 ki2 kd2 (velocity, then azimuth)')
@@ -58,6 +62,10 @@ def add_gains_arguments(parser: argparse.ArgumentParser) -> None:
                        help='the published gains of Table 3 (ga) or Table 5 (abc)')
     group.add_argument('--gains-file', metavar='FILE',
                        help="a controller parameter file, e.g. a tuner's gains.yaml")
+    if rule:
+        group.add_argument('--rule-gains', action='store_true',
+                           help='the no-search rule: pole placement on the linearised loops, '
+                                'the fastest bandwidth with a 45 deg phase margin')
 
 
 def gains_from_arguments(args: argparse.Namespace) -> list[float]:
@@ -111,7 +119,7 @@ def build_parser() -> ArgumentParser:
     """Return the command-line parser of ``evaluate``."""
     parser = ArgumentParser(prog='evaluate', description=__doc__.split('\n\n')[0].strip(),
                             formatter_class=argparse.RawDescriptionHelpFormatter)
-    add_gains_arguments(parser)
+    add_gains_arguments(parser, rule=True)
     add_scenario_arguments(parser)
     parser.add_argument('--scenarios', metavar='FILE',
                         help='a scenario set YAML (or a name in config/scenario_sets): one '
@@ -127,26 +135,49 @@ def build_parser() -> ArgumentParser:
 def evaluate(argv: list[str] | None = None) -> int:
     """Parse, run the episodes on the core, print the result."""
     args = build_parser().parse_args(argv)
-    gains = gains_from_arguments(args)
     if args.scenarios:
-        return evaluate_set(args, gains)
+        return evaluate_set(args)
     if args.holdout:
         raise UsageError('--holdout needs --scenarios')
     scenario = scenario_from_arguments(args)
+    rule = None
+    if args.rule_gains:
+        from diffdrive_pid.core.rule import rule_gains
+        rule = rule_gains([scenario])
+        gains = list(rule.gains)
+    else:
+        gains = gains_from_arguments(args)
     from diffdrive_pid.core.episode import EpisodeRunner
     from diffdrive_pid.core.margins import loop_margins, margins_record
     record = EpisodeRunner(scenario).run([gains]).record(0)
     margins = margins_record(loop_margins(scenario, gains))
     if args.json:
-        print(json.dumps(dict(record, margins=margins)))
+        print(json.dumps(dict(record, margins=margins, **rule_fields(rule))))
     else:
+        print_rule(rule)
         print(episode_report(scenario, gains, record))
         print(format_margins_table(margins))
     return 0
 
 
-def evaluate_set(args: argparse.Namespace, gains: list[float]) -> int:
-    """Run ``gains`` on every scenario of a set; print the table (or JSON) and the summary."""
+def rule_fields(rule) -> dict:
+    """Return the ``--json`` keys of the rule's result: ``rule`` (or nothing without it)."""
+    if rule is None:
+        return {}
+    return {'rule': {'gains': list(rule.gains), 'bandwidth_rad_s': rule.bandwidth_rad_s,
+                     'phase_margin_deg': rule.phase_margin_deg,
+                     'delay_margin_s': rule.delay_margin_s}}
+
+
+def print_rule(rule) -> None:
+    """Print the rule's bandwidths and margins (nothing without a rule)."""
+    if rule is not None:
+        from diffdrive_pid.core.rule import rule_line
+        print(f'rule gains (pole placement, linearised loops): {rule_line(rule)}')
+
+
+def evaluate_set(args: argparse.Namespace) -> int:
+    """Run the gains on every scenario of a set; print the table (or JSON) and the summary."""
     from diffdrive_pid.core.metrics import record_cost
     from diffdrive_pid.core.robust import evaluate_scenarios, labelled_results
     from diffdrive_pid.core.scenario_set import (holdout_line, holdout_summary,
@@ -157,6 +188,11 @@ def evaluate_set(args: argparse.Namespace, gains: list[float]) -> int:
     scenario_set = load_scenario_set(args.scenarios,
                                      None if args.preset == 'default' else args.preset,
                                      args.config)
+    rule = None
+    if args.rule_gains:
+        from diffdrive_pid.core.rule import set_rule_gains
+        rule = set_rule_gains(scenario_set)
+    gains = list(rule.gains) if rule is not None else gains_from_arguments(args)
     which = 'holdout' if args.holdout else 'training'
     scenarios = scenario_set.holdout if args.holdout else scenario_set.training
     if not scenarios:
@@ -173,8 +209,10 @@ def evaluate_set(args: argparse.Namespace, gains: list[float]) -> int:
         print(json.dumps({'set': scenario_set.name, 'which': which, 'gains': gains,
                           'aggregate': str(how), 'aggregate_cost': aggregate_cost,
                           'summary': summary,
-                          'results': labelled_results(labels, overrides, records)}))
+                          'results': labelled_results(labels, overrides, records),
+                          **rule_fields(rule)}))
         return 0
+    print_rule(rule)
     print(f'scenario set {scenario_set.name}, {len(scenarios)} {which} scenarios\n'
           f'  gains: {format_gains(gains)}')
     print(format_set_table(labels, records))

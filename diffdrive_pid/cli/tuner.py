@@ -20,14 +20,16 @@
           [--scenarios SET.yaml [--aggregate mean|worst|cvar:ALPHA]]
           [--min-phase-margin DEG] [--min-delay-margin S]
           [--seed N] [--backend model|graph] [--graph inprocess] [--iterations N]
-          [--population N] [--evaluations N] [--warm-start K K K K K K]
+          [--population N] [--evaluations N] [--warm-start K K K K K K | rule]
           [--output DIR] [--record | --no-record] [--ros-args ...]
 
 GA (Table 2) and ABC (Table 4) run the paper's iteration budgets unless ``--evaluations N``
 is given; the library algorithms (CMA-ES, differential evolution, particle swarm, Nelder-Mead,
 random search) default to 4,120 episodes, ABC's budget. Every algorithm scores exactly ``N``
 candidates with ``--evaluations N``. ``--warm-start`` is a start point for any of them (the
-first member or sample, the CMA-ES mean, the Nelder-Mead start).
+first member or sample, the CMA-ES mean, the Nelder-Mead start); ``--warm-start rule`` starts
+from the no-search rule of ``core.rule`` (pole placement on the linearised loops, within the
+bounds and the required margins).
 
 With ``--scenarios`` the cost is the aggregate over the set's training scenarios, and the best
 gains are checked on its held-out sample at the end (``holdout`` in summary.json, always on
@@ -72,6 +74,7 @@ PRINT_EVERY = 10
 # The warm_start parameter when there is none: a double array (an empty list would be a byte
 # array to rclpy, which no -p warm_start:=[...] could then set); -1 as for the other options.
 NO_WARM_START = (-1.0,)
+RULE_WARM_START = 'rule'  # --warm-start rule: the gains of core.rule
 
 
 def build_parser() -> ArgumentParser:
@@ -104,8 +107,9 @@ def build_parser() -> ArgumentParser:
                         help='budget in episodes, used exactly (default -1: the settings '
                              "file's; 0: the algorithm's default, the table's iterations for "
                              'ga and abc, 4120 for the others)')
-    parser.add_argument('--warm-start', type=float, nargs=6, default=None,
-                        metavar='K', help='start point kp1 ki1 kd1 kp2 ki2 kd2 (default: none)')
+    parser.add_argument('--warm-start', nargs='+', default=None, metavar='K',
+                        help="start point kp1 ki1 kd1 kp2 ki2 kd2, or 'rule': the gains of the "
+                             'linearised-loop rule (core.rule) (default: none)')
     parser.add_argument('--output', default='', metavar='DIR',
                         help='output folder (default: '
                              'runs/<date-time>-<algo>-<trajectory>-seed<N>)')
@@ -133,12 +137,30 @@ def parameter_defaults(args: argparse.Namespace) -> dict[str, Any]:
             'preset': args.preset, 'algo_config': args.algo_config, 'seed': args.seed,
             'backend': args.backend, 'graph': args.graph, 'iterations': args.iterations,
             'population': args.population, 'evaluations': args.evaluations,
-            'warm_start': (list(args.warm_start) if args.warm_start is not None
-                           else list(NO_WARM_START)),
+            'warm_start': warm_start_gains(args.warm_start),
+            'warm_start_rule': args.warm_start == [RULE_WARM_START],
             'output': args.output, 'record': args.record,
             'scenarios': args.scenarios, 'aggregate': args.aggregate,
             'min_phase_margin': args.min_phase_margin,
             'min_delay_margin': args.min_delay_margin}
+
+
+def warm_start_gains(words: list[str] | None) -> list[float]:
+    """
+    Return the ``warm_start`` parameter of ``--warm-start`` (``NO_WARM_START`` if none or rule).
+
+    Raises ``UsageError`` unless ``words`` is six numbers or ``rule``.
+    """
+    if words is None or words == [RULE_WARM_START]:
+        return list(NO_WARM_START)
+    if len(words) != 6:
+        raise UsageError(f'argument --warm-start: expected 6 arguments (kp1 ki1 kd1 kp2 ki2 '
+                         f'kd2) or {RULE_WARM_START}, got {len(words)}')
+    try:
+        return [float(word) for word in words]
+    except ValueError:
+        raise UsageError(f'argument --warm-start: expected six numbers or {RULE_WARM_START}, '
+                         f'got {" ".join(words)[:60]}') from None
 
 
 def check_options(options: dict[str, Any]) -> None:
@@ -171,6 +193,8 @@ def check_options(options: dict[str, Any]) -> None:
                              f"set's), got {value!r}")
     if options['scenarios'] and options['trajectory']:
         raise UsageError('--trajectory and --scenarios do not mix: the set names its paths')
+    if options['warm_start_rule'] and warm != list(NO_WARM_START):
+        raise UsageError('warm_start and warm_start_rule do not mix: give six gains or rule')
 
 
 class ProgressPrinter:
@@ -300,12 +324,37 @@ def tune_with_node(node, options: dict[str, Any], quiet: bool = False) -> int:
     else:
         scenario = load_scenario(options['preset'], options['config'] or None,
                                  options['trajectory'] or None)
+    if options['warm_start_rule']:
+        settings = rule_warm_start(settings, scenario, scenario_set, options, quiet)
     name = scenario_set.name if scenario_set is not None else scenario.trajectory.shape
     output = prepare_output_dir(options['output']
                                 or default_output_dir(algorithm, name, f'seed{options["seed"]}'))
     with StopSignals() as stop:
         return run_tuning(node, options, algorithm, settings, scenario, output, stop, quiet,
                           scenario_set)
+
+
+def rule_warm_start(settings, scenario, scenario_set, options: dict[str, Any], quiet: bool):
+    """
+    Return ``settings`` warm-started at the gains of ``core.rule``.
+
+    On the set's nominal paths (``set_rule_gains``) or the one scenario, within the settings'
+    bounds, with a phase margin of at least ``RULE_PHASE_MARGIN`` and the required margins.
+    """
+    from diffdrive_pid.core.rule import rule_gains, rule_line, RULE_PHASE_MARGIN, set_rule_gains
+    if scenario_set is not None:
+        rule = set_rule_gains(scenario_set, settings.lower, settings.upper)
+    else:
+        required = required_margins(options)
+        rule = rule_gains([scenario], settings.lower, settings.upper,
+                          max(RULE_PHASE_MARGIN, required['min_phase_margin']),
+                          required['min_delay_margin'])
+    if not quiet:
+        print(f"warm start: the rule's gains {format_gains(rule.gains)} ({rule_line(rule)})",
+              flush=True)
+    settings = replace(settings, warm_start=tuple(rule.gains))
+    settings.check()
+    return settings
 
 
 def run_tuning(node, options: dict[str, Any], algorithm: str, settings, scenario, output: Path,
