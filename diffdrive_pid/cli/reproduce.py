@@ -13,48 +13,123 @@
 # limitations under the License.
 
 """
-``reproduce``: the paper's experiment end to end, as ``report.md`` with figures.
+``reproduce``: the paper's experiment end to end, or the optimizer study, as ``report.md``.
 
     reproduce [--seeds N] [--preset NAME] [--scenarios SET.yaml] [--output DIR]
+    reproduce --algorithms ga,abc,cmaes,de,pso,random [--seeds N] [--evaluations N]
+              [--preset NAME] [--scenarios SET.yaml [--aggregate mean|worst|cvar:ALPHA]]
+              [--warm-start rule] [--workers N] [--output DIR]
 
-Runs GA and ABC with the paper's budgets on the circle and the sine over N seeds (default
-10), evaluates the published gains under both presets and writes the report. With
-``--scenarios`` it adds a section: ABC tuned on the set's nominal scenario against ABC tuned
-on the whole set, each on the nominal paths and the held-out sample, with a figure.
+Without ``--algorithms``: GA and ABC with the paper's budgets on the circle and the sine over
+N seeds (default 10), the published gains under both presets, and the report; with
+``--scenarios`` a section on ABC tuned on the set's nominal scenario against ABC tuned on the
+whole set. With ``--algorithms``: the optimizer study (``records.study``): every algorithm at
+exactly ``--evaluations`` episodes (default 4120) per run over N seeds, on both paths (or, with
+``--scenarios``, on the set's robust cost), in ``--workers`` processes (default: one per CPU);
+the report has the cost quartiles, the anytime table, convergence figures, a Friedman test
+with Holm-corrected pairwise Wilcoxon tests, the ranking, and the best gains on perturbed and
+held-out scenarios.
 """
 
 from __future__ import annotations
 
 import argparse
+import shlex
 import sys
 
 from diffdrive_pid.cli.common import ArgumentParser, run_main
 from diffdrive_pid.core.errors import UsageError
 from diffdrive_pid.tuning import default_output_dir, prepare_output_dir
 
+STUDY_EVALUATIONS = 4120  # ABC's Table 4 budget
 
-def reproduce(argv: list[str]) -> int:
-    """Parse, run the experiment, write the report."""
+
+def build_parser() -> ArgumentParser:
+    """Return the command-line parser of ``reproduce``."""
     parser = ArgumentParser(prog='reproduce', description=__doc__.split('\n\n')[0].strip(),
                             formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument('--seeds', type=int, default=10, help='seeds per algorithm and path')
+    parser.add_argument('--seeds', type=int, default=None,
+                        help='seeds per algorithm and path (default: 10; the study: 30)')
     parser.add_argument('--preset', default='default', help='scenario preset to tune under')
     parser.add_argument('--scenarios', default='', metavar='FILE',
-                        help='a scenario set: add the nominal- against robust-tuned section')
+                        help='a scenario set: add the nominal- against robust-tuned section '
+                             '(with --algorithms: study the robust cost over the set)')
+    parser.add_argument('--algorithms', default='', metavar='A,B,...',
+                        help='run the optimizer study of these algorithms (e.g. '
+                             "ga,abc,cmaes,de,pso,random) instead of the paper's experiment")
+    parser.add_argument('--evaluations', type=int, default=None, metavar='N',
+                        help=f'with --algorithms: the exact budget of every run in episodes '
+                             f'(default {STUDY_EVALUATIONS})')
+    parser.add_argument('--aggregate', default='mean', metavar='mean|worst|cvar:ALPHA',
+                        help='with --algorithms and --scenarios: how the costs fold into one')
+    parser.add_argument('--warm-start', default='', metavar='rule',
+                        help="with --algorithms: 'rule' starts every run at the rule's gains")
+    parser.add_argument('--workers', type=int, default=0, metavar='N',
+                        help='with --algorithms: worker processes (default 0: one per CPU)')
     parser.add_argument('--output', default='', metavar='DIR',
-                        help='output folder (default: runs/<date-time>-reproduce)')
-    args = parser.parse_args(argv)
-    if args.seeds < 1:
+                        help='output folder (default: runs/<date-time>-reproduce or -study)')
+    return parser
+
+
+def reproduce(argv: list[str]) -> int:
+    """Parse, run the experiment or the study, write the report."""
+    args = build_parser().parse_args(argv)
+    if args.seeds is not None and args.seeds < 1:
         raise UsageError(f'--seeds must be at least 1, got {args.seeds}')
+    if args.algorithms:
+        return study(args, argv)
+    for name, given in (('--evaluations', args.evaluations is not None),
+                        ('--warm-start', bool(args.warm_start)), ('--workers', bool(args.workers)),
+                        ('--aggregate', args.aggregate != 'mean')):
+        if given:
+            raise UsageError(f'{name} needs --algorithms (the optimizer study)')
     if args.scenarios:
         from diffdrive_pid.core.scenario_set import load_scenario_set
         load_scenario_set(args.scenarios)  # a bad set fails before any work
     output = prepare_output_dir(args.output or default_output_dir('reproduce'))
     from diffdrive_pid.records.paper_report import run_experiment, write_report
-    experiment = run_experiment(args.seeds, args.preset, log=lambda line: print(line, flush=True),
+    experiment = run_experiment(args.seeds or 10, args.preset,
+                                log=lambda line: print(line, flush=True),
                                 scenarios=args.scenarios or None)
     report = write_report(experiment, output)
     print(f'report: {report} ({experiment.wall_time_s:.1f} s)')
+    return 0
+
+
+def study(args: argparse.Namespace, argv: list[str]) -> int:
+    """Run the optimizer study of ``--algorithms``; write its report."""
+    from diffdrive_pid.core.scenario import load_scenario
+    from diffdrive_pid.records.study import (parse_algorithms, run_study, study_rank_test,
+                                             write_study_report)
+    from diffdrive_pid.records.study import ranking_sentence
+    algorithms = parse_algorithms(args.algorithms)
+    if args.warm_start not in ('', 'rule'):
+        raise UsageError(f"--warm-start in the study must be 'rule', got {args.warm_start[:60]!r}")
+    if args.workers < 0:
+        raise UsageError(f'--workers must be >= 0 (0: one per CPU), got {args.workers}')
+    evaluations = STUDY_EVALUATIONS if args.evaluations is None else args.evaluations
+    if evaluations < 1:
+        raise UsageError(f'--evaluations must be at least 1, got {evaluations}')
+    load_scenario(args.preset)  # an unknown preset fails before any work
+    from diffdrive_pid.records.study import study_settings
+    bounds = None
+    if args.scenarios:
+        from diffdrive_pid.core.scenario_set import load_scenario_set, parse_aggregate
+        parse_aggregate(args.aggregate)
+        bounds = load_scenario_set(args.scenarios).bounds
+    for algorithm in algorithms:
+        study_settings(algorithm, evaluations, bounds)  # a budget below one population
+    output = prepare_output_dir(args.output or default_output_dir('study'))
+    result = run_study(algorithms, args.seeds or 30, evaluations, args.preset, args.scenarios,
+                       args.aggregate, args.workers, args.warm_start == 'rule',
+                       log=lambda line: print(line, flush=True))
+    command = 'reproduce ' + ' '.join(shlex.quote(word) for word in argv)
+    report = write_study_report(result, output, command)
+    for problem in result.problems:
+        test = study_rank_test(result, [problem])
+        p = 'n/a' if test.p_value is None else f'{test.p_value:.3g}'
+        print(f'ranking {problem}: {ranking_sentence(test)} (Friedman p = {p})')
+    print(f'report: {report} ({result.wall_time_s:.1f} s)')
     return 0
 
 

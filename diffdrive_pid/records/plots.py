@@ -17,14 +17,16 @@ The paper's figures as PNG files (matplotlib, Agg canvas; no display needed).
 
 Each function draws one figure from arrays and returns the written path: the path against the
 reference (Figs 6 and 10), one tracking error against time (Figs 7 to 9 and 11 to 13), the
-wheel torques, and optimizer convergence curves. Several runs can share one figure (a mapping
-``label -> arrays``), as the paper draws GA and ABC together.
+wheel torques, optimizer convergence curves (and their quartile bands over seeds). Several
+runs can share one figure (a mapping ``label -> arrays``), as the paper draws GA and ABC
+together. Every file is written atomically (a temporary file in the same folder, a rename).
 """
 
 from __future__ import annotations
 
 import os
 from pathlib import Path
+import tempfile
 from typing import Mapping, Sequence
 
 from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -45,9 +47,21 @@ def _figure(title: str) -> tuple[Figure, object]:
 
 
 def _save(figure: Figure, path: str | os.PathLike) -> Path:
+    """Write ``figure`` as PNG to ``path`` atomically (a temporary file, then a rename)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    figure.savefig(path, format='png')
+    descriptor, temporary = tempfile.mkstemp(dir=path.parent, prefix=f'.{path.name}.')
+    try:
+        with os.fdopen(descriptor, 'wb') as stream:
+            figure.savefig(stream, format='png')
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(temporary, 0o666 & ~umask)  # mkstemp makes it private; use the usual mode
+        os.replace(temporary, path)
+    except BaseException:
+        if os.path.exists(temporary):
+            os.unlink(temporary)
+        raise
     return path
 
 
@@ -155,5 +169,46 @@ def distribution_figure(path: str | os.PathLike, samples: Mapping[str, Sequence[
     else:
         axes.text(0.5, 0.5, 'every episode diverged', ha='center', va='center',
                   transform=axes.transAxes)
+    axes.set_ylabel(ylabel)
+    return _save(figure, path)
+
+
+def quantile_band_figure(path: str | os.PathLike,
+                         curves: Mapping[str, tuple[Sequence[float], Sequence[float],
+                                                    Sequence[float], Sequence[float]]],
+                         xlabel: str = 'episodes evaluated',
+                         ylabel: str = 'best cost so far (MSE, eq 12)',
+                         title: str = 'Convergence', cap: float | None = None) -> Path:
+    """
+    Draw, per label, a median line and its quartile band: ``label -> (x, median, q1, q3)``.
+
+    Log scale; the line and the band share a colour; points at or above ``cap`` (the diverged
+    ranking costs) or not finite are left out.
+    """
+    figure, axes = _figure(title)
+    drawn = False
+    for index, (label, (x, median, low, high)) in enumerate(curves.items()):
+        colour = f'C{index % 10}'
+        x = np.asarray(x, dtype=float)
+        median, low, high = (np.asarray(v, dtype=float) for v in (median, low, high))
+        keep = np.isfinite(median) & (median > 0)
+        band = np.isfinite(low) & np.isfinite(high) & (low > 0)
+        if cap is not None:
+            keep &= median < cap
+            band &= high < cap
+        if keep.any():
+            axes.plot(x[keep], median[keep], drawstyle='steps-post', linewidth=1.4,
+                      color=colour, label=f'{label} median')
+            drawn = True
+        if band.any():
+            axes.fill_between(x, np.where(band, low, np.nan), np.where(band, high, np.nan),
+                              step='post', alpha=0.2, color=colour, linewidth=0)
+    if drawn:
+        axes.set_yscale('log')
+        axes.legend(loc='best', fontsize='small')
+    else:
+        axes.text(0.5, 0.5, 'no finite cost (every candidate diverged)', ha='center',
+                  va='center', transform=axes.transAxes)
+    axes.set_xlabel(xlabel)
     axes.set_ylabel(ylabel)
     return _save(figure, path)
