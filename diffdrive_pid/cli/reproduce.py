@@ -37,7 +37,7 @@ import argparse
 import shlex
 import sys
 
-from diffdrive_pid.cli.common import ArgumentParser, run_main
+from diffdrive_pid.cli.common import ArgumentParser, EXIT_INTERRUPTED, print_error, run_main
 from diffdrive_pid.core.errors import UsageError
 from diffdrive_pid.tuning import default_output_dir, prepare_output_dir
 
@@ -120,9 +120,13 @@ def study(args: argparse.Namespace, argv: list[str]) -> int:
     for algorithm in algorithms:
         study_settings(algorithm, evaluations, bounds)  # a budget below one population
     output = prepare_output_dir(args.output or default_output_dir('study'))
-    result = run_study(algorithms, args.seeds or 30, evaluations, args.preset, args.scenarios,
-                       args.aggregate, args.workers, args.warm_start == 'rule',
-                       log=lambda line: print(line, flush=True))
+    try:
+        result = run_study(algorithms, args.seeds or 30, evaluations, args.preset,
+                           args.scenarios, args.aggregate, args.workers,
+                           args.warm_start == 'rule', log=lambda line: print(line, flush=True))
+    except KeyboardInterrupt:
+        print_error('interrupted: no report written')
+        return EXIT_INTERRUPTED
     command = 'reproduce ' + ' '.join(shlex.quote(word) for word in argv)
     report = write_study_report(result, output, command)
     for problem in result.problems:

@@ -255,8 +255,10 @@ def rule_run(task: StudyTask) -> StudyRun:
 
 
 def _worker_init() -> None:
-    """Keep each worker process to one numba thread (the workers share the CPUs)."""
+    """Keep each worker to one numba thread (they share the CPUs); Ctrl-C is the parent's."""
+    import signal
     import numba
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     numba.set_num_threads(1)
 
 
@@ -303,9 +305,12 @@ def run_study(algorithms: Sequence[str] = STUDY_ALGORITHMS, seeds: int = 30,
     if workers > 1:
         ordered = sorted(tasks, key=_expected_seconds, reverse=True)
         context = multiprocessing.get_context('spawn')
-        with ProcessPoolExecutor(max_workers=workers, mp_context=context,
-                                 initializer=_worker_init) as pool:
+        pool = ProcessPoolExecutor(max_workers=workers, mp_context=context,
+                                   initializer=_worker_init)
+        try:
             runs = list(pool.map(run_task, ordered))
+        finally:  # on Ctrl-C: drop the runs not started, wait for the running ones
+            pool.shutdown(wait=True, cancel_futures=True)
     else:
         runs = [run_task(task) for task in tasks]
     study = Study(algorithms, problems, seeds, evaluations, preset, scenarios, aggregate,
@@ -563,7 +568,7 @@ def ranking_sentence(test: RankTest) -> str:
 def checks_table(study: Study, problem: str) -> list[str]:
     """Return what the runs' best gains do on the perturbed and held-out scenarios."""
     labels = study.check_labels[problem]
-    lines = ['| algorithm | nominal cost (median) | ' + ' | '.join(
+    lines = ['| algorithm | tuned cost (median) | ' + ' | '.join(
         f'{label}: diverged, MSE (median)' for label in labels) + ' |',
         '|---|---|' + '---|' * len(labels)]
     for algorithm in study.algorithms + ['rule']:
