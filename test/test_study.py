@@ -38,7 +38,7 @@ import pytest
 from scipy.stats import friedmanchisquare, wilcoxon
 import yaml
 
-ALGORITHMS = ['ga', 'abc', 'de', 'random']
+ALGORITHMS = ['ga', 'abc', 'cmaes', 'de', 'pso', 'random']
 SEEDS = 2
 BUDGET = 60  # one GA population (30) and more
 

@@ -42,6 +42,7 @@ from diffdrive_pid.core.errors import UsageError
 from diffdrive_pid.tuning import default_output_dir, prepare_output_dir
 
 STUDY_EVALUATIONS = 4120  # ABC's Table 4 budget
+STUDY_SEEDS = 30
 
 
 def build_parser() -> ArgumentParser:
@@ -98,30 +99,19 @@ def reproduce(argv: list[str]) -> int:
 
 def study(args: argparse.Namespace, argv: list[str]) -> int:
     """Run the optimizer study of ``--algorithms``; write its report."""
-    from diffdrive_pid.core.scenario import load_scenario
-    from diffdrive_pid.records.study import (parse_algorithms, run_study, study_rank_test,
-                                             write_study_report)
-    from diffdrive_pid.records.study import ranking_sentence
+    from diffdrive_pid.records.study import (check_study, parse_algorithms, ranking_sentence,
+                                             run_study, study_rank_test, write_study_report)
     algorithms = parse_algorithms(args.algorithms)
     if args.warm_start not in ('', 'rule'):
         raise UsageError(f"--warm-start in the study must be 'rule', got {args.warm_start[:60]!r}")
     if args.workers < 0:
         raise UsageError(f'--workers must be >= 0 (0: one per CPU), got {args.workers}')
     evaluations = STUDY_EVALUATIONS if args.evaluations is None else args.evaluations
-    if evaluations < 1:
-        raise UsageError(f'--evaluations must be at least 1, got {evaluations}')
-    load_scenario(args.preset)  # an unknown preset fails before any work
-    from diffdrive_pid.records.study import study_settings
-    bounds = None
-    if args.scenarios:
-        from diffdrive_pid.core.scenario_set import load_scenario_set, parse_aggregate
-        parse_aggregate(args.aggregate)
-        bounds = load_scenario_set(args.scenarios).bounds
-    for algorithm in algorithms:
-        study_settings(algorithm, evaluations, bounds)  # a budget below one population
+    seeds = args.seeds or STUDY_SEEDS
+    check_study(algorithms, seeds, evaluations, args.preset, args.scenarios, args.aggregate)
     output = prepare_output_dir(args.output or default_output_dir('study'))
     try:
-        result = run_study(algorithms, args.seeds or 30, evaluations, args.preset,
+        result = run_study(algorithms, seeds, evaluations, args.preset,
                            args.scenarios, args.aggregate, args.workers,
                            args.warm_start == 'rule', log=lambda line: print(line, flush=True))
     except KeyboardInterrupt:

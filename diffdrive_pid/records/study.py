@@ -177,7 +177,7 @@ def _problem_parts(task: StudyTask) -> dict[str, Any]:
     from diffdrive_pid.core.scenario_set import load_scenario_set
     from diffdrive_pid.records.paper_report import scaled_masses
     if task.scenarios:
-        scenario_set = load_scenario_set(task.scenarios)
+        scenario_set = load_scenario_set(task.scenarios, _set_preset(task.preset))
         bounds = scenario_set.bounds or (0.0, 200.0)
         problem = RobustProblem.for_set(scenario_set, task.aggregate)
         nominal = list(scenario_set.nominal)
@@ -268,6 +268,46 @@ def _expected_seconds(task: StudyTask) -> float:
             'ga': 0.5}.get(task.algorithm, 0.1)
 
 
+def check_study(algorithms: Sequence[str], seeds: int, evaluations: int,
+                preset: str = 'default', scenarios: str = '', aggregate: str = 'mean'
+                ) -> list[str]:
+    """
+    Raise ``UsageError`` for a study that cannot run; return its problems' names.
+
+    Checks the algorithms, seeds and budget (at least one population of each algorithm, within
+    the set's bounds), the preset or the set and its aggregate, and that the rule has gains for
+    every problem. Loads each problem in this process (memoised), so nothing is done twice.
+    """
+    for algorithm in algorithms:
+        if algorithm not in ALGORITHMS:
+            raise UsageError(f'unknown algorithm {algorithm!r} (known: {", ".join(ALGORITHMS)})')
+    if seeds < 1:
+        raise UsageError(f'--seeds must be at least 1, got {seeds}')
+    if evaluations < 1:
+        raise UsageError(f'--evaluations must be at least 1, got {evaluations}')
+    bounds = None
+    if scenarios:
+        from diffdrive_pid.core.scenario_set import load_scenario_set, parse_aggregate
+        parse_aggregate(aggregate)
+        scenario_set = load_scenario_set(scenarios, _set_preset(preset))
+        problems = [scenario_set.name]
+        bounds = scenario_set.bounds
+    else:
+        from diffdrive_pid.core.scenario import load_scenario
+        load_scenario(preset)
+        problems = list(SHAPES)
+    for algorithm in algorithms:
+        study_settings(algorithm, evaluations, bounds)
+    for problem in problems:
+        _problem_parts(StudyTask('rule', problem, 0, evaluations, preset, scenarios, aggregate))
+    return problems
+
+
+def _set_preset(preset: str) -> str | None:
+    """Return the preset a scenario set is loaded over: ``None`` (the set's own) for default."""
+    return None if preset == 'default' else preset
+
+
 def run_study(algorithms: Sequence[str] = STUDY_ALGORITHMS, seeds: int = 30,
               evaluations: int = 4120, preset: str = 'default', scenarios: str = '',
               aggregate: str = 'mean', workers: int = 0, warm_start_rule: bool = False,
@@ -275,27 +315,12 @@ def run_study(algorithms: Sequence[str] = STUDY_ALGORITHMS, seeds: int = 30,
     """
     Run every (algorithm, problem, seed) at ``evaluations`` episodes; return the ``Study``.
 
-    ``workers`` processes (0: one per CPU; 1: in this process). Bad settings (an unknown
-    algorithm, a budget below one population) raise ``UsageError`` before any run starts.
+    ``workers`` processes (0: one per CPU; 1: in this process). Bad options raise
+    ``UsageError`` before any run starts (``check_study``).
     """
     start = time.perf_counter()
     algorithms = list(algorithms)
-    for algorithm in algorithms:
-        if algorithm not in ALGORITHMS:
-            raise UsageError(f'unknown algorithm {algorithm!r} (known: {", ".join(ALGORITHMS)})')
-    if seeds < 1:
-        raise UsageError(f'--seeds must be at least 1, got {seeds}')
-    bounds = None
-    if scenarios:
-        from diffdrive_pid.core.scenario_set import load_scenario_set, parse_aggregate
-        parse_aggregate(aggregate)
-        scenario_set = load_scenario_set(scenarios)
-        problems = [scenario_set.name]
-        bounds = scenario_set.bounds
-    else:
-        problems = list(SHAPES)
-    for algorithm in algorithms:  # every budget and bound checked before any work
-        study_settings(algorithm, evaluations, bounds)
+    problems = check_study(algorithms, seeds, evaluations, preset, scenarios, aggregate)
     workers = workers or os.cpu_count() or 1
     tasks = [StudyTask(algorithm, problem, seed, evaluations, preset, scenarios, aggregate,
                        warm_start_rule)
@@ -691,6 +716,7 @@ def study_json(study: Study) -> dict:
     return _plain(data)
 
 
-__all__ = ['best_after', 'holm', 'parse_algorithms', 'rank_test', 'run_study', 'run_task',
-           'seed_quantiles', 'Study', 'StudyRun', 'StudyTask', 'STUDY_ALGORITHMS',
-           'write_study_report']
+__all__ = ['best_after', 'check_study', 'cost_quantile', 'holm', 'parse_algorithms',
+           'rank_test', 'ranking_sentence', 'run_study', 'run_task', 'seed_quantiles',
+           'Study', 'study_rank_test', 'study_settings', 'StudyRun', 'StudyTask',
+           'STUDY_ALGORITHMS', 'write_study_report']
