@@ -87,7 +87,7 @@ class RayCluster:
                 raise UsageError(f'--ray-address {quote(address)}: {str(error)[:160]}') from None
             self._started = True
         self.cpus = max(1, int(ray.cluster_resources().get('CPU', 1)))
-        self._task = ray.remote(max_retries=self.max_retries)(_run_chunk)
+        self._remote: dict = {}  # function -> its Ray remote function
 
     def close(self) -> None:
         """Disconnect (and stop the local instance if this object started it)."""
@@ -95,10 +95,23 @@ class RayCluster:
             self.ray.shutdown()
         self._started = False
 
-    def run_tasks(self, calls: Sequence[tuple], stop=None) -> list:
-        """Run ``_run_chunk(*call)`` for each call as a task; results in order."""
+    def nodes(self) -> int:
+        """Return how many live nodes the cluster has."""
+        return sum(1 for node in self.ray.nodes() if node.get('Alive'))
+
+    def run_tasks(self, calls: Sequence[tuple], stop=None, function=None) -> list:
+        """
+        Run ``function(*call)`` (default ``_run_chunk``) for each call as a task.
+
+        Results come back in the order of ``calls``; the function must be importable by the
+        workers (a module-level function of the package).
+        """
         ray = self.ray
-        refs = [self._task.remote(*call) for call in calls]
+        function = function or _run_chunk
+        remote = self._remote.get(function)
+        if remote is None:
+            remote = self._remote[function] = ray.remote(max_retries=self.max_retries)(function)
+        refs = [remote.remote(*call) for call in calls]
         pending = list(refs)
         try:
             while pending:
@@ -234,6 +247,15 @@ def _run_chunk(key: str, scenarios: list, index: int, plant: str, gains: np.ndar
     if index < 0:
         return {'cost': runner.run(gains, parallel=False)['cost']}
     return dict(runner.run(gains, parallel=False).metrics)
+
+
+def node_id() -> str:
+    """Return the Ray node this worker runs on (Ray's own id), or '' outside Ray."""
+    try:
+        import ray
+        return ray.get_runtime_context().get_node_id() if ray.is_initialized() else ''
+    except (ImportError, AttributeError, RuntimeError):
+        return ''
 
 
 def _maybe_fail() -> None:

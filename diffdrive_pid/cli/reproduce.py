@@ -18,14 +18,17 @@
     reproduce [--seeds N] [--preset NAME] [--scenarios SET.yaml] [--output DIR]
     reproduce --algorithms ga,abc,cmaes,de,pso,random [--seeds N] [--evaluations N]
               [--preset NAME] [--scenarios SET.yaml [--aggregate mean|worst|cvar:ALPHA]]
-              [--warm-start rule] [--workers N] [--output DIR]
+              [--warm-start rule] [--workers N | --cluster ray [--ray-address ADDR]]
+              [--output DIR]
 
 Without ``--algorithms``: GA and ABC with the paper's budgets on the circle and the sine over
 N seeds (default 10), the published gains under both presets, and the report; with
 ``--scenarios`` a section on ABC tuned on the set's nominal scenario against ABC tuned on the
 whole set. With ``--algorithms``: the optimizer study (``records.study``): every algorithm at
 exactly ``--evaluations`` episodes (default 4120) per run over N seeds, on both paths (or, with
-``--scenarios``, on the set's robust cost), in ``--workers`` processes (default: one per CPU);
+``--scenarios``, on the set's robust cost), in ``--workers`` processes (default: one per CPU)
+or, with ``--cluster ray``, as one Ray task per (algorithm, path, seed) run on a local Ray
+instance or the cluster at ``--ray-address`` (the same runs bit for bit);
 the report has the cost quartiles, the anytime table, convergence figures, a Friedman test
 with Holm-corrected pairwise Wilcoxon tests, the ranking, and the best gains on perturbed and
 held-out scenarios.
@@ -39,7 +42,10 @@ import sys
 
 from diffdrive_pid.cli.common import ArgumentParser, EXIT_INTERRUPTED, print_error, run_main
 from diffdrive_pid.core.errors import UsageError
+from diffdrive_pid.core.optimizers import StopOptimization
 from diffdrive_pid.tuning import default_output_dir, prepare_output_dir
+
+EXIT_FAILED = 1
 
 STUDY_EVALUATIONS = 4120  # ABC's Table 4 budget
 STUDY_SEEDS = 30
@@ -65,6 +71,10 @@ def build_parser() -> ArgumentParser:
                         help='with --algorithms and --scenarios: how the costs fold into one')
     parser.add_argument('--warm-start', default='', metavar='rule',
                         help="with --algorithms: 'rule' starts every run at the rule's gains")
+    parser.add_argument('--cluster', default='none', metavar='none|ray',
+                        help='with --algorithms: each run a Ray task (default: none)')
+    parser.add_argument('--ray-address', default='', metavar='auto|HOST:PORT',
+                        help='with --cluster ray: join this cluster (default: a local one)')
     parser.add_argument('--workers', type=int, default=0, metavar='N',
                         help='with --algorithms: worker processes (default 0: one per CPU)')
     parser.add_argument('--output', default='', metavar='DIR',
@@ -81,6 +91,8 @@ def reproduce(argv: list[str]) -> int:
         return study(args, argv)
     for name, given in (('--evaluations', args.evaluations is not None),
                         ('--warm-start', bool(args.warm_start)), ('--workers', bool(args.workers)),
+                        ('--cluster', args.cluster != 'none'),
+                        ('--ray-address', bool(args.ray_address)),
                         ('--aggregate', args.aggregate != 'mean')):
         if given:
             raise UsageError(f'{name} needs --algorithms (the optimizer study)')
@@ -108,15 +120,32 @@ def study(args: argparse.Namespace, argv: list[str]) -> int:
         raise UsageError(f'--workers must be >= 0 (0: one per CPU), got {args.workers}')
     evaluations = STUDY_EVALUATIONS if args.evaluations is None else args.evaluations
     seeds = args.seeds or STUDY_SEEDS
+    from diffdrive_pid.cluster import check_cluster
+    check_cluster(args.cluster)
+    if args.ray_address and args.cluster != 'ray':
+        raise UsageError('--ray-address needs --cluster ray')
+    if args.cluster != 'none' and args.workers:
+        raise UsageError('--workers and --cluster ray do not mix (Ray sizes its own workers)')
     check_study(algorithms, seeds, evaluations, args.preset, args.scenarios, args.aggregate)
+    cluster = None
+    if args.cluster == 'ray':
+        from diffdrive_pid.cluster import RayCluster
+        cluster = RayCluster(args.ray_address)
     output = prepare_output_dir(args.output or default_output_dir('study'))
     try:
         result = run_study(algorithms, seeds, evaluations, args.preset,
                            args.scenarios, args.aggregate, args.workers,
-                           args.warm_start == 'rule', log=lambda line: print(line, flush=True))
+                           args.warm_start == 'rule', log=lambda line: print(line, flush=True),
+                           cluster=cluster)
     except KeyboardInterrupt:
         print_error('interrupted: no report written')
         return EXIT_INTERRUPTED
+    except StopOptimization as error:  # a Ray task failed after its retries
+        print_error(f'{error.message}: no report written')
+        return EXIT_FAILED
+    finally:
+        if cluster is not None:
+            cluster.close()
     command = 'reproduce ' + ' '.join(shlex.quote(word) for word in argv)
     report = write_study_report(result, output, command)
     for problem in result.problems:

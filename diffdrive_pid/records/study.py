@@ -95,6 +95,7 @@ class StudyRun:
     phase_margin_deg: float  # the worse loop's, over the nominal scenarios (-inf: unstable)
     delay_margin_s: float
     checks: dict[str, dict[str, float]] = field(default_factory=dict)
+    node: str = ''  # the Ray node the run ran on (``--cluster ray``), else ''
 
 
 @dataclass
@@ -114,6 +115,7 @@ class Study:
     rule: dict[str, StudyRun]  # problem -> the rule's gains scored like a run
     check_labels: dict[str, list[str]]  # problem -> the labels of its checks
     wall_time_s: float = 0.0
+    cluster: dict | None = None  # with --cluster ray: nodes, CPUs, runs per node
 
     def select(self, algorithm: str, problem: str) -> list[StudyRun]:
         """Return the runs of one algorithm on one problem, by seed."""
@@ -254,6 +256,16 @@ def rule_run(task: StudyTask) -> StudyRun:
                     delay, check_results(parts, gains))
 
 
+def ray_task(task: StudyTask) -> StudyRun:
+    """Run one study task as a Ray task (one CPU: one numba thread); note its node."""
+    import numba
+    from diffdrive_pid.cluster import node_id
+    numba.set_num_threads(1)
+    run = run_task(task)
+    run.node = node_id()
+    return run
+
+
 def _worker_init() -> None:
     """Keep each worker to one numba thread (they share the CPUs); Ctrl-C is the parent's."""
     import signal
@@ -311,12 +323,13 @@ def _set_preset(preset: str) -> str | None:
 def run_study(algorithms: Sequence[str] = STUDY_ALGORITHMS, seeds: int = 30,
               evaluations: int = 4120, preset: str = 'default', scenarios: str = '',
               aggregate: str = 'mean', workers: int = 0, warm_start_rule: bool = False,
-              log: Callable[[str], None] = print) -> Study:
+              log: Callable[[str], None] = print, cluster=None, stop=None) -> Study:
     """
     Run every (algorithm, problem, seed) at ``evaluations`` episodes; return the ``Study``.
 
-    ``workers`` processes (0: one per CPU; 1: in this process). Bad options raise
-    ``UsageError`` before any run starts (``check_study``).
+    ``workers`` processes (0: one per CPU; 1: in this process), or with ``cluster`` (a
+    ``cluster.RayCluster``) one Ray task per run. Bad options raise ``UsageError`` before
+    any run starts (``check_study``).
     """
     start = time.perf_counter()
     algorithms = list(algorithms)
@@ -327,7 +340,11 @@ def run_study(algorithms: Sequence[str] = STUDY_ALGORITHMS, seeds: int = 30,
              for problem in problems for algorithm in algorithms for seed in range(seeds)]
     rule = {problem: rule_run(StudyTask('rule', problem, 0, evaluations, preset, scenarios,
                                         aggregate)) for problem in problems}
-    if workers > 1:
+    if cluster is not None:
+        ordered = sorted(tasks, key=_expected_seconds, reverse=True)
+        runs = cluster.run_tasks([(task,) for task in ordered], stop, function=ray_task)
+        workers = cluster.cpus
+    elif workers > 1:
         ordered = sorted(tasks, key=_expected_seconds, reverse=True)
         context = multiprocessing.get_context('spawn')
         pool = ProcessPoolExecutor(max_workers=workers, mp_context=context,
@@ -342,6 +359,13 @@ def run_study(algorithms: Sequence[str] = STUDY_ALGORITHMS, seeds: int = 30,
                   workers, warm_start_rule, runs, rule,
                   {problem: list(rule[problem].checks) for problem in problems})
     study.wall_time_s = time.perf_counter() - start
+    if cluster is not None:
+        per_node: dict[str, int] = {}
+        for run in runs:
+            per_node[run.node] = per_node.get(run.node, 0) + 1
+        study.cluster = {'kind': 'ray', 'address': cluster.address or 'local',
+                         'cpus': cluster.cpus, 'nodes': cluster.nodes(),
+                         'runs_per_node': per_node}
     for problem in problems:
         for algorithm in algorithms:
             costs = [r.best_cost for r in study.select(algorithm, problem)]
@@ -624,6 +648,18 @@ def check_note(study: Study) -> str:
             "runs of each run's median MSE there.")
 
 
+def where_run(study: Study) -> str:
+    """Return where the runs ran: worker processes here, or the Ray cluster's nodes."""
+    if study.cluster is not None:
+        per_node = ', '.join(f'{runs} on node {node[:8]}'
+                             for node, runs in sorted(study.cluster['runs_per_node'].items()))
+        return (f"one Ray task per run on {study.cluster['nodes']} node"
+                f"{'s' if study.cluster['nodes'] > 1 else ''} with {study.cluster['cpus']} "
+                f'CPUs: {per_node}')
+    return (f'{study.workers} worker process{"es" if study.workers > 1 else ""} on '
+            f'{os.cpu_count()} CPUs')
+
+
 def write_study_report(study: Study, output: Path, command: str = '') -> Path:
     """Write ``report.md``, the convergence figures and ``study.json``; return the report."""
     from diffdrive_pid.files import write_atomic, write_json_atomic
@@ -637,8 +673,7 @@ def write_study_report(study: Study, output: Path, command: str = '') -> Path:
              f'{study.seeds - 1}, on {what}, scored on the core model'
              + (", every algorithm warm-started at the rule's gains" if study.warm_start_rule
                 else '') + '. '
-             f'Computed in {study.wall_time_s:.1f} s ({study.workers} worker process'
-             f'{"es" if study.workers > 1 else ""} on {os.cpu_count()} CPUs)'
+             f'Computed in {study.wall_time_s:.1f} s ({where_run(study)})'
              + (f' by `{command}`' if command else '') + '; every number below is what that '
              'run computed. Wall times per run are measured inside the workers, which share the '
              'CPUs.', '']
