@@ -19,7 +19,8 @@
           [--config FILE] [--preset NAME] [--algo-config FILE]
           [--scenarios SET.yaml [--aggregate mean|worst|cvar:ALPHA]]
           [--min-phase-margin DEG] [--min-delay-margin S]
-          [--seed N] [--backend model|graph] [--graph inprocess] [--plant model|mujoco]
+          [--seed N] [--backend model|graph] [--graph inprocess] [--graphs NS,...|K]
+          [--plant model|mujoco]
           [--cluster none|ray [--ray-address auto|HOST:PORT]] [--iterations N]
           [--population N] [--evaluations N] [--warm-start K K K K K K | rule]
           [--output DIR] [--record | --no-record] [--ros-args ...]
@@ -66,7 +67,7 @@ from diffdrive_pid.core.errors import UsageError
 from diffdrive_pid.core.metrics import DIVERGED_COST
 from diffdrive_pid.core.optimizers import ALGORITHMS
 from diffdrive_pid.core.robust import CONSTRAINED_COST
-from diffdrive_pid.core.scenario import load_scenario
+from diffdrive_pid.core.scenario import load_scenario, quote
 from diffdrive_pid.core.scenario_set import (holdout_line, holdout_summary, load_scenario_set,
                                              parse_aggregate)
 from diffdrive_pid.physics import check_plant, episode_runner, runner_factory
@@ -77,6 +78,7 @@ from diffdrive_pid.tuning import (algorithm_settings, BACKENDS, default_output_d
 import numpy as np
 
 EXIT_FAILED = 1
+MAX_GRAPHS = 64
 PRINT_EVERY = 10
 # The warm_start parameter when there is none: a double array (an empty list would be a byte
 # array to rclpy, which no -p warm_start:=[...] could then set); -1 as for the other options.
@@ -105,6 +107,9 @@ def build_parser() -> ArgumentParser:
                              'episodes on the ROS node graph')
     parser.add_argument('--graph', default='', metavar='inprocess',
                         help='with --backend graph: start the three nodes in this process')
+    parser.add_argument('--graphs', default='', metavar='NS1,NS2,...|K',
+                        help='with --backend graph: score each batch on these running graphs '
+                             '(namespaces) at once; with --graph inprocess: start K graphs')
     parser.add_argument('--plant', default='model', metavar='model|mujoco',
                         help="the robot the episodes run on: the core's model (default) or "
                              'MuJoCo')
@@ -150,7 +155,8 @@ def parameter_defaults(args: argparse.Namespace) -> dict[str, Any]:
     """Return the node parameters, with the command line's values as their defaults."""
     return {'algo': args.algo, 'trajectory': args.trajectory, 'config': args.config,
             'preset': args.preset, 'algo_config': args.algo_config, 'seed': args.seed,
-            'backend': args.backend, 'graph': args.graph, 'plant': args.plant,
+            'backend': args.backend, 'graph': args.graph, 'graphs': args.graphs,
+            'plant': args.plant,
             'cluster': args.cluster, 'ray_address': args.ray_address,
             'iterations': args.iterations,
             'population': args.population, 'evaluations': args.evaluations,
@@ -191,6 +197,7 @@ def check_options(options: dict[str, Any]) -> None:
         raise UsageError(f'unknown --graph {options["graph"]!r} (known: inprocess)')
     if options['graph'] and options['backend'] != 'graph':
         raise UsageError('--graph inprocess needs --backend graph')
+    graph_list(options)
     check_plant(options['plant'])
     if options['plant'] != 'model' and options['backend'] == 'graph' and not options['graph']:
         raise UsageError('--plant with --backend graph needs --graph inprocess (a running '
@@ -317,8 +324,10 @@ def build_problem(options: dict[str, Any], scenario, settings, node, stop: StopS
                     for s in scenarios]
     else:
         from diffdrive_pid.nodes.graph_problem import GraphProblem
+        namespaces, count = graph_list(options)
         graph = GraphProblem(node, scenario, settings.lower, settings.upper, stop=stop,
-                             inprocess=options['graph'] == 'inprocess', plant=plant)
+                             inprocess=options['graph'] == 'inprocess', plant=plant,
+                             namespaces=namespaces, count=count)
         if scenario_set is None and not constraints.active:
             return graph
         problems = graph.views(scenarios)
@@ -331,6 +340,38 @@ def build_problem(options: dict[str, Any], scenario, settings, node, stop: StopS
     fast = fast_runner(scenarios) if local else None
     return RobustProblem(problems, labels, options['aggregate'], settings.lower, settings.upper,
                          constraints, nominal, fast, remote)
+
+
+def graph_list(options: dict[str, Any]) -> tuple[list[str], int]:
+    """
+    Return ``--graphs`` as (namespaces of running graphs, number of in-process graphs).
+
+    With ``--graph inprocess`` it is a count K (default 1); otherwise namespaces such as
+    ``/robot1,/robot2`` (default: the one graph under the root names).
+    """
+    text = options['graphs'].strip()
+    if text and options['backend'] != 'graph':
+        raise UsageError('--graphs needs --backend graph')
+    if options['graph'] == 'inprocess':
+        if not text:
+            return [], 1
+        if not text.isdigit() or not 1 <= int(text) <= MAX_GRAPHS:
+            raise UsageError(f'--graphs with --graph inprocess must be a count from 1 to '
+                             f'{MAX_GRAPHS}, got {quote(text)}')
+        return [], int(text)
+    namespaces = [name.strip() for name in text.split(',')] if text else []
+    for name in namespaces:
+        if not name.startswith('/') or not all(_ros_name(part) for part in name[1:].split('/')):
+            raise UsageError(f'--graphs: {quote(name)} is not a ROS namespace (like /robot1)')
+    if len(set(namespaces)) != len(namespaces):
+        raise UsageError('--graphs names a namespace twice')
+    return namespaces, 1
+
+
+def _ros_name(token: str) -> bool:
+    """Tell whether ``token`` is a valid ROS name token (a letter or _, then word chars)."""
+    return bool(token) and (token[0].isalpha() or token[0] == '_') and all(
+        c.isalnum() or c == '_' for c in token) and token.isascii()
 
 
 def cluster_evaluator(problem):

@@ -350,6 +350,7 @@ class EpisodeClient:
         self._collection: SampleCollection | None = None
         self._ends: dict[int, dict] = {}
         self._odom_at = 0.0
+        self._started = 0.0
         self._ready = False
         self.last_traces: dict | None = None
         self.last_episode: dict | None = None
@@ -519,9 +520,18 @@ class EpisodeClient:
         e_d, theta`` of the samples used (``last_traces`` always holds them). The client stops
         at the first diverged sample without waiting for the episode's end.
         """
+        self.start(gains)
+        return self.finish(traces)
+
+    def start(self, gains: Sequence[float]) -> None:
+        """
+        Set ``gains`` and start an episode; ``finish`` collects it.
+
+        Between the two the executor may drive other work (other graphs' episodes).
+        """
         if not self._ready:
             self.wait_for_graph()
-        started = time.monotonic()
+        self._started = time.monotonic()
         self.set_gains(gains)
         self._reset('controller')
         collection = SampleCollection(self.scenario)
@@ -534,12 +544,22 @@ class EpisodeClient:
             except (IndexError, ValueError):
                 raise GraphError(f'/simulator/reset answered {message!r}, expected '
                                  '"episode <n> started"') from None
-            end = self._collect(collection, started)
+        except BaseException:
+            self._collection = None
+            raise
+
+    def finish(self, traces: bool = False) -> dict:
+        """Spin until the started episode can be scored; returns its record (as ``run``)."""
+        collection = self._collection
+        if collection is None:
+            raise GraphError('no episode was started')
+        try:
+            end = self._collect(collection, self._started)
         finally:
             self._collection = None
         record, self.last_traces = collection.record(end)
         self.last_episode = {'episode': collection.number, 'end': end,
-                             'wall_time': time.monotonic() - started}
+                             'wall_time': time.monotonic() - self._started}
         if traces:
             record['traces'] = self.last_traces
         return record

@@ -26,16 +26,17 @@ that speaks the same topics and services is used.
 from __future__ import annotations
 
 import os
-from typing import Any
+from typing import Any, Sequence
 
 from diffdrive_pid.core.errors import UsageError
 from diffdrive_pid.core.metrics import record_cost
 from diffdrive_pid.core.optimizers import StopOptimization
 from diffdrive_pid.core.scenario import Scenario
 from diffdrive_pid.nodes.graph import (EpisodeClient, EpisodeInterrupted, GraphError,
-                                       InProcessGraph)
+                                       InProcessGraph, namespace_options)
 from diffdrive_pid.nodes.node_support import make_executor
 import numpy as np
+import rclpy
 
 START_TIMEOUT = 10.0  # seconds to find the graph's nodes before naming the missing one
 # An in-process graph lives under a namespace of its own (``/clock`` included), so it cannot
@@ -44,66 +45,104 @@ INPROCESS_NAMESPACE = f'/diffdrive_pid_tuner_{os.getpid()}'
 
 
 class GraphProblem:
-    """Scores gain vectors ``[kp1, ki1, kd1, kp2, ki2, kd2]`` by episodes on the node graph."""
+    """
+    Scores gain vectors ``[kp1, ki1, kd1, kp2, ki2, kd2]`` by episodes on node graphs.
+
+    One graph by default: the running one (root names), or with ``inprocess`` one started
+    here. ``namespaces`` names several running graphs (each under its own namespace, its
+    ``/clock`` remapped there, or on its own machine: DDS carries it), and ``inprocess`` with
+    ``count`` K starts K graphs here; a batch is then scored in waves of one candidate per
+    graph, the episodes of a wave running at once. Each episode depends only on its gains and
+    scenario, so the costs are those of one graph.
+    """
 
     n_var = 6
 
     def __init__(self, node, scenario: Scenario, lower: float = 0.0, upper: float = 200.0,
                  stop: Any = None, inprocess: bool = False, episode_timeout: float = 60.0,
-                 stall_timeout: float = 5.0, plant: str = 'model') -> None:
+                 stall_timeout: float = 5.0, plant: str = 'model',
+                 namespaces: Sequence[str] = (), count: int = 1) -> None:
         self.scenario = scenario
         self.lower = np.full(self.n_var, float(lower))
         self.upper = np.full(self.n_var, float(upper))
         self.stop = stop
-        self.graph = None
+        self.graphs: list[InProcessGraph] = []
+        self.clients: list[EpisodeClient] = []
+        self._client_nodes = []
+        options = {'timeout': episode_timeout, 'stall_timeout': stall_timeout, 'stop': stop}
         if inprocess:
-            self.graph = InProcessGraph(scenario, quiet=True, namespace=INPROCESS_NAMESPACE,
-                                        plant=plant)
-            self.graph.add_node(node)
-            self.executor = self.graph.executor
-            self.client = self.graph.client(timeout=episode_timeout,
-                                            stall_timeout=stall_timeout, stop=stop)
+            self.executor = make_executor()
+            self.executor.add_node(node)
+            for k in range(max(1, count)):
+                suffix = f'_{k}' if count > 1 else ''
+                graph = InProcessGraph(scenario, quiet=True, executor=self.executor,
+                                       namespace=INPROCESS_NAMESPACE + suffix, plant=plant)
+                self.graphs.append(graph)
+                self.clients.append(graph.client(**options))
         else:
             self.executor = make_executor()
             self.executor.add_node(node)
-            self.client = EpisodeClient(node, scenario, executor=self.executor,
-                                        timeout=episode_timeout, stall_timeout=stall_timeout,
-                                        stop=stop)
+            if not namespaces:
+                self.clients.append(EpisodeClient(node, scenario, executor=self.executor,
+                                                  **options))
+            for k, namespace in enumerate(namespaces):
+                client_node = rclpy.create_node(f'tuner_client_{k}', context=node.context,
+                                                **namespace_options(namespace))
+                self._client_nodes.append(client_node)
+                self.clients.append(EpisodeClient(client_node, scenario,
+                                                  executor=self.executor, **options))
+        self.graph = self.graphs[0] if self.graphs else None
+        self.client = self.clients[0]
         self.samples = 0
         self.seconds = 0.0
         self._best_cost = np.inf
         self._best_records: dict[tuple, dict] = {}  # the records of the lowest cost so far
-        try:
-            self.client.wait_for_graph(timeout=START_TIMEOUT)
-        except GraphError as error:
-            self.close()
-            raise UsageError(f'--backend graph: {error}') from None
+        for k, client in enumerate(self.clients):
+            try:
+                client.wait_for_graph(timeout=START_TIMEOUT)
+            except GraphError as error:
+                self.close()
+                where = f' (graph {namespaces[k]})' if namespaces else ''
+                raise UsageError(f'--backend graph{where}: {error}') from None
+
+    def _account(self, client: EpisodeClient) -> None:
+        self.samples += len(client.last_traces['t'])
+        self.seconds += client.last_episode['wall_time']
 
     def episode(self, gains, check_stop: bool = True) -> dict:
         """Run one episode; a graph fault stops the optimizer with status ``failed``."""
+        return self.wave([gains], check_stop)[0]
+
+    def wave(self, candidates, check_stop: bool = True) -> list[dict]:
+        """Run at most one episode per graph at once; returns their records in order."""
         if check_stop and self.stop is not None:
             self.stop.check()
+        clients = self.clients[:len(candidates)]
         try:
-            record = self.client.run([float(g) for g in gains])
+            for client, gains in zip(clients, candidates):
+                client.start([float(g) for g in gains])
+            records = [client.finish() for client in clients]
         except EpisodeInterrupted as error:  # SIGINT or SIGTERM during the episode
             raise StopOptimization('interrupted', str(error)) from None
         except GraphError as error:
             raise StopOptimization('failed', str(error)) from None
-        self.samples += len(self.client.last_traces['t'])
-        self.seconds += self.client.last_episode['wall_time']
-        return record
+        for client in clients:
+            self._account(client)
+        return records
 
     def evaluate(self, candidates: np.ndarray) -> np.ndarray:
-        """Cost per row, one episode after another."""
+        """Cost per row: waves of one episode per graph."""
         t_end = self.scenario.trajectory.t_end
         costs = []
-        for gains in candidates:
-            record = self.episode(gains)
-            costs.append(record_cost(record, t_end))
-            if costs[-1] < self._best_cost:
-                self._best_cost, self._best_records = costs[-1], {}
-            if costs[-1] == self._best_cost:
-                self._best_records[tuple(float(g) for g in gains)] = record
+        width = len(self.clients)
+        for start in range(0, len(candidates), width):
+            wave = candidates[start:start + width]
+            for gains, record in zip(wave, self.wave(wave)):
+                costs.append(record_cost(record, t_end))
+                if costs[-1] < self._best_cost:
+                    self._best_cost, self._best_records = costs[-1], {}
+                if costs[-1] == self._best_cost:
+                    self._best_records[tuple(float(g) for g in gains)] = record
         return np.array(costs)
 
     def metrics(self, gains) -> dict:
@@ -122,7 +161,8 @@ class GraphProblem:
         if scenario == self.scenario:
             return
         try:
-            self.client.configure(scenario)
+            for client in self.clients:
+                client.configure(scenario)
         except GraphError as error:
             raise StopOptimization('failed', str(error)) from None
         self.scenario = scenario
@@ -138,16 +178,18 @@ class GraphProblem:
         return self.samples / self.seconds if self.seconds > 0 else None
 
     def close(self) -> None:
-        """Stop the client, and the in-process graph or the executor made here (once)."""
+        """Stop the clients, the in-process graphs and the executor made here (once)."""
         if getattr(self, '_closed', False):
             return
         self._closed = True
-        self.client.close()
-        if self.graph is not None:
-            self.graph.close()
-            self.graph = None
-        else:
-            self.executor.shutdown()
+        for client in self.clients:
+            client.close()
+        for graph in self.graphs:
+            graph.close()
+        for node in self._client_nodes:
+            node.destroy_node()
+        self.graphs, self.graph = [], None
+        self.executor.shutdown()
 
 
 class GraphScenarioView:
