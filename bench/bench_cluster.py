@@ -138,6 +138,9 @@ def graph_section() -> None:
         rates = {}
         for namespaces in (['/bench1'], ['/bench1', '/bench2']):
             problem = GraphProblem(node, load_scenario(), namespaces=namespaces)
+            # new client nodes on running graphs: let the simulators' side of discovery
+            # catch up before the first episode (the client sees their publishers first)
+            time.sleep(2.0)
             try:
                 problem.evaluate(batch[:len(namespaces)])
                 seconds = best_time(lambda: problem.evaluate(batch))
@@ -160,10 +163,12 @@ def main() -> None:
     """Parse the options and print the figures."""
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0].strip())
     parser.add_argument('--skip-graphs', action='store_true', help='skip (d)')
+    parser.add_argument('--only-graphs', action='store_true', help='only (d)')
     args = parser.parse_args()
     print(f'machine: {os.cpu_count()} CPUs')
-    scenarios = load_scenario_set('robust_default').training[:SCENARIOS]
-    ray_section(scenarios, candidates(BATCH))
+    if not args.only_graphs:
+        ray_section(load_scenario_set('robust_default').training[:SCENARIOS],
+                    candidates(BATCH))
     if not args.skip_graphs:
         graph_section()
 

@@ -277,6 +277,12 @@ class SampleCollection:
         return int(sum(count - self.have[kind][:count].sum()
                        for kind, count in self.needed(end).items()))
 
+    def missing_kinds(self, end: dict | None) -> str:
+        """Name the kinds of sample still missing and how many of each."""
+        counts = {kind: int(count - self.have[kind][:count].sum())
+                  for kind, count in self.needed(end).items()}
+        return ', '.join(f'{kind} {count}' for kind, count in counts.items() if count) or 'none'
+
     def last_time(self) -> float:
         """Return the time of the last sample received (0 if none)."""
         have = np.flatnonzero(self.have['truth'])
@@ -581,7 +587,8 @@ class EpisodeClient:
                 ended_at = ended_at or now
                 if now - ended_at > END_GRACE:
                     raise GraphError(f'episode {collection.number} ended ({end["reason"]}) with '
-                                     f'{collection.missing(end)} samples lost')
+                                     f'{collection.missing(end)} samples lost '
+                                     f'({collection.missing_kinds(end)})')
             if now - started > self.timeout:
                 raise GraphError(f'episode {collection.number} took longer than '
                                  f'{self.timeout:g} s (at t = {collection.last_time():.2f} s)')
