@@ -215,7 +215,9 @@ class RayRunner:
         chunks = evaluator._chunks(len(gains), 1)
         calls = [(evaluator.key, evaluator._scenarios_ref, self.index, evaluator.plant,
                   gains[c]) for c in chunks]
-        results = evaluator.cluster.run_tasks(calls, evaluator.stop)
+        # one row is a final record (the best gains of a stopped run too): not stoppable
+        stop = evaluator.stop if len(gains) > 1 else None
+        results = evaluator.cluster.run_tasks(calls, stop)
         evaluator.tasks += len(calls)
         metrics = {key: np.concatenate([r[key] for r in results]) for key in results[0]}
         return EpisodeBatch(metrics=metrics, traces=None)

@@ -16,6 +16,7 @@
 
 import json
 import os
+import signal
 import subprocess
 import sys
 
@@ -133,3 +134,26 @@ def test_evaluate_a_set_on_ray_prints_the_local_records():
                             timeout=300)
     assert on_ray.returncode == 0, on_ray.stderr
     assert json.loads(on_ray.stdout) == json.loads(local.stdout)
+
+
+def test_sigint_during_a_ray_run_keeps_the_best_result_and_exits_130(tmp_path):
+    output = tmp_path / 'stopped'
+    process = subprocess.Popen([sys.executable, '-m', 'diffdrive_pid', 'tuner', '--algo', 'abc',
+                                '--cluster', 'ray', '--output', str(output)],
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                               start_new_session=True)
+    try:
+        for line in process.stdout:  # the first progress line: tasks are running
+            if line.startswith('iteration'):
+                break
+        os.killpg(process.pid, signal.SIGINT)
+        _, stderr = process.communicate(timeout=60)
+    finally:
+        if process.poll() is None:
+            os.killpg(process.pid, signal.SIGKILL)
+            process.wait()
+    assert process.returncode == 130, stderr
+    assert 'Traceback' not in stderr
+    summary = json.loads((output / 'summary.json').read_text())
+    assert summary['status'] == 'interrupted' and summary['evaluations'] > 0
+    assert (output / 'gains.yaml').exists()
