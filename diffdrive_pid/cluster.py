@@ -54,10 +54,21 @@ FAULT_ENV = 'DIFFDRIVE_PID_RAY_FAULT'
 _WORKER_RUNNERS: dict[tuple, Any] = {}  # in each worker: (evaluator id, index) -> runner
 
 
-def check_cluster(name: str) -> str:
-    """Return ``name`` if it is ``none`` or ``ray``, else raise ``UsageError``."""
+def add_cluster_arguments(parser, what: str) -> None:
+    """Add ``--cluster none|ray`` and ``--ray-address`` to an executable's parser."""
+    parser.add_argument('--cluster', default='none', metavar='none|ray',
+                        help=f'ray: {what} as Ray tasks (default: none)')
+    parser.add_argument('--ray-address', default='', metavar='auto|HOST:PORT',
+                        help='with --cluster ray: join this cluster (default: start a local '
+                             'Ray instance sized to the machine)')
+
+
+def check_cluster(name: str, address: str = '') -> str:
+    """Return ``name`` if it is ``none`` or ``ray`` and fits ``address``, else UsageError."""
     if name not in CLUSTERS:
         raise UsageError(f'unknown cluster {quote(name)} (known: {", ".join(CLUSTERS)})')
+    if address and name != 'ray':
+        raise UsageError('--ray-address needs --cluster ray')
     return name
 
 

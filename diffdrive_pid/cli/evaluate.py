@@ -134,10 +134,8 @@ def build_parser() -> ArgumentParser:
                         help='with --scenarios: how the costs fold into one (default: mean)')
     parser.add_argument('--plant', default='model', metavar='model|mujoco',
                         help="the robot: the core's model (default) or MuJoCo")
-    parser.add_argument('--cluster', default='none', metavar='none|ray',
-                        help='with --scenarios: one Ray task per scenario (default: none)')
-    parser.add_argument('--ray-address', default='', metavar='auto|HOST:PORT',
-                        help='with --cluster ray: join this cluster (default: a local one)')
+    from diffdrive_pid.cluster import add_cluster_arguments
+    add_cluster_arguments(parser, 'with --scenarios, one task per scenario')
     parser.add_argument('--json', action='store_true', help='print one JSON object')
     return parser
 
@@ -148,11 +146,9 @@ def evaluate(argv: list[str] | None = None) -> int:
     from diffdrive_pid.cluster import check_cluster
     from diffdrive_pid.physics import check_plant, episode_runner
     check_plant(args.plant)
-    check_cluster(args.cluster)
+    check_cluster(args.cluster, args.ray_address)
     if args.cluster != 'none' and not args.scenarios:
         raise UsageError('--cluster ray needs --scenarios (one episode is not worth a cluster)')
-    if args.ray_address and args.cluster != 'ray':
-        raise UsageError('--ray-address needs --cluster ray')
     if args.scenarios:
         return evaluate_set(args)
     if args.holdout:

@@ -41,6 +41,7 @@ import shlex
 import sys
 
 from diffdrive_pid.cli.common import ArgumentParser, EXIT_INTERRUPTED, print_error, run_main
+from diffdrive_pid.cluster import add_cluster_arguments, check_cluster
 from diffdrive_pid.core.errors import UsageError
 from diffdrive_pid.core.optimizers import StopOptimization
 from diffdrive_pid.tuning import default_output_dir, prepare_output_dir
@@ -71,10 +72,7 @@ def build_parser() -> ArgumentParser:
                         help='with --algorithms and --scenarios: how the costs fold into one')
     parser.add_argument('--warm-start', default='', metavar='rule',
                         help="with --algorithms: 'rule' starts every run at the rule's gains")
-    parser.add_argument('--cluster', default='none', metavar='none|ray',
-                        help='with --algorithms: each run a Ray task (default: none)')
-    parser.add_argument('--ray-address', default='', metavar='auto|HOST:PORT',
-                        help='with --cluster ray: join this cluster (default: a local one)')
+    add_cluster_arguments(parser, 'with --algorithms, each (algorithm, path, seed) run')
     parser.add_argument('--workers', type=int, default=0, metavar='N',
                         help='with --algorithms: worker processes (default 0: one per CPU)')
     parser.add_argument('--output', default='', metavar='DIR',
@@ -120,10 +118,7 @@ def study(args: argparse.Namespace, argv: list[str]) -> int:
         raise UsageError(f'--workers must be >= 0 (0: one per CPU), got {args.workers}')
     evaluations = STUDY_EVALUATIONS if args.evaluations is None else args.evaluations
     seeds = args.seeds or STUDY_SEEDS
-    from diffdrive_pid.cluster import check_cluster
-    check_cluster(args.cluster)
-    if args.ray_address and args.cluster != 'ray':
-        raise UsageError('--ray-address needs --cluster ray')
+    check_cluster(args.cluster, args.ray_address)
     if args.cluster != 'none' and args.workers:
         raise UsageError('--workers and --cluster ray do not mix (Ray sizes its own workers)')
     check_study(algorithms, seeds, evaluations, args.preset, args.scenarios, args.aggregate)

@@ -62,7 +62,7 @@ from typing import Any
 from diffdrive_pid.cli.common import (ArgumentParser, fail, print_error, ros_args_split,
                                       run_main)
 from diffdrive_pid.cli.report_format import format_gains, format_metrics_table
-from diffdrive_pid.cluster import check_cluster
+from diffdrive_pid.cluster import add_cluster_arguments, check_cluster
 from diffdrive_pid.core.errors import UsageError
 from diffdrive_pid.core.metrics import DIVERGED_COST
 from diffdrive_pid.core.optimizers import ALGORITHMS
@@ -113,11 +113,7 @@ def build_parser() -> ArgumentParser:
     parser.add_argument('--plant', default='model', metavar='model|mujoco',
                         help="the robot the episodes run on: the core's model (default) or "
                              'MuJoCo')
-    parser.add_argument('--cluster', default='none', metavar='none|ray',
-                        help='ray: run the episodes of each batch as Ray tasks (default: none)')
-    parser.add_argument('--ray-address', default='', metavar='auto|HOST:PORT',
-                        help='with --cluster ray: join this cluster (default: start a local '
-                             'Ray instance sized to the machine)')
+    add_cluster_arguments(parser, "run each batch's episodes")
     parser.add_argument('--iterations', type=int, default=-1,
                         help="generations (ga) or cycles (abc) (default -1: the table's 100)")
     parser.add_argument('--population', type=int, default=-1,
@@ -202,12 +198,10 @@ def check_options(options: dict[str, Any]) -> None:
     if options['plant'] != 'model' and options['backend'] == 'graph' and not options['graph']:
         raise UsageError('--plant with --backend graph needs --graph inprocess (a running '
                          "graph's plant is whichever simulator node it runs)")
-    check_cluster(options['cluster'])
+    check_cluster(options['cluster'], options['ray_address'])
     if options['cluster'] != 'none' and options['backend'] != 'model':
         raise UsageError('--cluster ray needs --backend model (a graph backend runs its '
                          'episodes on its node graph)')
-    if options['ray_address'] and options['cluster'] != 'ray':
-        raise UsageError('--ray-address needs --cluster ray')
     if options['seed'] < 0:
         raise UsageError(f'--seed must be >= 0, got {options["seed"]}')
     if options['evaluations'] < -1:

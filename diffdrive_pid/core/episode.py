@@ -142,6 +142,21 @@ class EpisodeBatch:
         return self.metrics['cost']
 
 
+def episode_batch(scenario: Scenario, sums: np.ndarray, diverged_index: np.ndarray,
+                  traces: np.ndarray | None) -> EpisodeBatch:
+    """Return the ``EpisodeBatch`` of a batch's metric sums and (N, N + 1, 12) traces."""
+    n, n_steps = len(sums), scenario.n_steps
+    metrics = finalize(sums, diverged_index, n_steps + 1, scenario.sampling.dt,
+                       scenario.trajectory.t_end, scenario.cost.effort_weight,
+                       scenario.cost.smoothness_weight)
+    trace_dict = None
+    if traces is not None:
+        trace_dict = {'t': np.broadcast_to(scenario.sample_times(), (n, n_steps + 1))}
+        for column, key in enumerate(TRACE_KEYS[1:]):
+            trace_dict[key] = traces[:, :, column]
+    return EpisodeBatch(metrics=metrics, traces=trace_dict)
+
+
 class EpisodeRunner:
     """Precomputes a scenario's references and initial state; runs batches of gains."""
 
@@ -177,15 +192,7 @@ class EpisodeRunner:
                self.settings, scenario.robot.tau_max, scenario.saturation_limit, self.noise,
                scenario.delay_steps, scenario.sensing.active, traces, trace_array, sums,
                diverged_index)
-        metrics = finalize(sums, diverged_index, n_steps + 1, scenario.sampling.dt,
-                           scenario.trajectory.t_end, scenario.cost.effort_weight,
-                           scenario.cost.smoothness_weight)
-        trace_dict = None
-        if traces:
-            trace_dict = {'t': np.broadcast_to(scenario.sample_times(), (n, n_steps + 1))}
-            for column, key in enumerate(TRACE_KEYS[1:]):
-                trace_dict[key] = trace_array[:, :, column]
-        return EpisodeBatch(metrics=metrics, traces=trace_dict)
+        return episode_batch(scenario, sums, diverged_index, trace_array if traces else None)
 
 
 def run_episodes(scenario: Scenario, gains, traces: bool = False) -> EpisodeBatch:

@@ -31,10 +31,9 @@ from typing import Callable, Protocol
 
 from diffdrive_pid.core.control import (distance_error_mode, GAIN_NAMES, MEMORY_SIZE,
                                         pid_pair_step, tracking_errors)
-from diffdrive_pid.core.episode import _RECORDED, EpisodeBatch, TRACE_KEYS
+from diffdrive_pid.core.episode import _RECORDED, episode_batch, EpisodeBatch
 from diffdrive_pid.core.metrics import (accumulate_distance_error, accumulate_sample,
-                                        accumulate_torques, finalize, sample_diverged,
-                                        SUM_SIZE)
+                                        accumulate_torques, sample_diverged, SUM_SIZE)
 from diffdrive_pid.core.model import limit_torque, rk4_step
 from diffdrive_pid.core.references import reference
 from diffdrive_pid.core.scenario import Scenario
@@ -174,12 +173,4 @@ class PlantEpisodeRunner:
                 self._plant(worker)  # built here, not in the threads
             with ThreadPoolExecutor(workers) as pool:
                 list(pool.map(work, range(workers)))
-        metrics = finalize(sums, diverged_index, n_steps + 1, scenario.sampling.dt,
-                           scenario.trajectory.t_end, scenario.cost.effort_weight,
-                           scenario.cost.smoothness_weight)
-        trace_dict = None
-        if traces:
-            trace_dict = {'t': np.broadcast_to(scenario.sample_times(), (n, n_steps + 1))}
-            for column, key in enumerate(TRACE_KEYS[1:]):
-                trace_dict[key] = trace_array[:, :, column]
-        return EpisodeBatch(metrics=metrics, traces=trace_dict)
+        return episode_batch(scenario, sums, diverged_index, trace_array)
