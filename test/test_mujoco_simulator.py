@@ -15,6 +15,7 @@
 """``mujoco_simulator``: a drop-in for ``simulator`` whose episodes equal ``--plant mujoco``."""
 
 import json
+from pathlib import Path
 import signal
 import subprocess
 import sys
@@ -101,3 +102,20 @@ def test_a_running_mujoco_simulator_rejects_a_timestep_that_does_not_divide(clie
     result = simulator.set_parameters([Parameter('plant.timestep', value=0.003)])[0]
     assert not result.successful and 'must divide' in result.reason
     assert simulator.get_parameter('plant.timestep').value == 0.001
+
+
+def test_a_recorded_mujoco_episode_replays_to_its_metrics(tmp_path):
+    recording = tmp_path / 'mujoco.mcap'
+    script = str(Path(__file__).resolve().parents[1] / 'launch_scripts' / 'run_episode.py')
+    episode = subprocess.run([sys.executable, script, '--gains', *map(str, GAINS['robust']),
+                              '--plant', 'mujoco', '--record', str(recording), '--json'],
+                             capture_output=True, text=True, timeout=120)
+    assert episode.returncode == 0, episode.stderr
+    replay = subprocess.run([sys.executable, '-m', 'diffdrive_pid', 'replay', str(recording),
+                             '--json'], capture_output=True, text=True, timeout=120)
+    assert replay.returncode == 0, replay.stderr
+    recorded, replayed = json.loads(episode.stdout), json.loads(replay.stdout)
+    expected = episode_runner(load_scenario(), 'mujoco', threads=1).run(
+        [GAINS['robust']]).record(0)
+    assert recorded['mse'] == pytest.approx(expected['mse'], rel=1e-9)
+    assert replayed['mse'] == pytest.approx(expected['mse'], rel=1e-9)
