@@ -33,6 +33,11 @@ def print_error(message: str) -> None:
     print(f'{Path(sys.argv[0]).name}: error: {message}', file=sys.stderr, flush=True)
 
 
+def print_warning(message: str) -> None:
+    """Print ``<prog>: warning: message`` on stderr."""
+    print(f'{Path(sys.argv[0]).name}: warning: {message}', file=sys.stderr, flush=True)
+
+
 def fail(message: str) -> NoReturn:
     """Print ``<prog>: error: message`` on stderr and exit with status 2."""
     print_error(message)

@@ -34,7 +34,7 @@ import argparse
 import sys
 
 from diffdrive_pid.cli.common import (ArgumentParser, EXIT_INTERRUPTED, fail, print_error,
-                                      ros_args_split, run_main)
+                                      print_warning, ros_args_split, run_main)
 from diffdrive_pid.cli.evaluate import add_gains_arguments, gains_from_arguments, print_record
 from diffdrive_pid.core.scenario import load_scenario
 from diffdrive_pid.stop import StopSignals
@@ -95,6 +95,8 @@ def episode(argv: list[str]) -> int:
             except GraphError as error:
                 print_error(str(error))
                 return EXIT_GRAPH_FAILED
+            for note in client.last_episode['notes']:
+                print_warning(f'episode {client.last_episode["episode"]}: {note}')
     except ExternalShutdownException:
         return EXIT_INTERRUPTED
     finally:

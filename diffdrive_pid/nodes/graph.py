@@ -56,6 +56,19 @@ from std_srvs.srv import Trigger
 NODE_SECTIONS = {'simulator': SIMULATOR_SECTIONS, 'controller': CONTROLLER_SECTIONS,
                  'trajectory': TRAJECTORY_SECTIONS}
 NODE_NAMES = tuple(NODE_SECTIONS)
+# Where a graph has exactly one endpoint: (publisher | server, name, the node that owns it).
+# A second simulator (or controller, trajectory node) on the domain would mix two episodes.
+SINGLE_ENDPOINTS = (
+    ('publisher', messages.CLOCK_TOPIC, 'simulator'),
+    ('publisher', messages.ODOM_TOPIC, 'simulator'),
+    ('publisher', messages.GROUND_TRUTH_TOPIC, 'simulator'),
+    ('publisher', messages.JOINT_STATES_TOPIC, 'simulator'),
+    ('publisher', messages.EPISODE_END_TOPIC, 'simulator'),
+    ('server', messages.SIMULATOR_RESET, 'simulator'),
+    ('publisher', messages.TORQUE_TOPIC, 'controller'),
+    ('publisher', messages.ERROR_TOPIC, 'controller'),
+    ('server', messages.CONTROLLER_RESET, 'controller'),
+    ('publisher', messages.REFERENCE_TOPIC, 'trajectory'))
 SPIN_PERIOD = 0.05  # longest single spin_once wait while polling, s
 END_GRACE = 1.0  # how long to wait for samples still in flight after the episode end, s
 
@@ -188,6 +201,7 @@ class SampleCollection:
         self.received = 0
         self.diverged_at: int | None = None
         self.number: int | None = None
+        self.notes: dict[str, str] = {}  # topic: the first non-finite value received on it
 
     def _index(self, kind: str, stamp: int) -> int | None:
         # Messages of the previous episode still in flight come before this one's t = 0.
@@ -206,6 +220,13 @@ class SampleCollection:
         self.have[kind][index] = True
         return index
 
+    def _note(self, topic: str, stamp: int, values: Sequence[float]) -> None:
+        """Remember the first non-finite ``values`` received on ``topic`` (why it diverged)."""
+        if topic not in self.notes and not all(map(np.isfinite, values)):
+            shown = ', '.join(repr(float(v)) for v in values)
+            self.notes[topic] = f'received non-finite {topic} [{shown}] at t = ' \
+                                f'{stamp * 1e-9:.4f} s'
+
     def add_truth(self, stamp: int, x: float, y: float, theta: float) -> None:
         """Take the true pose of a sample (``/simulator/ground_truth``)."""
         index = self._index('truth', stamp)
@@ -217,19 +238,23 @@ class SampleCollection:
         """Take the desired pose of a sample (``/reference``)."""
         index = self._index('reference', stamp)
         if index is not None:
+            self._note('/reference', stamp, (x, y, theta))
             self.reference[index] = x, y, theta
             self._check(index)
 
-    def add_distance_error(self, stamp: int, distance_error: float) -> None:
-        """Take the controller's ``e_d`` of a sample (``/tracking_error``)."""
+    def add_distance_error(self, stamp: int, distance_error: float,
+                           values: Sequence[float] = ()) -> None:
+        """Take the controller's ``e_d`` of a sample (of ``values``, its ``/tracking_error``)."""
         index = self._index('distance_error', stamp)
         if index is not None:
+            self._note('/tracking_error', stamp, tuple(values) or (distance_error,))
             self.distance_error[index] = distance_error
 
     def add_torques(self, stamp: int, tau_right: float, tau_left: float) -> None:
         """Take the torques applied over a control step (``/joint_states`` efforts)."""
         index = self._index('torques', stamp)
         if index is not None:
+            self._note('/joint_states efforts', stamp, (tau_right, tau_left))
             self.torques[index] = tau_right, tau_left
 
     def _check(self, index: int) -> None:
@@ -347,6 +372,7 @@ class EpisodeClient:
         self._ends: dict[int, dict] = {}
         self._odom_at = 0.0
         self._ready = False
+        self.ignored_ends = 0  # malformed /simulator/episode_end messages ignored
         self.last_traces: dict | None = None
         self.last_episode: dict | None = None
 
@@ -360,7 +386,7 @@ class EpisodeClient:
         except messages.MessageError:
             return
         if stamp is not None:
-            self._collection.add_distance_error(stamp, values[3])
+            self._collection.add_distance_error(stamp, values[3], values)
 
     def _on_odom(self, msg) -> None:
         self._odom_at = time.monotonic()
@@ -384,9 +410,12 @@ class EpisodeClient:
     def _on_end(self, msg) -> None:
         try:
             end = messages.read_episode_end(msg)
-        except messages.MessageError:
+        except messages.MessageError as error:  # untrusted input: say so, keep going
+            self.ignored_ends += 1
+            self.node.get_logger().warning(f'ignoring /simulator/episode_end: {error}',
+                                           throttle_duration_sec=2.0)
             return
-        self._ends[int(end['episode'])] = end
+        self._ends[end['episode']] = end
 
     # --- waiting ----------------------------------------------------------------------------
 
@@ -415,6 +444,47 @@ class EpisodeClient:
         missing = [name for name in NODE_NAMES if name not in names]
         return f'missing node{"s" if len(missing) > 1 else ""}: {", ".join(missing)}' \
             if missing else 'all three nodes are in the graph'
+
+    def duplicates(self) -> str:
+        """
+        Return what has more than one publisher or server where one is expected ('' if none).
+
+        Names the nodes behind each (``SINGLE_ENDPOINTS``), e.g. ``2 publishers of /odom
+        (/simulator, /simulator)``.
+        """
+        node = self.node
+        found = []
+        for kind, name, _ in SINGLE_ENDPOINTS:
+            if kind == 'publisher':
+                resolved = node.resolve_topic_name(name)
+                count = node.count_publishers(resolved)
+            else:
+                resolved = node.resolve_service_name(name)
+                count = node.count_services(resolved)
+            if count > 1:
+                found.append(f'{count} {kind}s of {resolved} '
+                             f'({", ".join(self._owners(kind, resolved))})')
+        return '; '.join(found)
+
+    def _owners(self, kind: str, resolved: str) -> list[str]:
+        """Return the full names of the nodes with a publisher or server of ``resolved``."""
+        node = self.node
+        if kind == 'publisher':
+            pairs = [(info.node_namespace, info.node_name)
+                     for info in node.get_publishers_info_by_topic(resolved)]
+        else:
+            pairs = [(namespace, name) for name, namespace in
+                     node.get_node_names_and_namespaces()
+                     if any(service == resolved for service, _ in
+                            node.get_service_names_and_types_by_node(name, namespace))]
+        return sorted(f'{namespace.rstrip("/")}/{name}' for namespace, name in pairs)
+
+    def _refuse_duplicates(self, when: str) -> None:
+        duplicates = self.duplicates()
+        if duplicates:
+            raise GraphError(f'{when}: more than one graph answers here: {duplicates}; stop '
+                             'the extra nodes, or give each graph its own namespace or '
+                             'ROS_DOMAIN_ID')
 
     def wait_for_graph(self, timeout: float = 10.0) -> Scenario:
         """
@@ -448,6 +518,7 @@ class EpisodeClient:
                              f'(missing {", ".join(what for _, what in missing)}); start '
                              f'{"it" if len(nodes) == 1 else "them"} with `ros2 run '
                              f'diffdrive_pid {start}` or `python -m diffdrive_pid {start}`')
+        self._refuse_duplicates('refusing the graph')
         self.configure()
         self._ready = True
         return self.scenario
@@ -533,9 +604,14 @@ class EpisodeClient:
             end = self._collect(collection, started)
         finally:
             self._collection = None
+        # a second simulator or controller that joined during the episode may have mixed in
+        self._refuse_duplicates(f'episode {collection.number} not scored')
         record, self.last_traces = collection.record(end)
+        notes = list(collection.notes.values())
+        if end is not None and end.get('cause'):
+            notes.append(f'the simulator ended it: {end["cause"]}')
         self.last_episode = {'episode': collection.number, 'end': end,
-                             'wall_time': time.monotonic() - started}
+                             'wall_time': time.monotonic() - started, 'notes': notes}
         if traces:
             record['traces'] = self.last_traces
         return record

@@ -39,6 +39,7 @@ from typing import Sequence
 
 from builtin_interfaces.msg import Time
 from diffdrive_pid.core.control import ERROR_LABELS  # noqa: F401 (the /tracking_error layout)
+from diffdrive_pid.core.scenario import quote
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry, Path
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -269,21 +270,59 @@ def read_labelled_array(msg: Float64MultiArray,
 
 
 def episode_end_message(episode: int, reason: str, sample: int, dt: float, steps: int,
-                        stale_torques: int = 0) -> String:
-    """Return the ``/simulator/episode_end`` message (module docstring)."""
+                        stale_torques: int = 0, cause: str = '') -> String:
+    """Return the ``/simulator/episode_end`` message (module docstring); ``cause``: why."""
     data = {'episode': int(episode), 'reason': reason, 'sample': int(sample),
             't': sample * dt, 't_ns': stamp_ns(sample, dt), 'steps': int(steps),
             'stale_torques': int(stale_torques)}
+    if cause:
+        data['cause'] = cause
     return String(data=json.dumps(data))
 
 
+END_TEXT_LIMIT = 4096  # characters: the simulator's own message is about 130
+END_INTEGERS = ('episode', 'sample', 't_ns', 'steps', 'stale_torques')
+END_INTEGER_LIMIT = 2 ** 63  # every count and stamp fits an int64
+END_CAUSE_LIMIT = 300  # characters kept of the simulator's note on a divergence
+
+
 def read_episode_end(msg: String) -> dict:
-    """Return the JSON object of an ``/simulator/episode_end`` message, or raise MessageError."""
+    """
+    Return the checked ``/simulator/episode_end`` object, or raise ``MessageError``.
+
+    The message is untrusted input: it must be one JSON object of at most
+    ``END_TEXT_LIMIT`` characters with a known ``reason`` and integer counts in
+    ``[0, 2**63)``; ``t`` is kept when it is a finite number (else ``t_ns`` gives it), and an
+    optional ``cause`` (why it diverged) is cut to ``END_CAUSE_LIMIT`` characters. The error
+    message quotes a short prefix of the text.
+    """
+    text = msg.data
+    if len(text) > END_TEXT_LIMIT:
+        raise MessageError(f'episode end of {len(text)} characters (at most '
+                           f'{END_TEXT_LIMIT}): {quote(text)}')
     try:
-        data = json.loads(msg.data)
-        if data['reason'] not in END_REASONS:
-            raise MessageError(f'unknown episode end reason {data["reason"]!r}')
-        int(data['episode']), int(data['sample'])
-    except (ValueError, KeyError, TypeError) as error:
-        raise MessageError(f'malformed episode end {msg.data!r}: {error}') from None
-    return data
+        data = json.loads(text)
+    except (ValueError, RecursionError) as error:
+        raise MessageError(f'episode end is not JSON ({type(error).__name__}): '
+                           f'{quote(text)}') from None
+    if not isinstance(data, dict):
+        raise MessageError(f'episode end is not a JSON object: {quote(text)}')
+    if data.get('reason') not in END_REASONS:
+        raise MessageError(f'episode end with unknown reason: {quote(text)}')
+    end = {'reason': data['reason']}
+    for key in END_INTEGERS:
+        value = data.get(key, 0)
+        if isinstance(value, bool) or not isinstance(value, int) or \
+                not 0 <= value < END_INTEGER_LIMIT:
+            raise MessageError(f'episode end with {key} not an integer in [0, 2**63): '
+                               f'{quote(text)}')
+        end[key] = value
+    if 'episode' not in data or 'sample' not in data:
+        raise MessageError(f'episode end without episode and sample: {quote(text)}')
+    t = data.get('t')
+    end['t'] = float(t) if isinstance(t, (int, float)) and not isinstance(t, bool) and \
+        math.isfinite(t) else end['t_ns'] * 1e-9
+    cause = data.get('cause')
+    if isinstance(cause, str) and cause:
+        end['cause'] = cause[:END_CAUSE_LIMIT]
+    return end

@@ -157,6 +157,7 @@ class SimulatorNode(Node):
         self.held_stamp = None
         self.stale_torques = 0
         self.retries = 0
+        self.bad_torque = ''  # the first non-finite torque of the episode, as received
         self._publish_step()
         if self.mode == 'realtime':
             self._started_at = time.monotonic()
@@ -164,14 +165,14 @@ class SimulatorNode(Node):
                                                      clock=self._wall)
         return self.episode
 
-    def _end(self, reason: str, sample: int) -> None:
+    def _end(self, reason: str, sample: int, cause: str = '') -> None:
         self.running = False
         if self._realtime_timer is not None:
             self.destroy_timer(self._realtime_timer)
             self._realtime_timer = None
         self.end_publisher.publish(messages.episode_end_message(
             self.episode, reason, sample, self.scenario.sampling.dt, self.step,
-            self.stale_torques))
+            self.stale_torques, cause))
 
     def _publish_step(self) -> None:
         """Publish ``/clock``, the ground truth and the sensed ``/odom`` of the current step."""
@@ -189,6 +190,9 @@ class SimulatorNode(Node):
         if self.step >= self.last_step:
             self._end('completed', self.step // self.substeps)
             return
+        if not self.bad_torque and not (math.isfinite(tau_right) and math.isfinite(tau_left)):
+            self.bad_torque = (f'received non-finite /wheel_torques [{tau_right!r}, '
+                               f'{tau_left!r}] for t = {self.step * self.control_dt:.4f} s')
         tau_right = limit_torque(tau_right, self.tau_max)
         tau_left = limit_torque(tau_left, self.tau_max)
         self.joint_publisher.publish(self.joints.message(
@@ -201,10 +205,13 @@ class SimulatorNode(Node):
         x, y, theta = self.state[:3]
         if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(theta)):
             sample = -(-self.step // self.substeps)
-            self.get_logger().warning(
-                f'episode {self.episode} diverged: non-finite state at t = '
-                f'{self.step * self.control_dt:.4f} s (sample {sample})')
-            self._end('diverged', sample)
+            cause = (f'non-finite state at t = {self.step * self.control_dt:.4f} s (sample '
+                     f'{sample})' + (f': {self.bad_torque}' if self.bad_torque else
+                                     ' under finite torques'))
+            # bad candidates diverge all the time while tuning; bad input is a fault
+            log = self.get_logger().warning if self.bad_torque else self.get_logger().info
+            log(f'episode {self.episode} diverged: {cause}')
+            self._end('diverged', sample, cause)
 
     # --- callbacks --------------------------------------------------------------------------
 

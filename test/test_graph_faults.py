@@ -1,0 +1,207 @@
+# Copyright 2026 The diffdrive_pid Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""Faults of the node graph: duplicate nodes, untrusted episode ends, NaN on the topics."""
+
+import os
+import subprocess
+import sys
+import time
+
+from diffdrive_pid.core.scenario import load_scenario, merge, scenario_from_dict
+from diffdrive_pid.nodes import messages
+from diffdrive_pid.nodes.graph import GraphError, InProcessGraph, namespace_options
+from diffdrive_pid.nodes.simulator import SimulatorNode
+from graph_helpers import GAINS, output, start_node, stop
+import pytest
+import rclpy
+from std_msgs.msg import String
+
+SHORT = scenario_from_dict(merge(load_scenario().to_dict(), {'trajectory': {'t_end': 0.3}}))
+
+
+@pytest.fixture(scope='module')
+def ros():
+    rclpy.init()
+    yield
+    rclpy.shutdown()
+
+
+def spin_until(graph, done, timeout=10.0) -> bool:
+    deadline = time.monotonic() + timeout
+    while not done() and time.monotonic() < deadline:
+        graph.spin_once(0.05)
+    return done()
+
+
+# --- item 1: exactly one simulator, controller, trajectory node ---------------------------------
+
+def test_a_second_simulator_is_refused_by_name(ros):
+    namespace = '/dup_refused'
+    with InProcessGraph(SHORT, quiet=True, namespace=namespace) as graph:
+        extra = SimulatorNode(SHORT, autostart=False, **namespace_options(namespace))
+        graph.add_node(extra)
+        client = graph.client()
+        try:
+            assert spin_until(graph, lambda: client.duplicates())
+            with pytest.raises(GraphError) as caught:
+                client.wait_for_graph()
+        finally:
+            graph.executor.remove_node(extra)
+            extra.destroy_node()
+    message = str(caught.value)
+    assert f'2 publishers of {namespace}/odom ({namespace}/simulator, {namespace}/simulator)' \
+        in message
+    assert f'2 servers of {namespace}/simulator/reset' in message
+    assert '/clock' in message and 'controller' not in message
+    assert '\n' not in message
+
+
+def test_a_simulator_joining_during_the_run_fails_that_episode(ros):
+    namespace = '/dup_joined'
+    with InProcessGraph(SHORT, quiet=True, namespace=namespace) as graph:
+        client = graph.client()
+        client.wait_for_graph()
+        first = client.run(GAINS['tuned'])
+        assert not first['diverged']
+        extra = SimulatorNode(SHORT, autostart=False, **namespace_options(namespace))
+        graph.add_node(extra)
+        try:
+            assert spin_until(graph, lambda: client.duplicates())
+            with pytest.raises(GraphError, match='not scored: more than one graph answers'):
+                client.run(GAINS['tuned'])
+        finally:
+            graph.executor.remove_node(extra)
+            extra.destroy_node()
+        # once it is gone the graph is one graph again
+        assert spin_until(graph, lambda: not client.duplicates())
+        assert client.run(GAINS['tuned'])['mse'] == first['mse']
+
+
+# --- item 3: /simulator/episode_end is untrusted input --------------------------------------
+
+GOOD_END = ('{"episode": 3, "reason": "completed", "sample": 500, "t": 5.0, '
+            '"t_ns": 5000000000, "steps": 500, "stale_torques": 0}')
+
+
+@pytest.mark.parametrize('text, words', [
+    ('{"episode": 1e400, "reason": "completed", "sample": 1}', 'episode not an integer'),
+    ('{"episode": 1, "reason": "completed", "sample": -1}', 'sample not an integer'),
+    ('{"episode": true, "reason": "completed", "sample": 1}', 'episode not an integer'),
+    ('{"episode": 1, "reason": "completed", "sample": 1, "steps": "x"}', 'steps not'),
+    ('{"episode": 1, "reason": "completed", "sample": 99999999999999999999}', 'sample not'),
+    ('{"episode": 1, "reason": "exploded", "sample": 1}', 'unknown reason'),
+    ('{"episode": 1, "reason": "completed"}', 'without episode and sample'),
+    ('[' * 100_000 + ']' * 100_000, r'characters \(at most'),
+    ('[' * 2000 + ']' * 2000, r'not JSON \(RecursionError\)'),
+    ('[1, 2]', 'not a JSON object'),
+    ('{"episode": 1, "reason": ', 'not JSON'),
+    ('x' * 5000, r'characters \(at most'),
+])
+def test_a_malformed_episode_end_is_a_short_message_error(text, words):
+    with pytest.raises(messages.MessageError, match=words) as caught:
+        messages.read_episode_end(String(data=text))
+    assert len(str(caught.value)) < 200
+
+
+def test_a_good_episode_end_is_read_with_its_cause():
+    end = messages.read_episode_end(String(data=GOOD_END))
+    assert end == {'reason': 'completed', 'episode': 3, 'sample': 500, 't_ns': 5_000_000_000,
+                   'steps': 500, 'stale_torques': 0, 't': 5.0}
+    message = messages.episode_end_message(4, 'diverged', 7, 0.01, 70, cause='why ' * 200)
+    end = messages.read_episode_end(message)
+    assert end['cause'].startswith('why why') and len(end['cause']) == messages.END_CAUSE_LIMIT
+
+
+def test_the_client_ignores_malformed_ends_and_keeps_going(ros):
+    with InProcessGraph(SHORT, quiet=True, namespace='/bad_ends') as graph:
+        client = graph.client()
+        client.wait_for_graph()
+        for text in ('{"episode": 1e400, "reason": "completed", "sample": 1}',
+                     '[' * 2000 + ']' * 2000, 'null'):
+            client._on_end(String(data=text))  # what the subscription does with them
+        assert client.ignored_ends == 3
+        assert not client.run(GAINS['tuned'])['diverged']
+
+
+def test_episode_cli_with_an_injector_on_episode_end_is_one_line(tmp_path):
+    """A node publishing garbage on /simulator/episode_end: no traceback, named, exit 1 or 2."""
+    processes = [start_node('simulator', '--no-autostart'), start_node('controller'),
+                 start_node('trajectory')]
+    injector = subprocess.Popen(
+        [sys.executable, '-c', INJECTOR], env=os.environ.copy(), start_new_session=True,
+        stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT)
+    try:
+        result = subprocess.run(
+            [sys.executable, '-m', 'diffdrive_pid', 'episode', '--gains', '50', '1', '0.5',
+             '30', '0', '0.5', '--wait', '30'], env=os.environ.copy(), capture_output=True,
+            text=True, timeout=90)
+    finally:
+        stop(processes + [injector])
+    assert 'Traceback' not in result.stderr, result.stderr
+    assert result.returncode in (1, 2), (result.stdout, result.stderr)
+    error_lines = [line for line in result.stderr.splitlines() if 'error:' in line]
+    assert len(error_lines) == 1, result.stderr
+    assert 'publishers of /simulator/episode_end (/injector, /simulator)' in error_lines[0]
+    for process in processes:
+        assert 'Traceback' not in output(process)
+
+
+INJECTOR = """
+import json, time, rclpy
+from std_msgs.msg import String
+from diffdrive_pid.nodes import messages
+rclpy.init()
+node = rclpy.create_node('injector')
+publisher = node.create_publisher(String, messages.EPISODE_END_TOPIC, messages.CONTROL_QOS)
+texts = ['{"episode": 1e400, "reason": "completed", "sample": 1}', '[' * 3000 + ']' * 3000,
+         '{"episode": 1, "reason": "completed", "sample": 1e999}']
+while True:
+    for text in texts:
+        publisher.publish(String(data=text))
+        rclpy.spin_once(node, timeout_sec=0.02)
+"""
+
+
+# --- item 2: say what non-finite value was received -----------------------------------------
+
+def test_nan_torques_end_the_episode_saying_what_was_received(ros):
+    namespace = '/nan_torques'
+    with InProcessGraph(SHORT, quiet=True, namespace=namespace) as graph:
+        client = graph.client()
+        client.wait_for_graph()
+        # the controller is the only torque publisher: make it compute NaN from its gains
+        graph.controller.pair.gains[0] = float('nan')
+        original = graph.controller._on_parameters_set
+
+        def keep_nan(parameters):
+            original(parameters)
+            graph.controller.pair.gains[0] = float('nan')
+        graph.controller._on_parameters_set = keep_nan
+        graph.controller._post_set_parameters_callbacks = [keep_nan]
+        record = client.run(GAINS['tuned'])
+    assert record['diverged']
+    notes = client.last_episode['notes']
+    assert any('received non-finite /wheel_torques [nan' in note for note in notes), notes
+    assert client.last_episode['end']['cause'].startswith('non-finite state at t = ')
+
+
+def test_nan_tracking_errors_are_named(ros):
+    from diffdrive_pid.nodes.graph import SampleCollection
+    collection = SampleCollection(SHORT)
+    collection.add_distance_error(0, float('nan'), (0.0, 0.0, float('nan'), float('nan')))
+    collection.add_distance_error(10_000_000, float('nan'), (float('nan'),) * 4)
+    assert collection.notes == {
+        '/tracking_error': 'received non-finite /tracking_error [0.0, 0.0, nan, nan] at '
+                           't = 0.0000 s'}
