@@ -25,6 +25,7 @@ from __future__ import annotations
 
 from dataclasses import asdict, replace
 import datetime
+import json
 import os
 from pathlib import Path
 import platform
@@ -32,17 +33,18 @@ import time
 from typing import Any, Callable, Sequence
 
 from diffdrive_pid import __version__
-from diffdrive_pid.core.errors import UsageError
+from diffdrive_pid.core.errors import RunFailure, UsageError
 from diffdrive_pid.core.gains import gains_parameters
 from diffdrive_pid.core.optimizers import ALGORITHMS, IterationRecord, OptimizationResult
 from diffdrive_pid.core.optimizers.base import settings_from_dict
 from diffdrive_pid.core.scenario import config_dir, read_yaml, Scenario
-from diffdrive_pid.files import write_atomic, write_json_atomic
+from diffdrive_pid.files import write_files_atomic
 from diffdrive_pid.stop import StopSignals
 import numpy as np
 import yaml
 
 BACKENDS = ('model', 'graph')
+RUN_FILES = ('gains.yaml', 'summary.json', 'run.mcap')  # what a run writes into its folder
 # The setting that --iterations and --population set, per algorithm (none: not applicable).
 ITERATION_KEYS = {'ga': 'generations', 'abc': 'cycles'}
 POPULATION_KEYS = {'ga': 'population', 'abc': 'colony_size', 'cmaes': 'popsize',
@@ -106,6 +108,8 @@ def default_output_dir(*words: str) -> Path:
 def prepare_output_dir(path: str | os.PathLike) -> Path:
     """Create the output folder and prove it is writable, or raise ``UsageError``."""
     path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise UsageError(f'output folder {path} exists and is not a folder')
     try:
         path.mkdir(parents=True, exist_ok=True)
         probe = path / '.write-test'
@@ -113,6 +117,32 @@ def prepare_output_dir(path: str | os.PathLike) -> Path:
         probe.unlink()
     except OSError as error:
         raise UsageError(f'output folder {path} is not writable: {error.strerror}') from None
+    return path
+
+
+def prepare_run_dir(path: str | os.PathLike, overwrite: bool = False) -> Path:
+    """
+    Return a writable folder for a tuner run (``prepare_output_dir``), or raise ``UsageError``.
+
+    A folder that holds a previous run's files (``RUN_FILES``) is refused, unless
+    ``overwrite``: then those files are removed now, so that no file of the previous run is
+    left beside this run's. A directory in the place of one of them is always refused.
+    """
+    path = Path(path)
+    in_the_way = [name for name in RUN_FILES if (path / name).is_dir()]
+    if in_the_way:
+        raise UsageError(f'output folder {path} holds a directory named '
+                         f'{", ".join(in_the_way)}, where the run writes a file')
+    previous = [name for name in RUN_FILES if (path / name).exists()]
+    if previous and not overwrite:
+        raise UsageError(f'output folder {path} already holds a run ({", ".join(previous)}): '
+                         'choose another --output, or pass --overwrite to replace it')
+    prepare_output_dir(path)
+    try:
+        for name in previous:
+            (path / name).unlink()
+    except OSError as error:
+        raise UsageError(f'cannot remove the previous run in {path}: {error.strerror}') from None
     return path
 
 
@@ -180,7 +210,12 @@ def summary(run: TuningRun, result: OptimizationResult, scenario: Scenario, back
 
 def write_results(output: Path, gains: np.ndarray, summary_data: dict,
                   controller: dict) -> None:
-    """Write ``gains.yaml`` (when there are gains) and ``summary.json``, each atomically."""
+    """
+    Write ``gains.yaml`` (when there are gains) and ``summary.json``: both or neither.
+
+    A failure (e.g. a full disk) leaves neither and raises ``RunFailure`` with one line.
+    """
+    files = {}
     if summary_data['best_gains'] is not None:
         text = ('# Best gains of a diffdrive_pid tuner run; load with\n'
                 '#   --ros-args --params-file gains.yaml\n')
@@ -189,5 +224,11 @@ def write_results(output: Path, gains: np.ndarray, summary_data: dict,
             text += ('# WARNING: every candidate diverged; these are the least bad gains, and '
                      f'they diverge at t = {metrics["t_diverged"]:g} s.\n')
         text += yaml.safe_dump(gains_parameters(gains, controller), sort_keys=False)
-        write_atomic(output / 'gains.yaml', text)
-    write_json_atomic(output / 'summary.json', summary_data)
+        files[output / 'gains.yaml'] = text
+    files[output / 'summary.json'] = json.dumps(summary_data, indent=2, allow_nan=False) + '\n'
+    try:
+        write_files_atomic(files)
+    except OSError as error:
+        raise RunFailure(f'cannot write the results to {output}: '
+                         f'{error.strerror or error}; none of '
+                         f'{", ".join(path.name for path in files)} was written') from None

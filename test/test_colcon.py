@@ -258,7 +258,7 @@ def test_ros2_run_tuner_abc_writes_its_outputs(colcon_install):
     assert summary['evaluations'] == summary['history'][-1]['evaluations']
     assert len(summary['history']) == 9
     gains = yaml.safe_load((output / 'gains.yaml').read_text())
-    parameters = gains['controller']['ros__parameters']
+    parameters = gains['/**']['ros__parameters']
     best = [parameters[loop][k] for loop in ('velocity', 'azimuth') for k in ('kp', 'ki', 'kd')]
     assert best == summary['best_gains']
     assert summary['metrics'] == expected_record(best)

@@ -62,7 +62,7 @@ def test_outputs_are_consistent(tmp_path):
     assert summary['metrics']['mse'] == pytest.approx(summary['best_cost'], rel=1e-12)
     assert 'results:' in result.stdout and 'best gains' in result.stdout
     parameters = yaml.safe_load((out / 'gains.yaml').read_text())
-    names = set(parameters['controller']['ros__parameters'])
+    names = set(parameters['/**']['ros__parameters'])
     assert names == {'velocity', 'azimuth', 'distance_error', 'torque_limit',
                      'antiwindup_strategy', 'tracking_time_constant',
                      'derivative_filter_time_constant'}

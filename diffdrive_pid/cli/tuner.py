@@ -21,7 +21,7 @@
           [--min-phase-margin DEG] [--min-delay-margin S]
           [--seed N] [--backend model|graph] [--graph inprocess] [--iterations N]
           [--population N] [--evaluations N] [--warm-start K K K K K K]
-          [--output DIR] [--record | --no-record] [--ros-args ...]
+          [--output DIR [--overwrite]] [--record | --no-record] [--ros-args ...]
 
 GA (Table 2) and ABC (Table 4) run the paper's iteration budgets unless ``--evaluations N``
 is given; the library algorithms (CMA-ES, differential evolution, particle swarm, Nelder-Mead,
@@ -37,7 +37,8 @@ linearised loops miss them below every candidate that meets them.
 Every option is also a ROS parameter of the ``tuner`` node (``--ros-args -p seed:=3``).
 Writes ``gains.yaml`` (a controller parameter file), ``summary.json`` and, with
 ``--record``, ``run.mcap`` into the output folder (default
-``runs/<date-time>-<algo>-<shape>-seed<N>``).
+``runs/<date-time>-<algo>-<shape>-seed<N>``). A folder that already holds a run's files is
+refused unless ``--overwrite``, which removes them before the run starts.
 Exit status: 0 done, 2 bad input, 1 a graph fault ended the run, 130/143 stopped by
 SIGINT/SIGTERM (the best result so far is written either way).
 """
@@ -63,7 +64,7 @@ from diffdrive_pid.core.scenario_set import (holdout_line, holdout_summary, load
                                              parse_aggregate)
 from diffdrive_pid.stop import StopSignals
 from diffdrive_pid.tuning import (algorithm_settings, BACKENDS, default_output_dir,
-                                  ITERATION_KEYS, prepare_output_dir, summary, TuningRun,
+                                  ITERATION_KEYS, prepare_run_dir, summary, TuningRun,
                                   write_results)
 import numpy as np
 
@@ -109,6 +110,9 @@ def build_parser() -> ArgumentParser:
     parser.add_argument('--output', default='', metavar='DIR',
                         help='output folder (default: '
                              'runs/<date-time>-<algo>-<trajectory>-seed<N>)')
+    parser.add_argument('--overwrite', action='store_true',
+                        help='replace the run already in --output (its files are removed '
+                             'first); without it such a folder is refused')
     parser.add_argument('--record', action=argparse.BooleanOptionalAction, default=False,
                         help='also write run.mcap: progress, run parameters and the best '
                              "gains' episode through the node graph (default: off)")
@@ -135,7 +139,7 @@ def parameter_defaults(args: argparse.Namespace) -> dict[str, Any]:
             'population': args.population, 'evaluations': args.evaluations,
             'warm_start': (list(args.warm_start) if args.warm_start is not None
                            else list(NO_WARM_START)),
-            'output': args.output, 'record': args.record,
+            'output': args.output, 'overwrite': args.overwrite, 'record': args.record,
             'scenarios': args.scenarios, 'aggregate': args.aggregate,
             'min_phase_margin': args.min_phase_margin,
             'min_delay_margin': args.min_delay_margin}
@@ -301,8 +305,9 @@ def tune_with_node(node, options: dict[str, Any], quiet: bool = False) -> int:
         scenario = load_scenario(options['preset'], options['config'] or None,
                                  options['trajectory'] or None)
     name = scenario_set.name if scenario_set is not None else scenario.trajectory.shape
-    output = prepare_output_dir(options['output']
-                                or default_output_dir(algorithm, name, f'seed{options["seed"]}'))
+    output = prepare_run_dir(options['output']
+                             or default_output_dir(algorithm, name, f'seed{options["seed"]}'),
+                             options['overwrite'])
     with StopSignals() as stop:
         return run_tuning(node, options, algorithm, settings, scenario, output, stop, quiet,
                           scenario_set)

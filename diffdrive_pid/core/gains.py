@@ -16,12 +16,17 @@
 The six gains ``[kp1, ki1, kd1, kp2, ki2, kd2]``: the rule they obey and their files.
 
 Loop 1 (velocity, ``kp1 ki1 kd1``) acts on ``e_d``, loop 2 (azimuth, ``kp2 ki2 kd2``) on
-``e_theta``. A gains file is a ROS parameter file of the controller node::
+``e_theta``. A gains file is a ROS parameter file of the controller node, keyed ``/**`` so
+that it applies to the controller wherever it runs (``/controller``, ``/robot1/controller``, a
+renamed node); the other nodes declare none of its parameters, so they ignore it::
 
-    controller:
+    /**:
       ros__parameters:
         velocity: {kp: ..., ki: ..., kd: ...}
         azimuth: {kp: ..., ki: ..., kd: ...}
+
+Files keyed by the node's name (``controller``, ``/robot1/controller``, ``/**/controller``)
+are read too.
 """
 
 from __future__ import annotations
@@ -71,17 +76,36 @@ def paper_gains(which: str) -> list[float]:
     return check_gains(table[which], f'paper gains {which}')
 
 
+GAINS_FILE_KEY = '/**'  # every node: a namespaced or renamed controller too
+
+
 def gains_from_parameter_file(path: str | os.PathLike) -> list[float]:
-    """Read the six gains from a controller parameter file (as the tuner writes it)."""
+    """
+    Read the six gains from a controller parameter file (as the tuner writes it).
+
+    Takes the first node section (``/**``, ``controller``, ``/robot1/controller``, ...) whose
+    ``ros__parameters`` hold ``velocity`` and ``azimuth`` gains, nested (``velocity: {kp:
+    ...}``) or flat (``velocity.kp: ...``).
+    """
     data = read_yaml(path)
-    try:
-        params = data['controller']['ros__parameters']
-        values = [params['velocity'][g] for g in ('kp', 'ki', 'kd')]
-        values += [params['azimuth'][g] for g in ('kp', 'ki', 'kd')]
-    except (KeyError, TypeError):
-        raise UsageError(f'{path}: not a controller parameter file (expected controller: '
-                         'ros__parameters: velocity/azimuth: {kp, ki, kd})') from None
-    return check_gains(values, str(path))
+    for section in (data.values() if isinstance(data, dict) else ()):
+        params = section.get('ros__parameters') if isinstance(section, dict) else None
+        if not isinstance(params, dict):
+            continue
+        try:
+            values = [_gain(params, loop, term) for loop in ('velocity', 'azimuth')
+                      for term in ('kp', 'ki', 'kd')]
+        except (KeyError, TypeError):
+            continue
+        return check_gains(values, str(path))
+    raise UsageError(f'{path}: not a controller parameter file (expected /**: (or controller:) '
+                     'ros__parameters: velocity/azimuth: {kp, ki, kd})')
+
+
+def _gain(params: dict, loop: str, term: str) -> Any:
+    """Return ``params[loop][term]`` or the flat ``params['loop.term']``."""
+    flat = f'{loop}.{term}'
+    return params[flat] if flat in params else params[loop][term]
 
 
 def gains_parameters(gains: Sequence[float], controller: dict | None = None) -> dict:
@@ -97,4 +121,4 @@ def gains_parameters(gains: Sequence[float], controller: dict | None = None) -> 
         'azimuth': dict(zip(('kp', 'ki', 'kd'), map(float, gains[3:]))),
     }
     params.update(controller or {})
-    return {'controller': {'ros__parameters': params}}
+    return {GAINS_FILE_KEY: {'ros__parameters': params}}

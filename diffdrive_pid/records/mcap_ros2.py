@@ -362,8 +362,9 @@ def default_qos_profiles() -> list[QoSProfile]:
 class _DirectFile:
     """A write-only file with no user-space buffer: each write reaches the OS at once."""
 
-    def __init__(self, path: Path) -> None:
-        self.descriptor = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+    def __init__(self, path: Path, overwrite: bool = True) -> None:
+        flags = os.O_WRONLY | os.O_CREAT | (os.O_TRUNC if overwrite else os.O_EXCL)
+        self.descriptor = os.open(path, flags, 0o644)
         self.position = 0
 
     def write(self, data: bytes) -> int:
@@ -403,14 +404,18 @@ class McapWriter:
 
     ``chunk_size`` bounds a chunk's uncompressed size; a chunk is also finished when a message
     arrives ``flush_period`` seconds after the last finished chunk, and by :meth:`flush`.
+    ``overwrite=False`` refuses a file that exists (``RecordError``) instead of replacing it.
     """
 
     def __init__(self, path: str | os.PathLike, *, chunk_size: int = DEFAULT_CHUNK_SIZE,
                  flush_period: float | None = DEFAULT_FLUSH_PERIOD,
-                 library: str = LIBRARY) -> None:
+                 library: str = LIBRARY, overwrite: bool = True) -> None:
         self.path = Path(path)
         try:
-            self._file = _DirectFile(self.path)
+            self._file = _DirectFile(self.path, overwrite)
+        except FileExistsError:
+            raise RecordError(f'{self.path} exists: give another name, or --overwrite to '
+                              'replace it') from None
         except OSError as error:
             raise RecordError(f'{self.path}: cannot write: {error.strerror}') from None
         self._writer = Writer(self._file, chunk_size=chunk_size,

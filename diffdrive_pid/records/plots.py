@@ -23,10 +23,12 @@ wheel torques, and optimizer convergence curves. Several runs can share one figu
 
 from __future__ import annotations
 
+import io
 import os
 from pathlib import Path
 from typing import Mapping, Sequence
 
+from diffdrive_pid.files import write_atomic
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 import numpy as np
@@ -45,9 +47,12 @@ def _figure(title: str) -> tuple[Figure, object]:
 
 
 def _save(figure: Figure, path: str | os.PathLike) -> Path:
+    """Render the PNG in memory, then write it atomically (never a 0-byte or half figure)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    figure.savefig(path, format='png')
+    buffer = io.BytesIO()
+    figure.savefig(buffer, format='png')
+    write_atomic(path, buffer.getvalue())
     return path
 
 

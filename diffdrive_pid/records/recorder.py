@@ -15,9 +15,9 @@
 """
 Record topics to one ROS 2 MCAP file: a library class and the ``recorder`` executable.
 
-``recorder -o FILE.mcap (--topics /a /b ... | --all) [--duration S]`` records like
-``ros2 bag record -s mcap`` until Ctrl-C or SIGTERM (or ``--duration`` seconds), finalises the
-file and exits 0.
+``recorder -o FILE.mcap (--topics /a /b ... | --all) [--duration S] [--overwrite]`` records
+like ``ros2 bag record -s mcap`` until Ctrl-C or SIGTERM (or ``--duration`` seconds), finalises
+the file and exits 0. An existing ``FILE.mcap`` is refused (exit 2) unless ``--overwrite``.
 
 :class:`Recorder` subscribes with raw (serialised) subscriptions to each topic as soon as the
 graph shows a publisher for it (type and offered QoS come from the graph; the request adapts
@@ -86,7 +86,8 @@ class Recorder:
     Subscriptions are made from ``node``'s graph as publishers appear (checked every
     ``discovery_period`` s on a steady-clock timer); messages arrive when the node's executor
     spins. ``rename`` maps a subscribed topic to the name it is written under (a namespaced
-    graph recorded under the usual names). ``close()`` finalises the file.
+    graph recorded under the usual names). ``overwrite=False`` refuses an existing ``path``.
+    ``close()`` finalises the file.
     """
 
     def __init__(self, node: Node, path: str | os.PathLike,
@@ -94,10 +95,11 @@ class Recorder:
                  depth: int = DEFAULT_DEPTH, chunk_size: int = DEFAULT_CHUNK_SIZE,
                  flush_period: float | None = DEFAULT_FLUSH_PERIOD,
                  discovery_period: float = DISCOVERY_PERIOD,
-                 rename: Mapping[str, str] | None = None) -> None:
+                 rename: Mapping[str, str] | None = None, overwrite: bool = True) -> None:
         self.node = node
         self.rename = dict(rename or {})
-        self.writer = McapWriter(path, chunk_size=chunk_size, flush_period=flush_period)
+        self.writer = McapWriter(path, chunk_size=chunk_size, flush_period=flush_period,
+                                 overwrite=overwrite)
         self.path = self.writer.path
         self.topics = [node.resolve_topic_name(t) for t in (topics or [])]
         self.all_topics = all_topics
@@ -245,7 +247,10 @@ def parse_args(argv: Sequence[str]) -> Any:
     """Parse the ``recorder`` command line."""
     parser = ArgumentParser(
         prog='recorder', description='Record topics to a ROS 2 MCAP file until Ctrl-C/SIGTERM.')
-    parser.add_argument('-o', '--output', required=True, help='the .mcap file to write')
+    parser.add_argument('-o', '--output', required=True,
+                        help='the .mcap file to write (an existing one is refused)')
+    parser.add_argument('--overwrite', action='store_true',
+                        help='replace the --output file if it exists')
     which = parser.add_mutually_exclusive_group(required=True)
     which.add_argument('--topics', nargs='+', metavar='TOPIC', help='topics to record')
     which.add_argument('--all', action='store_true', help='record every topic')
@@ -269,6 +274,8 @@ def parse_args(argv: Sequence[str]) -> Any:
         parser.error(f'--depth must be >= 1, got {args.depth}')
     if os.path.isdir(args.output):
         parser.error(f'{args.output} is a directory; give a .mcap file name')
+    if os.path.lexists(args.output) and not args.overwrite:
+        parser.error(f'{args.output} exists: give another name, or --overwrite to replace it')
     return args
 
 
@@ -282,7 +289,7 @@ def record(args: Any, ros_args: list[str]) -> int:
             executor = make_executor(node)
             recorder = Recorder(node, args.output, args.topics, all_topics=args.all,
                                 depth=args.depth, chunk_size=args.chunk_size,
-                                flush_period=args.flush_period)
+                                flush_period=args.flush_period, overwrite=args.overwrite)
             try:
                 deadline = (None if args.duration is None
                             else time.monotonic() + args.duration)

@@ -52,7 +52,7 @@ from typing import Any, Sequence
 from diffdrive_pid.cli.common import ArgumentParser, EXIT_INTERRUPTED, ros_args_split, run_main
 from diffdrive_pid.cli.report_format import format_metrics_table
 from diffdrive_pid.core.control import distance_error_mode, tracking_errors
-from diffdrive_pid.core.errors import UsageError
+from diffdrive_pid.core.errors import RunFailure, UsageError
 from diffdrive_pid.core.metrics import (DIVERGED_COST, EFFORT_KEYS, metrics_from_traces,
                                         sample_diverged)
 from diffdrive_pid.core.model import limit_torque
@@ -655,7 +655,12 @@ def replay(argv: Sequence[str], ros_args: Sequence[str]) -> int:
                  f'(from {episode.timing_source})')
         print(format_metrics_table(episode.metrics, title))
     if args.plot:
-        for path in write_plots(reader, extractor, episode, args.plot):
+        try:
+            written = write_plots(reader, extractor, episode, args.plot)
+        except OSError as error:  # e.g. a full disk: each figure is whole or absent
+            raise RunFailure(f'cannot write the figures to {args.plot}: '
+                             f'{error.strerror or error}') from None
+        for path in written:
             print(f'replay: wrote {path}', file=sys.stderr)
     return status
 
