@@ -42,6 +42,8 @@ setup(
     license='Apache-2.0',
     tests_require=['pytest'],
     entry_points={
-        'console_scripts': [f'{name} = {target}' for name, target in executables.items()],
+        # each script runs executables.launch, which imports its module (a quiet Ctrl-C)
+        'console_scripts': [f'{name} = diffdrive_pid.executables:launch'
+                            for name in executables],
     },
 )

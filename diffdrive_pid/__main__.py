@@ -14,10 +14,9 @@
 
 """``python -m diffdrive_pid <executable> [args]``: the same as ``ros2 run diffdrive_pid``."""
 
-import importlib
 import sys
 
-from diffdrive_pid.executables import EXECUTABLES
+from diffdrive_pid.executables import EXECUTABLES, run
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -32,10 +31,8 @@ def main(argv: list[str] | None = None) -> int:
         known = ', '.join(sorted(EXECUTABLES))
         print(f'diffdrive_pid: unknown executable {name!r} (known: {known})', file=sys.stderr)
         return 2
-    module, function = EXECUTABLES[name].split(':')
     sys.argv = [f'diffdrive_pid {name}'] + argv[1:]
-    result = getattr(importlib.import_module(module), function)()
-    return int(result or 0)
+    return run(name)
 
 
 if __name__ == '__main__':

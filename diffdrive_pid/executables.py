@@ -15,9 +15,30 @@
 """
 The package's executables: ``name -> module:function``.
 
-``setup.py`` installs each as a script under ``lib/diffdrive_pid`` (what ``ros2 run`` runs);
-``python -m diffdrive_pid <name>`` runs the same function. This file holds only the table.
+``setup.py`` installs each as a script under ``lib/diffdrive_pid`` (what ``ros2 run`` runs)
+that calls ``launch``; ``python -m diffdrive_pid <name>`` calls ``run`` the same way. This file
+holds the table and those two small functions: an executable's module is imported only once
+its name is known, and a SIGINT or SIGTERM while it is imported (numpy, numba and rclpy take
+about half a second), before it takes over the signals (``stop.StopSignals``), exits 130 or
+143 without a traceback.
 """
+
+import importlib
+from pathlib import Path
+import signal
+import sys
+
+EXIT_INTERRUPTED = 130
+EXIT_TERMINATED = 143
+
+
+class _Terminated(BaseException):
+    """SIGTERM before the executable took over the signals."""
+
+
+def _terminate(_number, _frame) -> None:
+    raise _Terminated()
+
 
 EXECUTABLES = {
     'evaluate': 'diffdrive_pid.cli.evaluate:main',
@@ -30,3 +51,24 @@ EXECUTABLES = {
     'trajectory': 'diffdrive_pid.nodes.trajectory:main',
     'episode': 'diffdrive_pid.cli.episode:main',
 }
+
+
+def run(name: str) -> int:
+    """Import and call executable ``name``'s function; returns its exit status."""
+    try:
+        signal.signal(signal.SIGTERM, _terminate)
+        module, function = EXECUTABLES[name].split(':')
+        return int(getattr(importlib.import_module(module), function)() or 0)
+    except KeyboardInterrupt:  # before the executable took over SIGINT
+        return EXIT_INTERRUPTED
+    except _Terminated:
+        return EXIT_TERMINATED
+
+
+def launch() -> int:
+    """Run the executable named by the script's file name (the console-script entry point)."""
+    name = Path(sys.argv[0]).name
+    if name not in EXECUTABLES:
+        print(f'diffdrive_pid: unknown executable {name!r}', file=sys.stderr)
+        return 2
+    return run(name)

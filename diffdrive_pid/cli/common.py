@@ -73,10 +73,13 @@ def run_main(function: Callable[[], int | None]) -> int:
     Call an executable's body and turn expected failures into one line on stderr.
 
     A ``UsageError`` or rclpy's rejection of ``--ros-args`` or of a parameter value exits 2;
-    a ``RunFailure`` (e.g. the node graph stopped answering) exits 1.
+    a ``RunFailure`` (e.g. the node graph stopped answering) exits 1; a Ctrl-C before the
+    executable took over SIGINT (``stop.StopSignals``) exits 130 without a traceback.
     """
     try:
         return int(function() or 0)
+    except KeyboardInterrupt:
+        return EXIT_INTERRUPTED
     except UsageError as error:
         fail(str(error))
     except RunFailure as error:

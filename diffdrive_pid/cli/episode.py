@@ -76,11 +76,12 @@ def episode(argv: list[str]) -> int:
     from diffdrive_pid.nodes.graph import EpisodeClient, EpisodeInterrupted, GraphError
     from rclpy.executors import ExternalShutdownException
     from rclpy.signals import SignalHandlerOptions
-    rclpy.init(args=['episode'] + ros, signal_handler_options=SignalHandlerOptions.NO)
-    node = rclpy.create_node('episode')
-    client = None
-    try:
-        with StopSignals() as stop:
+    # From here to the exit a signal only sets a flag (start-up included): no traceback
+    with StopSignals() as stop:
+        rclpy.init(args=['episode'] + ros, signal_handler_options=SignalHandlerOptions.NO)
+        node = rclpy.create_node('episode')
+        client = None
+        try:
             client = EpisodeClient(node, scenario, timeout=args.timeout, stop=stop)
             try:
                 scenario = client.wait_for_graph(args.wait)
@@ -97,15 +98,15 @@ def episode(argv: list[str]) -> int:
                 return EXIT_GRAPH_FAILED
             for note in client.last_episode['notes']:
                 print_warning(f'episode {client.last_episode["episode"]}: {note}')
-    except ExternalShutdownException:
-        return EXIT_INTERRUPTED
-    finally:
-        if client is not None:
-            client.close()
-        node.destroy_node()
-        if rclpy.ok():
-            rclpy.shutdown()
-    print_record(record, scenario, gains, args.json)
+        except ExternalShutdownException:
+            return EXIT_INTERRUPTED
+        finally:
+            if client is not None:
+                client.close()
+            node.destroy_node()
+            if rclpy.ok():
+                rclpy.shutdown()
+        print_record(record, scenario, gains, args.json)
     return 0
 
 

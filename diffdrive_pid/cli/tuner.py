@@ -57,7 +57,7 @@ from diffdrive_pid.cli.common import (ArgumentParser, fail, print_error, ros_arg
 from diffdrive_pid.cli.report_format import format_gains, format_metrics_table
 from diffdrive_pid.core.errors import UsageError
 from diffdrive_pid.core.metrics import DIVERGED_COST
-from diffdrive_pid.core.optimizers import ALGORITHMS
+from diffdrive_pid.core.optimizers import ALGORITHMS, StopOptimization
 from diffdrive_pid.core.robust import CONSTRAINED_COST
 from diffdrive_pid.core.scenario import load_scenario
 from diffdrive_pid.core.scenario_set import (holdout_line, holdout_summary, load_scenario_set,
@@ -231,21 +231,24 @@ def tune(argv: list[str]) -> int:
     ours, ros_args = ros_args_split(argv)
     args = build_parser().parse_args(ours)
     check_options(parameter_defaults(args))
-    import rclpy
-    from rclpy.signals import SignalHandlerOptions
-    rclpy.init(args=['tuner'] + ros_args, signal_handler_options=SignalHandlerOptions.NO)
-    node = None
-    try:
-        from diffdrive_pid.nodes.tuner import TunerNode
-        node = TunerNode(parameter_defaults(args))
-        options = node.settings()
-        check_options(options)
-        return tune_with_node(node, options, quiet=args.quiet)
-    finally:
-        if node is not None:
-            node.destroy_node()
-        if rclpy.ok():
-            rclpy.shutdown()
+    # From here to the exit a signal only sets a flag: during start-up it stops the run before
+    # any work, after the results are written it changes neither them nor the exit status.
+    with StopSignals() as stop:
+        import rclpy
+        from rclpy.signals import SignalHandlerOptions
+        rclpy.init(args=['tuner'] + ros_args, signal_handler_options=SignalHandlerOptions.NO)
+        node = None
+        try:
+            from diffdrive_pid.nodes.tuner import TunerNode
+            node = TunerNode(parameter_defaults(args))
+            options = node.settings()
+            check_options(options)
+            return tune_with_node(node, options, quiet=args.quiet, stop=stop)
+        finally:
+            if node is not None:
+                node.destroy_node()
+            if rclpy.ok():
+                rclpy.shutdown()
 
 
 def build_problem(options: dict[str, Any], scenario, settings, node, stop: StopSignals,
@@ -281,8 +284,9 @@ def required_margins(options: dict[str, Any], scenario_set=None) -> dict[str, fl
             for name in ('min_phase_margin', 'min_delay_margin')}
 
 
-def tune_with_node(node, options: dict[str, Any], quiet: bool = False) -> int:
-    """Run the tuning described by the node's parameters."""
+def tune_with_node(node, options: dict[str, Any], quiet: bool = False,
+                   stop: StopSignals | None = None) -> int:
+    """Run the tuning described by the node's parameters (``stop``: the caller's signals)."""
     algorithm = options['algo']
     warm_start = list(options['warm_start'])
     settings = algorithm_settings(
@@ -308,6 +312,9 @@ def tune_with_node(node, options: dict[str, Any], quiet: bool = False) -> int:
     output = prepare_run_dir(options['output']
                              or default_output_dir(algorithm, name, f'seed{options["seed"]}'),
                              options['overwrite'])
+    if stop is not None:
+        return run_tuning(node, options, algorithm, settings, scenario, output, stop, quiet,
+                          scenario_set)
     with StopSignals() as stop:
         return run_tuning(node, options, algorithm, settings, scenario, output, stop, quiet,
                           scenario_set)
@@ -316,7 +323,12 @@ def tune_with_node(node, options: dict[str, Any], quiet: bool = False) -> int:
 def run_tuning(node, options: dict[str, Any], algorithm: str, settings, scenario, output: Path,
                stop: StopSignals, quiet: bool, scenario_set=None) -> int:
     """Search, write the results, report; ``stop`` is set by SIGINT or SIGTERM."""
-    problem = build_problem(options, scenario, settings, node, stop, scenario_set)
+    try:
+        problem = build_problem(options, scenario, settings, node, stop, scenario_set)
+    except StopOptimization as stopped:  # a signal before the graph was up: no result at all
+        print(f'tuner: {stopped.message} before the search started: nothing written',
+              file=sys.stderr, flush=True)
+        return stop.exit_status
     recording = None
     try:
         run = TuningRun(algorithm, settings, options['seed'], problem, stop)

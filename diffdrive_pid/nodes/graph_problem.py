@@ -74,6 +74,9 @@ class GraphProblem:
         self._best_records: dict[tuple, dict] = {}  # the records of the lowest cost so far
         try:
             self.client.wait_for_graph(timeout=START_TIMEOUT)
+        except EpisodeInterrupted as error:  # SIGINT or SIGTERM while waiting: not bad input
+            self.close()
+            raise StopOptimization('interrupted', str(error)) from None
         except GraphError as error:
             self.close()
             raise UsageError(f'--backend graph: {error}') from None

@@ -205,22 +205,22 @@ def run_node(build: Callable[[argparse.Namespace, Scenario], Any],
     def body() -> int:
         args = parser.parse_args(ours)
         scenario = load_scenario(args.preset, args.config, args.trajectory)
-        rclpy.init(args=['node'] + ros, signal_handler_options=SignalHandlerOptions.NO)
-        node = None
-        executor = None
-        try:
-            with StopSignals() as stop:
+        with StopSignals() as stop:  # start-up included: a signal only sets the flag
+            rclpy.init(args=['node'] + ros, signal_handler_options=SignalHandlerOptions.NO)
+            node = None
+            executor = None
+            try:
                 node = build(args, scenario)
                 executor = make_executor()
                 executor.add_node(node)
                 spin_until_shutdown(executor, stop)
-        finally:
-            if executor is not None:
-                executor.shutdown()
-            if node is not None:
-                node.destroy_node()
-            if rclpy.ok():
-                rclpy.shutdown()
+            finally:
+                if executor is not None:
+                    executor.shutdown()
+                if node is not None:
+                    node.destroy_node()
+                if rclpy.ok():
+                    rclpy.shutdown()
         return 0
 
     return run_main(body)
