@@ -159,14 +159,15 @@ def test_live_retuning_takes_effect_at_the_next_sample(controller_and_probe):
 
 
 @pytest.mark.parametrize('name, value, reason', [
-    ('velocity.kp', -1.0, 'must be >= 0'),
-    ('azimuth.kd', math.nan, 'must be finite'),
+    # the type and the range are rclpy's check of each parameter's descriptor
+    ('velocity.kp', -1.0, 'velocity.kp out of range'),
+    ('azimuth.kd', math.nan, 'out of range'),
     ('velocity.ki', math.inf, 'must be finite'),
-    ('azimuth.ki', 'high', 'must be a number'),
+    ('azimuth.ki', 'high', "expected 'Type.DOUBLE' got 'Type.STRING'"),
     ('distance_error', 'sideways', 'distance_error must be one of'),
     ('sampling.dt', -0.01, 'sampling.dt must be > 0'),
     ('torque_limit', -0.5, 'torque_limit'),
-    ('torque_limit', -1, 'controller.torque_limit must be >= 0'),
+    ('torque_limit', -1, "expected 'Type.DOUBLE' got 'Type.INTEGER'"),
     ('antiwindup_strategy', 'clamp', 'controller.antiwindup_strategy must be one of'),
     ('tracking_time_constant', -1.0, 'tracking_time_constant'),
     ('derivative_filter_time_constant', math.nan, 'out of range'),

@@ -124,7 +124,8 @@ def test_signal_keeps_best_so_far(tmp_path, signum, status):
     (['--algo', 'abc', '--output', '/proc/diffdrive_pid_cannot_write'], 'not writable'),
     (['--algo'], 'expected one argument'),
     (['--algo', 'abc', '--seed', '-1'], '--seed must be >= 0'),
-    (['--algo', 'abc', '--ros-args', '-p', 'seed:=abc'], "parameter 'seed' to 'abc'"),
+    (['--algo', 'abc', '--seed', str(2 ** 64)], '--seed must be < 2^63, got 18446744073709551616'),
+    (['--algo', 'abc', '--ros-args', '-p', 'seed:=abc'], "seed must be an integer, got 'abc'"),
 ])
 def test_bad_input_is_one_line_and_exit_2(args, message):
     result = tuner(*args)

@@ -59,7 +59,7 @@ from diffdrive_pid.core.errors import UsageError
 from diffdrive_pid.core.metrics import DIVERGED_COST
 from diffdrive_pid.core.optimizers import ALGORITHMS, StopOptimization
 from diffdrive_pid.core.robust import CONSTRAINED_COST
-from diffdrive_pid.core.scenario import load_scenario
+from diffdrive_pid.core.scenario import load_scenario, MAX_SEED, quote
 from diffdrive_pid.core.scenario_set import (holdout_line, holdout_summary, load_scenario_set,
                                              parse_aggregate)
 from diffdrive_pid.stop import StopSignals
@@ -158,6 +158,8 @@ def check_options(options: dict[str, Any]) -> None:
         raise UsageError('--graph inprocess needs --backend graph')
     if options['seed'] < 0:
         raise UsageError(f'--seed must be >= 0, got {options["seed"]}')
+    if options['seed'] > MAX_SEED:  # a ROS integer parameter is 64 bits
+        raise UsageError(f'--seed must be < 2^63, got {quote(options["seed"])}')
     if options['evaluations'] < -1:
         raise UsageError("--evaluations must be >= 0 (or -1: the settings file's), got "
                          f'{options["evaluations"]}')

@@ -45,9 +45,10 @@ from diffdrive_pid.core.gains import check_gains, gain_error, gains_from_paramet
 from diffdrive_pid.core.scenario import config_dir, Scenario
 from diffdrive_pid.nodes import messages
 from diffdrive_pid.nodes.node_support import (add_scenario_arguments, CONTROLLER_SECTIONS,
-                                              run_node, ScenarioParameters)
+                                              declare, describe, NON_NEGATIVE, run_node,
+                                              ScenarioParameters)
 from geometry_msgs.msg import PoseStamped
-from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from std_srvs.srv import Trigger
 
@@ -55,6 +56,16 @@ GAIN_PARAMETERS = ('velocity.kp', 'velocity.ki', 'velocity.kd',
                    'azimuth.kp', 'azimuth.ki', 'azimuth.kd')  # the order of GAIN_NAMES
 DEFAULT_GAINS = tuple(gains_from_parameter_file(config_dir() / 'controller.yaml'))
 NAN_ERRORS = (math.nan,) * 4
+GAIN_TERMS = {'kp': 'proportional', 'ki': 'integral', 'kd': 'derivative'}
+GAIN_LOOPS = {'velocity': 'loop 1, on the distance error e_d',
+              'azimuth': 'loop 2, on the heading error e_theta'}
+
+
+def gain_descriptor(parameter: str, value: float):
+    """Return the descriptor of one gain (``velocity.kp`` ...): a double >= 0, its own."""
+    loop, term = parameter.split('.')
+    return describe(parameter, float(value), f'{GAIN_TERMS[term]} gain of the {loop} PID '
+                    f'({GAIN_LOOPS[loop]}); finite', NON_NEGATIVE)
 
 
 class ControllerNode(Node):
@@ -65,9 +76,8 @@ class ControllerNode(Node):
         super().__init__(name, **kwargs)
         self.scenario_parameters = ScenarioParameters(self, scenario or Scenario(),
                                                       CONTROLLER_SECTIONS)
-        descriptor = ParameterDescriptor(dynamic_typing=True, description='PID gain (>= 0)')
         for parameter, value in zip(GAIN_PARAMETERS, check_gains(list(gains))):
-            self.declare_parameter(parameter, value, descriptor)
+            declare(self, parameter, value, gain_descriptor(parameter, value))
         values = [self.get_parameter(p).value for p in GAIN_PARAMETERS]
         for parameter, value in zip(GAIN_PARAMETERS, values):
             problem = gain_error(parameter, value)

@@ -48,8 +48,8 @@ from diffdrive_pid.core.model import body_velocity, limit_torque, rk4_step
 from diffdrive_pid.core.scenario import Scenario
 from diffdrive_pid.core.sensing import PoseSensor
 from diffdrive_pid.nodes import messages
-from diffdrive_pid.nodes.node_support import (add_scenario_arguments, run_node,
-                                              ScenarioParameters, SIMULATOR_SECTIONS)
+from diffdrive_pid.nodes.node_support import (add_scenario_arguments, declare, describe,
+                                              run_node, ScenarioParameters, SIMULATOR_SECTIONS)
 from rcl_interfaces.msg import SetParametersResult
 from rclpy import clock as rclpy_clock
 from rclpy.node import Node
@@ -68,9 +68,15 @@ class SimulatorNode(Node):
         super().__init__(name, **kwargs)
         self.scenario_parameters = ScenarioParameters(self, scenario or Scenario(),
                                                       SIMULATOR_SECTIONS)
-        self.declare_parameter('mode', mode)
-        self.declare_parameter('autostart', autostart)
-        self.declare_parameter('retry_timeout', float(retry_timeout))
+        declare(self, 'mode', mode, describe(
+            'mode', mode, 'lockstep: step when the torque arrives; realtime: a wall timer of '
+            'dt/substeps (applies at the next reset)', choices=MODES))
+        declare(self, 'autostart', autostart, describe(
+            'autostart', autostart, 'start episode 1 once a controller and a trajectory node '
+            'are matched'))
+        declare(self, 'retry_timeout', float(retry_timeout), describe(
+            'retry_timeout', float(retry_timeout), 'lockstep: publish a step again after this '
+            'long without its torque [s] (> 0)'))
         self._check_own({'mode': self.get_parameter('mode').value,
                          'retry_timeout': self.get_parameter('retry_timeout').value})
         self.add_on_set_parameters_callback(self._on_set_parameters)

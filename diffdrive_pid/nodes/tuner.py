@@ -26,6 +26,7 @@ from typing import Any
 from diffdrive_pid.core.control import GAIN_NAMES
 from diffdrive_pid.core.optimizers import IterationRecord
 from diffdrive_pid.nodes import messages
+from diffdrive_pid.nodes.node_support import declare, describe
 import numpy as np
 from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
@@ -49,11 +50,14 @@ def progress_message(record: IterationRecord, best_x: np.ndarray | None,
 class TunerNode(Node):
     """Declares the tuner's parameters and publishes its progress."""
 
-    def __init__(self, defaults: dict[str, Any]) -> None:
-        super().__init__('tuner')
+    def __init__(self, defaults: dict[str, Any], **kwargs: Any) -> None:
+        super().__init__('tuner', **kwargs)
         self.option_names = list(defaults)
         for name, value in defaults.items():
-            self.declare_parameter(name, value)
+            # read once at start: read-only, so that a change at run time cannot pretend
+            declare(self, name, value, describe(
+                name, value, f'the --{name.replace("_", "-")} option (see tuner --help); read '
+                'at start', read_only=True))
         self.progress_publisher = self.create_publisher(Float64MultiArray,
                                                         messages.PROGRESS_TOPIC, 10)
 
