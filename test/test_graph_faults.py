@@ -14,6 +14,7 @@
 
 """Faults of the node graph: duplicate nodes, untrusted episode ends, NaN on the topics."""
 
+import json
 import os
 import subprocess
 import sys
@@ -205,3 +206,72 @@ def test_nan_tracking_errors_are_named(ros):
     assert collection.notes == {
         '/tracking_error': 'received non-finite /tracking_error [0.0, 0.0, nan, nan] at '
                            't = 0.0000 s'}
+
+
+# --- item 10: the controller gets its gains back -------------------------------------------
+
+def test_the_client_gives_the_controller_its_gains_back(ros):
+    with InProcessGraph(SHORT, gains=GAINS['modest'], quiet=True, namespace='/restore') as graph:
+        client = graph.client()
+        client.wait_for_graph()
+        client.run(GAINS['tuned'])
+        assert list(graph.controller.pair.gains) == GAINS['tuned']
+        assert client.restore_gains() == GAINS['modest']
+        assert list(graph.controller.pair.gains) == GAINS['modest']
+        assert client.restore_gains(GAINS['azimuth_only']) == GAINS['azimuth_only']
+        assert list(graph.controller.pair.gains) == GAINS['azimuth_only']
+
+
+def controller_gains_of_processes() -> list:
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    try:
+        from diffdrive_pid.nodes.graph import EpisodeClient
+        node = rclpy.create_node('gains_probe', context=context)
+        client = EpisodeClient(node)
+        deadline = time.monotonic() + 30
+        while not client._parameters['controller'].services_are_ready():
+            assert time.monotonic() < deadline
+            client.executor.spin_once(timeout_sec=0.05)
+        gains = client.controller_gains()
+        client.close()
+        node.destroy_node()
+        return gains
+    finally:
+        rclpy.shutdown(context=context)
+
+
+def test_tuner_and_episode_on_a_running_graph_put_the_gains_back(tmp_path):
+    processes = [start_node('simulator', '--no-autostart'),
+                 start_node('controller', '--gains', *map(str, GAINS['modest'])),
+                 start_node('trajectory')]
+    try:
+        tune = [sys.executable, '-m', 'diffdrive_pid', 'tuner', '--algo', 'random',
+                '--evaluations', '3', '--backend', 'graph', '--quiet', '--seed', '1']
+        result = subprocess.run(tune + ['--output', str(tmp_path / 'a')], env=os.environ.copy(),
+                                capture_output=True, text=True, timeout=120)
+        assert result.returncode == 0, result.stderr
+        assert '/controller has its own gains again' in result.stderr
+        assert controller_gains_of_processes() == GAINS['modest']
+
+        result = subprocess.run(tune + ['--output', str(tmp_path / 'b'), '--set-best'],
+                                env=os.environ.copy(), capture_output=True, text=True,
+                                timeout=120)
+        assert result.returncode == 0, result.stderr
+        best = json.loads((tmp_path / 'b' / 'summary.json').read_text())['best_gains']
+        assert controller_gains_of_processes() == best
+
+        episode = [sys.executable, '-m', 'diffdrive_pid', 'episode', '--gains',
+                   *map(str, GAINS['tuned'])]
+        result = subprocess.run(episode, env=os.environ.copy(), capture_output=True, text=True,
+                                timeout=60)
+        assert result.returncode == 0, result.stderr
+        assert controller_gains_of_processes() == best
+        result = subprocess.run(episode + ['--keep-gains'], env=os.environ.copy(),
+                                capture_output=True, text=True, timeout=60)
+        assert result.returncode == 0, result.stderr
+        assert controller_gains_of_processes() == GAINS['tuned']
+    finally:
+        stop(processes)
+    for process in processes:
+        assert 'Traceback' not in output(process)

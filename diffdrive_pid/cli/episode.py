@@ -17,12 +17,13 @@
 
     episode --gains KP1 KI1 KD1 KP2 KI2 KD2 | --paper-gains ga|abc | --gains-file FILE
             [--trajectory circle|sine] [--config FILE] [--preset NAME] [--json]
-            [--timeout S] [--wait S] [--ros-args ...]
+            [--timeout S] [--wait S] [--keep-gains] [--ros-args ...]
 
 Sets the controller's gains through its parameter service, resets the controller and then
 the simulator, and collects /tracking_error until the episode is complete or has diverged.
 Without --preset, --config and --trajectory it uses the scenario the running simulator has;
-with any of them it pushes that scenario to the three nodes first.
+with any of them it pushes that scenario to the three nodes first. Afterwards the controller
+gets the gains it had back (--keep-gains leaves the episode's gains on it).
 
 Exit status: 0 done, 2 bad input or a node missing (named within --wait seconds),
 1 the graph stopped answering during the episode, 130 interrupted.
@@ -57,6 +58,9 @@ def build_parser() -> ArgumentParser:
                         help='longest episode in wall seconds (default: 60)')
     parser.add_argument('--wait', type=float, default=5.0, metavar='S',
                         help='how long to wait for the three nodes (default: 5)')
+    parser.add_argument('--keep-gains', action='store_true',
+                        help="leave the episode's gains on the controller (default: put back "
+                             'the gains it had)')
     return parser
 
 
@@ -102,12 +106,23 @@ def episode(argv: list[str]) -> int:
             return EXIT_INTERRUPTED
         finally:
             if client is not None:
+                if not args.keep_gains:
+                    restore(client)
                 client.close()
             node.destroy_node()
             if rclpy.ok():
                 rclpy.shutdown()
         print_record(record, scenario, gains, args.json)
     return 0
+
+
+def restore(client) -> None:
+    """Give the controller its gains back; a warning if it cannot be reached any more."""
+    from diffdrive_pid.nodes.graph import GraphError
+    try:
+        client.restore_gains()
+    except GraphError as error:
+        print_warning(f'could not give /controller its gains back: {error}')
 
 
 def main() -> int:

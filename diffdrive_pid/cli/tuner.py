@@ -19,7 +19,8 @@
           [--config FILE] [--preset NAME] [--algo-config FILE]
           [--scenarios SET.yaml [--aggregate mean|worst|cvar:ALPHA]]
           [--min-phase-margin DEG] [--min-delay-margin S]
-          [--seed N] [--backend model|graph] [--graph inprocess] [--iterations N]
+          [--seed N] [--backend model|graph [--graph inprocess | --set-best]]
+          [--iterations N]
           [--population N] [--evaluations N] [--warm-start K K K K K K]
           [--output DIR [--overwrite]] [--record | --no-record] [--ros-args ...]
 
@@ -33,6 +34,9 @@ With ``--scenarios`` the cost is the aggregate over the set's training scenarios
 gains are checked on its held-out sample at the end (``holdout`` in summary.json, always on
 the core model). ``--min-phase-margin`` / ``--min-delay-margin`` rank every candidate whose
 linearised loops miss them below every candidate that meets them.
+
+On a running graph (``--backend graph`` without ``--graph inprocess``) the controller gets
+the gains it had back at the end, or the best ones with ``--set-best``.
 
 Every option is also a ROS parameter of the ``tuner`` node (``--ros-args -p seed:=3``).
 Writes ``gains.yaml`` (a controller parameter file), ``summary.json`` and, with
@@ -110,6 +114,9 @@ def build_parser() -> ArgumentParser:
     parser.add_argument('--output', default='', metavar='DIR',
                         help='output folder (default: '
                              'runs/<date-time>-<algo>-<trajectory>-seed<N>)')
+    parser.add_argument('--set-best', action='store_true',
+                        help='with --backend graph on a running graph: leave the best gains on '
+                             'the controller (default: put back the gains it had)')
     parser.add_argument('--overwrite', action='store_true',
                         help='replace the run already in --output (its files are removed '
                              'first); without it such a folder is refused')
@@ -140,6 +147,7 @@ def parameter_defaults(args: argparse.Namespace) -> dict[str, Any]:
             'warm_start': (list(args.warm_start) if args.warm_start is not None
                            else list(NO_WARM_START)),
             'output': args.output, 'overwrite': args.overwrite, 'record': args.record,
+            'set_best': args.set_best,
             'scenarios': args.scenarios, 'aggregate': args.aggregate,
             'min_phase_margin': args.min_phase_margin,
             'min_delay_margin': args.min_delay_margin}
@@ -371,6 +379,11 @@ def run_tuning(node, options: dict[str, Any], algorithm: str, settings, scenario
         if recording is not None:
             recording.close(result.best_x if 'result' in locals() and result_has_gains(result)
                             else None, result.status if 'result' in locals() else 'failed')
+        if options['set_best'] and 'result' in locals() and result_has_gains(result):
+            from diffdrive_pid.nodes.graph_problem import graph_problem_of
+            graph = graph_problem_of(problem)
+            if graph is not None:
+                graph.final_gains = list(result.best_x)
         close = getattr(problem, 'close', None)
         if close is not None:
             close()

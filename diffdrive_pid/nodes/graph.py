@@ -373,6 +373,7 @@ class EpisodeClient:
         self._odom_at = 0.0
         self._ready = False
         self.ignored_ends = 0  # malformed /simulator/episode_end messages ignored
+        self.original_gains: list[float] | None = None  # the controller's, before our first
         self.last_traces: dict | None = None
         self.last_episode: dict | None = None
 
@@ -556,8 +557,33 @@ class EpisodeClient:
 
     # --- episodes ---------------------------------------------------------------------------
 
+    def controller_gains(self) -> list[float]:
+        """Return the controller's six gains as it has them now."""
+        result = self._result(self._parameters['controller'].get_parameters(
+            list(GAIN_PARAMETERS)), 'reading the gains of /controller')
+        return [float(parameter_value_to_python(value)) for value in result.values]
+
+    def restore_gains(self, gains: Sequence[float] | None = None) -> list[float] | None:
+        """
+        Give the controller back the gains it had before this client's first episode.
+
+        With ``gains`` (e.g. a tuner's best), set those instead. Runs even after a stop
+        request (it is the clean-up); returns what was set (``None``: nothing to put back).
+        """
+        target = self.original_gains if gains is None else [float(g) for g in gains]
+        if target is None:
+            return None
+        stop, self.stop = self.stop, None
+        try:
+            self.set_gains(target)
+        finally:
+            self.stop = stop
+        return target
+
     def set_gains(self, gains: Sequence[float]) -> None:
         """Set the controller's six gains ``[kp1, ki1, kd1, kp2, ki2, kd2]``."""
+        if self.original_gains is None:  # what restore_gains puts back
+            self.original_gains = self.controller_gains()
         gains = [float(g) for g in gains]
         if len(gains) != len(GAIN_PARAMETERS):
             raise ValueError(f'expected 6 gains, got {len(gains)}')

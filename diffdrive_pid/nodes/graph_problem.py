@@ -26,6 +26,7 @@ that speaks the same topics and services is used.
 from __future__ import annotations
 
 import os
+import sys
 from typing import Any
 
 from diffdrive_pid.core.errors import UsageError
@@ -68,6 +69,7 @@ class GraphProblem:
             self.client = EpisodeClient(node, scenario, executor=self.executor,
                                         timeout=episode_timeout, stall_timeout=stall_timeout,
                                         stop=stop)
+        self.final_gains = None  # what close() leaves on a running graph's controller
         self.samples = 0
         self.seconds = 0.0
         self._best_cost = np.inf
@@ -140,10 +142,25 @@ class GraphProblem:
         return self.samples / self.seconds if self.seconds > 0 else None
 
     def close(self) -> None:
-        """Stop the client, and the in-process graph or the executor made here (once)."""
+        """
+        Stop the client, and the in-process graph or the executor made here (once).
+
+        A graph that was running before gets its controller's gains back (the gains it had
+        before the first episode), or ``final_gains`` when they are set (``tuner --set-best``);
+        a controller that cannot be reached any more is a warning on stderr.
+        """
         if getattr(self, '_closed', False):
             return
         self._closed = True
+        if self.graph is None and self.client.original_gains is not None:
+            try:
+                gains = self.client.restore_gains(self.final_gains)
+                what = 'the best' if self.final_gains is not None else 'its own'
+                print(f'tuner: /controller has {what} gains again: '
+                      f'{" ".join(f"{g:g}" for g in gains)}', file=sys.stderr, flush=True)
+            except (GraphError, ValueError) as error:
+                print(f'tuner: warning: could not set the gains of /controller back: {error}',
+                      file=sys.stderr, flush=True)
         self.client.close()
         if self.graph is not None:
             self.graph.close()
@@ -174,4 +191,14 @@ class GraphScenarioView:
         self.graph.close()
 
 
-__all__ = ['GraphProblem', 'GraphScenarioView']
+def graph_problem_of(problem) -> GraphProblem | None:
+    """Return the ``GraphProblem`` behind a problem (itself, or a set's shared one), or None."""
+    if isinstance(problem, GraphProblem):
+        return problem
+    for part in getattr(problem, 'problems', ()):
+        if isinstance(part, GraphScenarioView):
+            return part.graph
+    return None
+
+
+__all__ = ['graph_problem_of', 'GraphProblem', 'GraphScenarioView']
