@@ -252,7 +252,7 @@ def test_hostile_files_are_one_line_usage_errors(tmp_path, monkeypatch):
         f'&l{i} [' + ', '.join([f'*l{i - 1}'] * 9) + ']' for i in range(1, 7)]
     bomb = write(tmp_path, 'robot:\n  R: [' + ', '.join(levels) + ']\n', 'bomb.yaml')
     for path, message in ((binary, 'not UTF-8 text'), (huge_int, 'malformed YAML'),
-                          (bomb, 'robot.R must be a number, got [[1, 1')):
+                          (bomb, 'YAML nodes once its aliases are expanded')):
         with pytest.raises(UsageError) as error:
             load_scenario(config_file=path)
         text = str(error.value)

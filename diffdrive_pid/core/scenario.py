@@ -56,6 +56,13 @@ SECTIONS = ('robot', 'trajectory', 'sampling', 'controller', 'sensing', 'cost', 
 MAX_SEED = 2 ** 63 - 1
 QUOTE_LIMIT = 60  # at most this many characters of a user value in a message
 MAX_YAML_BYTES = 16 * 2 ** 20  # a config or set file larger than this is refused
+# Nodes a YAML document may expand to, aliases counted as the nodes they repeat: a large
+# scenario set has a few thousand; PyYAML needs about 1 kB per node.
+MAX_YAML_NODES = 200_000
+# Control steps of one episode (t_end / dt * substeps): its tables take about 100 bytes a
+# step per scenario (references, noise, a graph client's samples), so this is about 200 MB;
+# 20,000 s at the default dt of 0.01 s.
+MAX_CONTROL_STEPS = 2_000_000
 # reprlib bounds the work of a repr (a YAML alias bomb expands to billions of items)
 _REPR = reprlib.Repr()
 _REPR.maxlevel, _REPR.maxlist, _REPR.maxtuple, _REPR.maxdict = 3, 20, 20, 20
@@ -99,6 +106,59 @@ def presets() -> list[str]:
     return sorted(p.stem for p in (config_dir() / 'presets').glob('*.yaml'))
 
 
+class BoundedLoader(yaml.SafeLoader):
+    """
+    PyYAML's safe loader with a budget of ``MAX_YAML_NODES`` expanded nodes.
+
+    Each node composed costs one; an alias costs the size of what it repeats, expanded (so a
+    "billion laughs" document of nested aliases is refused after a few thousand steps of
+    work, before anything is built from it).
+    """
+
+    def __init__(self, stream: str, budget: int = MAX_YAML_NODES) -> None:
+        super().__init__(stream)
+        self.budget = budget
+        self._sizes: dict[int, int] = {}
+
+    def compose_node(self, parent, index):
+        """Compose one node, charging its cost to the budget first."""
+        if self.check_event(yaml.AliasEvent):
+            anchor = self.peek_event().anchor
+            node = self.anchors.get(anchor)
+            self._spend(self._expanded(node) if node is not None else 1)
+        else:
+            self._spend(1)
+        return super().compose_node(parent, index)
+
+    def _spend(self, cost: int) -> None:
+        self.budget -= cost
+        if self.budget < 0:
+            raise UsageError(f'more than {MAX_YAML_NODES} YAML nodes once its aliases are '
+                             'expanded: not a config file')
+
+    def _expanded(self, node) -> int:
+        """Return the number of nodes ``node`` stands for, aliases expanded (memoised)."""
+        size = self._sizes.get(id(node))
+        if size is None:
+            if isinstance(node, yaml.SequenceNode):
+                size = 1 + sum(self._expanded(child) for child in node.value)
+            elif isinstance(node, yaml.MappingNode):
+                size = 1 + sum(self._expanded(k) + self._expanded(v) for k, v in node.value)
+            else:
+                size = 1
+            self._sizes[id(node)] = size = min(size, MAX_YAML_NODES + 1)
+        return size
+
+
+def load_yaml_text(text: str) -> Any:
+    """Parse YAML text with the node budget of ``BoundedLoader`` (``yaml.safe_load`` else)."""
+    loader = BoundedLoader(text)
+    try:
+        return loader.get_single_data()
+    finally:
+        loader.dispose()
+
+
 def read_yaml(path: str | os.PathLike) -> Any:
     """Parse a YAML file; a missing or malformed file is a ``UsageError``."""
     path = Path(path)
@@ -114,7 +174,9 @@ def read_yaml(path: str | os.PathLike) -> Any:
     except UnicodeDecodeError as error:
         raise UsageError(f'{path}: not UTF-8 text (byte {error.start})') from None
     try:
-        return yaml.safe_load(text)
+        return load_yaml_text(text)
+    except UsageError as error:
+        raise UsageError(f'{path}: {error}') from None
     except yaml.YAMLError as error:
         mark = getattr(error, 'problem_mark', None)
         where = f' at line {mark.line + 1}' if mark is not None else ''
@@ -381,6 +443,11 @@ def validated(scenario: Scenario) -> Scenario:
     if trajectory.t_end <= 0:
         raise UsageError(f'trajectory.t_end must be > 0, got {trajectory.t_end}')
     ratio = trajectory.t_end / sampling.dt
+    if not ratio * sampling.substeps <= MAX_CONTROL_STEPS:  # before anything is allocated
+        raise UsageError(f'an episode of {ratio * sampling.substeps:.3g} control steps '
+                         f'(t_end / dt * substeps = {trajectory.t_end:g} / {sampling.dt:g} * '
+                         f'{sampling.substeps}) is more than {MAX_CONTROL_STEPS:,}: its '
+                         'tables would take about 100 bytes a step: shorten t_end or raise dt')
     if abs(ratio - round(ratio)) > 1e-9 * max(1.0, ratio):
         raise UsageError(f'trajectory.t_end ({trajectory.t_end}) must be a whole number of '
                          f'samples of sampling.dt ({sampling.dt})')

@@ -322,10 +322,11 @@ def _policy(enum: Any, value: Any, default: Any) -> Any:
 def parse_qos_profiles(text: str) -> list[QoSProfile]:
     """Parse ``offered_qos_profiles`` YAML into QoS profiles (unknown policies: defaults)."""
     import yaml
+    from diffdrive_pid.core.scenario import load_yaml_text
     from rclpy.duration import Duration
-    try:
-        entries = yaml.safe_load(text) if text else []
-    except yaml.YAMLError:
+    try:  # untrusted text: the node budget bounds an alias bomb
+        entries = load_yaml_text(text) if text else []
+    except (yaml.YAMLError, UsageError, ValueError, RecursionError):
         return []
     profiles = []
     for entry in entries if isinstance(entries, list) else []:

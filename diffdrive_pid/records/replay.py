@@ -127,11 +127,14 @@ def run_scenario(reader: McapReader) -> Scenario | None:
     record = reader.metadata.get(RUN_METADATA)
     if not record or 'scenario' not in record:
         return None
-    try:
+    try:  # untrusted text: any JSON, nested as deep as it likes
         return scenario_from_dict(json.loads(record['scenario']))
+    except RecursionError:
+        raise RecordError(f'{reader.path}: invalid scenario in the {RUN_METADATA} metadata: '
+                          'JSON nested too deeply') from None
     except (ValueError, UsageError) as error:
         raise RecordError(f'{reader.path}: invalid scenario in the {RUN_METADATA} metadata: '
-                          f'{error}') from None
+                          f'{str(error)[:200]}') from None
 
 
 @dataclass

@@ -264,10 +264,21 @@ class Optimizer:
             raise StopOptimization('target', f'reached the target cost {target_cost:g}')
 
 
-def check_positive(name: str, value: float, minimum: float) -> None:
-    """Raise ``UsageError`` unless ``value >= minimum``."""
+MAX_POPULATION = 100_000  # candidates in one batch: beyond this a run only exhausts memory
+
+
+def check_positive(name: str, value: float, minimum: float,
+                   maximum: float = math.inf) -> None:
+    """Raise ``UsageError`` unless ``minimum <= value <= maximum``."""
     if value < minimum:
         raise UsageError(f'{name} must be at least {minimum}, got {value}')
+    if value > maximum:
+        raise UsageError(f'{name} must be at most {maximum:,}, got {value:,}')
+
+
+def check_population(name: str, value: int, minimum: int) -> None:
+    """Raise ``UsageError`` unless ``minimum <= value <= MAX_POPULATION`` (a batch size)."""
+    check_positive(name, value, minimum, MAX_POPULATION)
 
 
 def check_bounds(lower: float, upper: float) -> None:

@@ -37,8 +37,8 @@ from dataclasses import dataclass
 import itertools
 
 from diffdrive_pid.core.errors import UsageError
-from diffdrive_pid.core.optimizers.base import (check_bounds, check_budget, check_positive,
-                                                Optimizer)
+from diffdrive_pid.core.optimizers.base import (check_bounds, check_budget, check_population,
+                                                check_positive, Optimizer)
 import numpy as np
 
 VARIANTS = ('sequential', 'batched')
@@ -66,7 +66,7 @@ class ABCSettings:
 
     def check(self) -> None:
         """Raise ``UsageError`` for a setting the algorithm cannot run with."""
-        check_positive('colony_size', self.colony_size, 4)
+        check_population('colony_size', self.colony_size, 4)
         check_positive('cycles', self.cycles, 0)
         check_positive('limit', self.limit, 0)
         check_positive('max_scouts', self.max_scouts, 0)

@@ -31,7 +31,7 @@ from dataclasses import dataclass
 import math
 
 from diffdrive_pid.core.errors import UsageError
-from diffdrive_pid.core.optimizers.base import (check_positive, LibrarySettings, Optimizer,
+from diffdrive_pid.core.optimizers.base import (check_population, LibrarySettings, Optimizer,
                                                 TABLE4_EVALUATIONS)
 import numpy as np
 
@@ -48,7 +48,7 @@ class CMAESSettings(LibrarySettings):
 
     def check(self) -> None:
         """Raise ``UsageError`` for a setting the algorithm cannot run with."""
-        check_positive('popsize', self.popsize, 2)
+        check_population('popsize', self.popsize, 2)
         if not 0.0 < self.sigma <= 1.0:
             raise UsageError(f'sigma must be in (0, 1] (a fraction of the range), '
                              f'got {self.sigma}')

@@ -31,8 +31,8 @@ import itertools
 import math
 
 from diffdrive_pid.core.errors import UsageError
-from diffdrive_pid.core.optimizers.base import (check_bounds, check_budget, check_positive,
-                                                Optimizer)
+from diffdrive_pid.core.optimizers.base import (check_bounds, check_budget, check_population,
+                                                check_positive, Optimizer)
 import numpy as np
 
 
@@ -57,7 +57,7 @@ class GASettings:
 
     def check(self) -> None:
         """Raise ``UsageError`` for a setting the algorithm cannot run with."""
-        check_positive('population', self.population, 2)
+        check_population('population', self.population, 2)
         check_positive('generations', self.generations, 0)
         if not 0.0 < self.keep_fraction <= 1.0:
             raise UsageError(f'keep_fraction must be in (0, 1], got {self.keep_fraction}')

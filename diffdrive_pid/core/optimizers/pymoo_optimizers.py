@@ -35,8 +35,8 @@ from dataclasses import dataclass
 from typing import Any
 
 from diffdrive_pid.core.errors import UsageError
-from diffdrive_pid.core.optimizers.base import (check_positive, LibrarySettings, Optimizer,
-                                                TABLE4_EVALUATIONS)
+from diffdrive_pid.core.optimizers.base import (check_population, check_positive,
+                                                LibrarySettings, Optimizer, TABLE4_EVALUATIONS)
 from diffdrive_pid.core.optimizers.cmaes import finite_costs
 import numpy as np
 
@@ -99,7 +99,7 @@ class DESettings(LibrarySettings):
 
     def check(self) -> None:
         """Raise ``UsageError`` for a setting the algorithm cannot run with."""
-        check_positive('popsize', self.popsize, 4)
+        check_population('popsize', self.popsize, 4)
         if self.selection not in DE_SELECTIONS:
             raise UsageError(f'selection must be one of {", ".join(DE_SELECTIONS)}, '
                              f'got {self.selection!r}')
@@ -144,7 +144,7 @@ class PSOSettings(LibrarySettings):
 
     def check(self) -> None:
         """Raise ``UsageError`` for a setting the algorithm cannot run with."""
-        check_positive('popsize', self.popsize, 2)
+        check_population('popsize', self.popsize, 2)
         for name in ('w', 'c1', 'c2'):
             check_positive(name, getattr(self, name), 0.0)
         if not 0.0 < self.max_velocity_rate <= 1.0:

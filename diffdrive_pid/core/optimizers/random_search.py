@@ -23,7 +23,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from diffdrive_pid.core.optimizers.base import (check_positive, LibrarySettings, Optimizer,
+from diffdrive_pid.core.optimizers.base import (check_population, LibrarySettings, Optimizer,
                                                 TABLE4_EVALUATIONS)
 
 
@@ -35,7 +35,7 @@ class RandomSearchSettings(LibrarySettings):
 
     def check(self) -> None:
         """Raise ``UsageError`` for a setting the algorithm cannot run with."""
-        check_positive('batch_size', self.batch_size, 1)
+        check_population('batch_size', self.batch_size, 1)
         self.check_shared(1)
 
 
