@@ -275,3 +275,40 @@ def test_tuner_and_episode_on_a_running_graph_put_the_gains_back(tmp_path):
         stop(processes)
     for process in processes:
         assert 'Traceback' not in output(process)
+
+
+# --- item 14: what a user meets first ------------------------------------------------------
+
+def test_odometry_covariance_is_the_sensing_noise(ros):
+    from diffdrive_pid.core.sensing import pose_covariance
+    realistic = load_scenario('realistic')
+    sensing = realistic.sensing
+    assert sensing.pose_noise_stddev > 0 and sensing.yaw_noise_stddev > 0
+    node = SimulatorNode(realistic, autostart=False, namespace='/covariance')
+    try:
+        covariance = list(node.odometry.msg.pose.covariance)
+        assert covariance == pose_covariance(realistic)
+        assert covariance[0] == covariance[7] == sensing.pose_noise_stddev ** 2
+        assert covariance[35] == sensing.yaw_noise_stddev ** 2
+        assert sum(covariance) == covariance[0] + covariance[7] + covariance[35]
+        assert not any(node.truth.msg.pose.covariance)  # the ground truth is exact
+    finally:
+        node.destroy_node()
+    assert not any(pose_covariance(load_scenario()))  # no noise: exact
+
+
+@pytest.mark.parametrize('torque, level', [(1e308, 'info'), (float('nan'), 'warn')])
+def test_a_divergence_is_a_warning_only_when_bad_input_caused_it(ros, torque, level):
+    """Tuning meets hundreds of diverging candidates: info; a NaN torque received: warning."""
+    node = SimulatorNode(SHORT, autostart=False, namespace='/levels')
+    logged = []
+    logger = node.get_logger()
+    logger.warning = lambda text, **_: logged.append(('warn', text))
+    logger.info = lambda text, **_: logged.append(('info', text))
+    try:
+        node.start_episode()
+        while node.running:
+            node._advance(torque, torque)
+    finally:
+        node.destroy_node()
+    assert [entry[0] for entry in logged if 'diverged' in entry[1]] == [level], logged

@@ -50,3 +50,19 @@ class PoseSensor:
         seen = self.history[0]
         noise = self.noise[step]
         return (seen[0] + noise[0], seen[1] + noise[1], seen[2] + noise[2]) + tuple(seen[3:])
+
+
+def pose_covariance(scenario: Scenario) -> list[float]:
+    """
+    Return the 6x6 row-major covariance of the sensed pose (x, y, z, roll, pitch, yaw).
+
+    The noise of ``Scenario.sensing_noise``: variance ``pose_noise_stddev^2`` on x and y,
+    ``yaw_noise_stddev^2`` on the yaw, independent; z, roll and pitch are exact (a planar
+    robot). All zero without noise. The delay is not noise and does not appear here.
+    """
+    pose = scenario.sensing.pose_noise_stddev ** 2
+    yaw = scenario.sensing.yaw_noise_stddev ** 2
+    covariance = [0.0] * 36
+    covariance[0] = covariance[7] = float(pose)
+    covariance[35] = float(yaw)
+    return covariance

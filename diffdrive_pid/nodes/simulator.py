@@ -46,7 +46,7 @@ from diffdrive_pid.cli.common import ArgumentParser
 from diffdrive_pid.core.errors import UsageError
 from diffdrive_pid.core.model import body_velocity, limit_torque, rk4_step
 from diffdrive_pid.core.scenario import Scenario
-from diffdrive_pid.core.sensing import PoseSensor
+from diffdrive_pid.core.sensing import pose_covariance, PoseSensor
 from diffdrive_pid.nodes import messages
 from diffdrive_pid.nodes.node_support import (add_scenario_arguments, declare, describe,
                                               run_node, ScenarioParameters, SIMULATOR_SECTIONS)
@@ -140,6 +140,7 @@ class SimulatorNode(Node):
         self.params = scenario.robot.packed()
         self.tau_max = scenario.robot.tau_max
         self.sensor = PoseSensor(scenario)
+        self.odometry.msg.pose.covariance = pose_covariance(scenario)  # what the noise is
         self.initial = tuple(float(v) for v in scenario.initial_state_vector())
         self.control_dt = scenario.control_dt
         self.substeps = scenario.sampling.substeps
