@@ -312,3 +312,38 @@ def test_a_divergence_is_a_warning_only_when_bad_input_caused_it(ros, torque, le
     finally:
         node.destroy_node()
     assert [entry[0] for entry in logged if 'diverged' in entry[1]] == [level], logged
+
+
+# --- item 11: namespaced graphs --------------------------------------------------------------
+
+def test_a_namespaced_process_graph_has_its_own_clock_and_names_itself(tmp_path):
+    from diffdrive_pid.core.episode import EpisodeRunner
+    namespace = ['--ros-args', '-r', '__ns:=/robot1']
+    processes = [start_node('simulator', '--no-autostart', *namespace),
+                 start_node('controller', *namespace), start_node('trajectory', *namespace),
+                 start_node('simulator', '--no-autostart')]  # a root graph's simulator beside
+    try:
+        episode = [sys.executable, '-m', 'diffdrive_pid', 'episode', '--gains',
+                   *map(str, GAINS['tuned']), '--json', '--wait', '30']
+        result = subprocess.run(episode + namespace, env=os.environ.copy(),
+                                capture_output=True, text=True, timeout=90)
+        assert result.returncode == 0, result.stderr
+        core = EpisodeRunner(load_scenario()).run([GAINS['tuned']]).record(0)
+        assert 'more than one graph' not in result.stderr
+        assert json.loads(result.stdout)['mse'] == pytest.approx(core['mse'], rel=1e-9)
+        # the root graph has only its simulator: named by its full names, in the root
+        result = subprocess.run(episode[:-2] + ['--wait', '3'], env=os.environ.copy(),
+                                capture_output=True, text=True, timeout=60)
+        assert result.returncode == 2
+        assert 'no /controller, /trajectory nodes found' in result.stderr, result.stderr
+        result = subprocess.run(episode[:-2] + ['--wait', '3', '--ros-args', '-r',
+                                                '__ns:=/robot2'],
+                                env=os.environ.copy(), capture_output=True, text=True,
+                                timeout=60)
+        assert 'no /robot2/simulator, /robot2/controller, /robot2/trajectory nodes' in \
+            result.stderr and 'service /robot2/simulator/reset' in result.stderr
+        assert '-r __ns:=/robot2`' in result.stderr
+    finally:
+        stop(processes)
+    for process in processes:
+        assert 'Traceback' not in output(process)

@@ -101,7 +101,7 @@ def test_episode_without_a_simulator_names_it_within_10_s(controller_and_traject
     assert elapsed < 10
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1, result.stderr
-    assert 'no simulator node found' in lines[0]
+    assert 'no /simulator node found' in lines[0]
     assert 'controller' not in lines[0].split('(')[0]
 
 

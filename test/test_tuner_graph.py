@@ -251,7 +251,7 @@ def test_missing_graph_is_named_and_exits_2(tmp_path):
     assert elapsed < 15.0
     lines = ''.join(tuner.stderr).strip().splitlines()
     assert len(lines) == 1, tuner.output()
-    assert ('tuner: error: --backend graph: no simulator, controller, trajectory nodes found '
+    assert ('tuner: error: --backend graph: no /simulator, /controller, /trajectory nodes found '
             'within 10 s') in lines[0], lines[0]
     assert 'service /simulator/reset' in lines[0] and 'topic /reference' in lines[0]
     assert 'python -m diffdrive_pid <node>' in lines[0]

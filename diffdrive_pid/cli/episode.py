@@ -82,7 +82,9 @@ def episode(argv: list[str]) -> int:
     from rclpy.signals import SignalHandlerOptions
     # From here to the exit a signal only sets a flag (start-up included): no traceback
     with StopSignals() as stop:
-        rclpy.init(args=['episode'] + ros, signal_handler_options=SignalHandlerOptions.NO)
+        from diffdrive_pid.nodes.node_support import namespace_clock_remap
+        rclpy.init(args=['episode'] + namespace_clock_remap(ros),
+                   signal_handler_options=SignalHandlerOptions.NO)
         node = rclpy.create_node('episode')
         client = None
         try:

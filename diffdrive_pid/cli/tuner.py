@@ -246,7 +246,9 @@ def tune(argv: list[str]) -> int:
     with StopSignals() as stop:
         import rclpy
         from rclpy.signals import SignalHandlerOptions
-        rclpy.init(args=['tuner'] + ros_args, signal_handler_options=SignalHandlerOptions.NO)
+        from diffdrive_pid.nodes.node_support import namespace_clock_remap
+        rclpy.init(args=['tuner'] + namespace_clock_remap(ros_args),
+                   signal_handler_options=SignalHandlerOptions.NO)
         node = None
         try:
             from diffdrive_pid.nodes.tuner import TunerNode

@@ -38,7 +38,7 @@ from diffdrive_pid.core.control import distance_error_mode, tracking_errors
 from diffdrive_pid.core.errors import RunFailure
 from diffdrive_pid.core.gains import gain_error
 from diffdrive_pid.core.metrics import metrics_from_traces, sample_diverged
-from diffdrive_pid.core.scenario import Scenario
+from diffdrive_pid.core.scenario import quote, Scenario
 from diffdrive_pid.nodes import messages
 from diffdrive_pid.nodes.controller import ControllerNode, DEFAULT_GAINS, GAIN_PARAMETERS
 from diffdrive_pid.nodes.node_support import (CONTROLLER_SECTIONS, make_executor,
@@ -440,9 +440,14 @@ class EpisodeClient:
             raise GraphError(f'{what}: {future.exception()}')
         return future.result()
 
+    def _full(self, name: str) -> str:
+        """Return the full name of graph node ``name`` in the client's namespace."""
+        return f'{self.node.get_namespace().rstrip("/")}/{name}'
+
     def _presence(self) -> str:
-        names = set(self.node.get_node_names())
-        missing = [name for name in NODE_NAMES if name not in names]
+        names = {f'{namespace.rstrip("/")}/{name}'
+                 for name, namespace in self.node.get_node_names_and_namespaces()}
+        missing = [self._full(name) for name in NODE_NAMES if self._full(name) not in names]
         return f'missing node{"s" if len(missing) > 1 else ""}: {", ".join(missing)}' \
             if missing else 'all three nodes are in the graph'
 
@@ -493,21 +498,24 @@ class EpisodeClient:
 
         Raises ``GraphError`` naming what is missing after ``timeout`` seconds.
         """
+        topic, service = self.node.resolve_topic_name, self.node.resolve_service_name
+        subscriptions = self._subscriptions
         needs = [
-            ('simulator', 'service /simulator/reset', self._resets['simulator'].service_is_ready),
-            ('simulator', 'topic /odom',
-             lambda: self._subscriptions[1].get_publisher_count() > 0),
-            ('controller', 'service /controller/reset',
+            ('simulator', f'service {service(messages.SIMULATOR_RESET)}',
+             self._resets['simulator'].service_is_ready),
+            ('simulator', f'topic {topic(messages.ODOM_TOPIC)}',
+             lambda: subscriptions[1].get_publisher_count() > 0),
+            ('controller', f'service {service(messages.CONTROLLER_RESET)}',
              self._resets['controller'].service_is_ready),
-            ('controller', 'topic /tracking_error',
-             lambda: self._subscriptions[0].get_publisher_count() > 0),
-            ('simulator', 'topic /simulator/ground_truth',
-             lambda: self._subscriptions[3].get_publisher_count() > 0),
-            ('simulator', 'topic /joint_states',
-             lambda: self._subscriptions[5].get_publisher_count() > 0),
-            ('trajectory', 'topic /reference',
-             lambda: self._subscriptions[4].get_publisher_count() > 0),
-        ] + [(name, f'parameter services of /{name}', client.services_are_ready)
+            ('controller', f'topic {topic(messages.ERROR_TOPIC)}',
+             lambda: subscriptions[0].get_publisher_count() > 0),
+            ('simulator', f'topic {topic(messages.GROUND_TRUTH_TOPIC)}',
+             lambda: subscriptions[3].get_publisher_count() > 0),
+            ('simulator', f'topic {topic(messages.JOINT_STATES_TOPIC)}',
+             lambda: subscriptions[5].get_publisher_count() > 0),
+            ('trajectory', f'topic {topic(messages.REFERENCE_TOPIC)}',
+             lambda: subscriptions[4].get_publisher_count() > 0),
+        ] + [(name, f'parameter services of {self._full(name)}', client.services_are_ready)
              for name, client in self._parameters.items()]
         self._spin_until(lambda: all(ready() for _, _, ready in needs), timeout)
         missing = [(name, what) for name, what, ready in needs if not ready()]
@@ -515,10 +523,13 @@ class EpisodeClient:
             nodes = list(dict.fromkeys(name for name, _ in missing))
             node_word = 'node' if len(nodes) == 1 else 'nodes'
             start = nodes[0] if len(nodes) == 1 else '<node>'
-            raise GraphError(f'no {", ".join(nodes)} {node_word} found within {timeout:g} s '
-                             f'(missing {", ".join(what for _, what in missing)}); start '
-                             f'{"it" if len(nodes) == 1 else "them"} with `ros2 run '
-                             f'diffdrive_pid {start}` or `python -m diffdrive_pid {start}`')
+            namespace = self.node.get_namespace().rstrip('/')
+            where = f' --ros-args -r __ns:={namespace}' if namespace else ''
+            raise GraphError(f'no {", ".join(map(self._full, nodes))} {node_word} found within '
+                             f'{timeout:g} s (missing {", ".join(what for _, what in missing)});'
+                             f' start {"it" if len(nodes) == 1 else "them"} with `ros2 run '
+                             f'diffdrive_pid {start}{where}` or `python -m diffdrive_pid '
+                             f'{start}{where}`')
         self._refuse_duplicates('refusing the graph')
         self.configure()
         self._ready = True
@@ -544,15 +555,16 @@ class EpisodeClient:
             parameters = [Parameter(key, value=value) for key, value in
                           scenario_parameters(self.scenario, sections).items()]
             result = self._result(self._parameters[name].set_parameters_atomically(parameters),
-                                  f'setting the scenario of /{name}')
+                                  f'setting the scenario of {self._full(name)}')
             if not result.result.successful:
-                raise GraphError(f'/{name} rejected the scenario: {result.result.reason}')
+                raise GraphError(f'{self._full(name)} rejected the scenario: '
+                                 f'{result.result.reason}')
         return self.scenario
 
     def _get_parameters(self, name: str, sections: Sequence[str]) -> dict:
         names = list(scenario_parameters(Scenario(), sections))
         result = self._result(self._parameters[name].get_parameters(names),
-                              f'reading the scenario of /{name}')
+                              f'reading the scenario of {self._full(name)}')
         return {key: parameter_value_to_python(value) for key, value in zip(names, result.values)}
 
     # --- episodes ---------------------------------------------------------------------------
@@ -560,7 +572,7 @@ class EpisodeClient:
     def controller_gains(self) -> list[float]:
         """Return the controller's six gains as it has them now."""
         result = self._result(self._parameters['controller'].get_parameters(
-            list(GAIN_PARAMETERS)), 'reading the gains of /controller')
+            list(GAIN_PARAMETERS)), f'reading the gains of {self._full("controller")}')
         return [float(parameter_value_to_python(value)) for value in result.values]
 
     def restore_gains(self, gains: Sequence[float] | None = None) -> list[float] | None:
@@ -593,15 +605,16 @@ class EpisodeClient:
                 raise ValueError(problem)
         parameters = [Parameter(name, value=value) for name, value in zip(GAIN_PARAMETERS, gains)]
         result = self._result(self._parameters['controller'].set_parameters_atomically(
-            parameters), 'setting the gains of /controller')
+            parameters), f'setting the gains of {self._full("controller")}')
         if not result.result.successful:
-            raise GraphError(f'/controller rejected the gains: {result.result.reason}')
+            raise GraphError(f'{self._full("controller")} rejected the gains: '
+                             f'{result.result.reason}')
 
     def _reset(self, name: str) -> str:
         response = self._result(self._resets[name].call_async(Trigger.Request()),
-                                f'/{name}/reset')
+                                f'{self._full(name)}/reset')
         if not response.success:
-            raise GraphError(f'/{name}/reset failed: {response.message}')
+            raise GraphError(f'{self._full(name)}/reset failed: {response.message}')
         return response.message
 
     def run(self, gains: Sequence[float], traces: bool = False) -> dict:
@@ -625,7 +638,8 @@ class EpisodeClient:
             try:
                 collection.number = int(message.split()[1])
             except (IndexError, ValueError):
-                raise GraphError(f'/simulator/reset answered {message!r}, expected '
+                raise GraphError(f'{self._full("simulator")}/reset answered {quote(message)}, '
+                                 'expected '
                                  '"episode <n> started"') from None
             end = self._collect(collection, started)
         finally:
@@ -649,7 +663,7 @@ class EpisodeClient:
             end = self._ends.get(collection.number)
             if end is not None and end['reason'] == 'interrupted':
                 raise GraphError(f'episode {collection.number} was interrupted by another '
-                                 '/simulator/reset')
+                                 f'{self._full("simulator")}/reset')
             if collection.complete(end):
                 return end
             now = time.monotonic()

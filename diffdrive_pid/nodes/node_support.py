@@ -263,6 +263,31 @@ def spin_until_shutdown(executor, stop: StopSignals, context=None) -> None:
         pass
 
 
+def namespace_clock_remap(ros: Sequence[str]) -> list[str]:
+    """
+    Return ``ros`` with ``/clock`` moved under the namespace it gives (``-r __ns:=/robot1``).
+
+    ``/clock`` is absolute, so two namespaced graphs would otherwise share it (each trajectory
+    node answering both simulators' ticks); under a namespace the graph's clock is
+    ``<namespace>/clock``, as ``InProcessGraph`` does. A remap of ``/clock`` given by the
+    user wins. Without a namespace ``ros`` is returned as it is.
+    """
+    ros = list(ros)
+    namespace = ''
+    for index, token in enumerate(ros[:-1]):
+        if token in ('-r', '--remap'):
+            rule = ros[index + 1]
+            if ':__ns:=' in rule:  # node-specific: simulator:__ns:=/robot1
+                rule = rule.split(':', 1)[1]
+            if rule.startswith('__ns:='):
+                namespace = rule[len('__ns:='):].rstrip('/')
+            elif rule.split(':=')[0] in ('/clock', 'clock'):
+                return ros
+    if not namespace:
+        return ros
+    return ros + ['--ros-args', '-r', f'/clock:={namespace}/clock']
+
+
 def run_node(build: Callable[[argparse.Namespace, Scenario], Any],
              parser: ArgumentParser, argv: Sequence[str] | None = None) -> int:
     """
@@ -277,7 +302,8 @@ def run_node(build: Callable[[argparse.Namespace, Scenario], Any],
         args = parser.parse_args(ours)
         scenario = load_scenario(args.preset, args.config, args.trajectory)
         with StopSignals() as stop:  # start-up included: a signal only sets the flag
-            rclpy.init(args=['node'] + ros, signal_handler_options=SignalHandlerOptions.NO)
+            rclpy.init(args=['node'] + namespace_clock_remap(ros),
+                       signal_handler_options=SignalHandlerOptions.NO)
             node = None
             executor = None
             try:
