@@ -263,3 +263,45 @@ def test_ros2_run_tuner_abc_writes_its_outputs(colcon_install):
     assert best == summary['best_gains']
     assert summary['metrics'] == expected_record(best)
     assert f'results: {output}' in result.stdout
+
+
+ROS2 = os.environ.get('DIFFDRIVE_PID_ROS2') or shutil.which('ros2')
+
+
+def sourced(colcon_install: ColconInstall, command: str,
+            ros2_prefix: str = '') -> subprocess.CompletedProcess:
+    """
+    Run ``command`` in ``sh`` after the README's steps: ``. install/setup.sh`` (colcon makes
+    ``setup.sh`` always, ``setup.bash`` only with colcon-bash), then the venv that holds the
+    ROS wheels (and ros2cli) put on ``AMENT_PREFIX_PATH``.
+    """
+    script = 'set +u; . install/setup.sh; set -u\n'
+    if ros2_prefix:
+        script += f'export AMENT_PREFIX_PATH="$AMENT_PREFIX_PATH:{ros2_prefix}"\n'
+    env = {key: value for key, value in os.environ.items()
+           if key not in ('PYTHONPATH', 'AMENT_PREFIX_PATH')}
+    return run_process(['sh', '-c', script + command], env, cwd=colcon_install.workspace)
+
+
+def test_the_readme_workflow_sources_setup_sh(colcon_install):
+    assert (colcon_install.workspace / 'install' / 'setup.sh').is_file()
+    result = sourced(colcon_install, f'{sys.executable} -c "from ament_index_python.packages '
+                     'import get_package_prefix; print(get_package_prefix(\'diffdrive_pid\'))"')
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.strip() == str(colcon_install.prefix)
+
+
+@pytest.mark.skipif(ROS2 is None, reason='the ros2 command line is not installed '
+                    '(DIFFDRIVE_PID_ROS2 or ros2 on PATH)')
+def test_ros2_finds_the_package_and_the_message_packages(colcon_install):
+    prefix = str(Path(ROS2).resolve().parent.parent)
+    result = sourced(colcon_install, f'{ROS2} pkg executables diffdrive_pid && '
+                     f'{ROS2} interface show nav_msgs/msg/Odometry && '
+                     f'{ROS2} run diffdrive_pid evaluate --gains 50 1 0.5 30 0 0.5 --json',
+                     ros2_prefix=prefix)
+    assert result.returncode == 0, result.stderr
+    assert 'diffdrive_pid tuner' in result.stdout
+    assert 'geometry_msgs/PoseWithCovariance pose' in result.stdout
+    record, expected = json.loads(result.stdout.strip().splitlines()[-1]), \
+        expected_record(STABLE_GAINS)
+    assert {key: record[key] for key in expected} == expected
