@@ -271,9 +271,11 @@ ROS2 = os.environ.get('DIFFDRIVE_PID_ROS2') or shutil.which('ros2')
 def sourced(colcon_install: ColconInstall, command: str,
             ros2_prefix: str = '') -> subprocess.CompletedProcess:
     """
-    Run ``command`` in ``sh`` after the README's steps: ``. install/setup.sh`` (colcon makes
-    ``setup.sh`` always, ``setup.bash`` only with colcon-bash), then the venv that holds the
-    ROS wheels (and ros2cli) put on ``AMENT_PREFIX_PATH``.
+    Run ``command`` in ``sh`` after the README's steps.
+
+    ``. install/setup.sh`` (colcon makes ``setup.sh`` always, ``setup.bash`` only with
+    colcon-bash), then the venv that holds the ROS wheels (and ros2cli) put on
+    ``AMENT_PREFIX_PATH``.
     """
     script = 'set +u; . install/setup.sh; set -u\n'
     if ros2_prefix:

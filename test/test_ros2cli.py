@@ -17,9 +17,9 @@ The node graph driven the way a ROS user drives it: the real ``ros2`` command li
 
 Skipped (with the reason) when ros2cli is not installed. It is not on PyPI: install ros2cli
 (jazzy) and rosidl_runtime_py from their sources into a venv with the ROS 2 wheels; point
-``DIFFDRIVE_PID_ROS2`` at its ``bin/ros2`` or put it on ``PATH``. The nodes run from this interpreter; ``ros2`` runs from its own venv, whose prefix is
-put on ``AMENT_PREFIX_PATH`` (without it ``ros2 interface`` and ``ros2 service call`` find no
-message packages).
+``DIFFDRIVE_PID_ROS2`` at its ``bin/ros2`` or put it on ``PATH``. The nodes run from this
+interpreter; ``ros2`` runs from its own venv, whose prefix is put on ``AMENT_PREFIX_PATH``
+(without it ``ros2 interface`` and ``ros2 service call`` find no message packages).
 """
 
 import os
