@@ -347,3 +347,51 @@ def test_a_namespaced_process_graph_has_its_own_clock_and_names_itself(tmp_path)
         stop(processes)
     for process in processes:
         assert 'Traceback' not in output(process)
+
+
+# --- item 12: real time that runs late is scored, and says how late -------------------------
+
+def filled_collection(skip_error: int | None = None, skip_reference: int | None = None):
+    from diffdrive_pid.nodes.graph import SampleCollection
+    collection = SampleCollection(SHORT)
+    for k in range(collection.n):
+        stamp = messages.stamp_ns(k, collection.dt)
+        collection.add_truth(stamp, 0.0, 0.0, 0.0)
+        if k != skip_reference:
+            collection.add_reference(stamp, 0.0, 0.0, 0.0)
+        if k != skip_error:
+            collection.add_distance_error(stamp, 0.01 * k)
+    for j in range(collection.n_applied):
+        collection.add_torques(messages.stamp_ns(j, collection.control_dt), 0.0, 0.0)
+    return collection
+
+
+def end_of(collection, stale: int) -> dict:
+    return {'episode': 1, 'reason': 'completed', 'sample': collection.n - 1, 't_ns': 0,
+            'steps': collection.n_applied, 'stale_torques': stale, 't': 0.3,
+            'max_late_s': 0.0042}
+
+
+def test_a_late_real_time_episode_is_scored_with_what_it_skipped_held():
+    from diffdrive_pid.nodes.graph import late_note
+    collection = filled_collection(skip_error=7, skip_reference=9)
+    assert not collection.complete(end_of(collection, 0))
+    assert not collection.fill_late(end_of(collection, 0))  # lockstep: a loss is a loss
+    end = end_of(collection, 3)
+    assert collection.fill_late(end) and collection.complete(end)
+    assert collection.distance_error[7] == collection.distance_error[6] == 0.06
+    assert collection.filled == {'reference': 1, 'distance_error': 1}
+    record, _ = collection.record(end)
+    assert not record['diverged']
+    note = late_note(end, collection.filled)
+    assert note.startswith('real time ran late: 3 of 30 steps held a stale torque, at worst '
+                           '4.2 ms behind; 1 /tracking_error samples')
+
+
+def test_a_late_episode_missing_the_plant_s_own_samples_is_still_an_error():
+    collection = filled_collection()
+    collection.have['truth'][5] = False
+    collection.received -= 1
+    assert not collection.fill_late(end_of(collection, 10))
+    assert '1 on /simulator/ground_truth (first: sample 5)' in \
+        collection.missing_detail(end_of(collection, 10))

@@ -310,7 +310,7 @@ def test_wait_for_graph_names_the_missing_nodes(ros):
     client = EpisodeClient(node, load_scenario())
     try:
         start = time.monotonic()
-        with pytest.raises(GraphError, match='no simulator, controller, trajectory nodes'):
+        with pytest.raises(GraphError, match='no /simulator, /controller, /trajectory nodes'):
             client.wait_for_graph(timeout=0.5)
         assert time.monotonic() - start < 3
     finally:

@@ -38,6 +38,7 @@ from diffdrive_pid.core.control import distance_error_mode, tracking_errors
 from diffdrive_pid.core.errors import RunFailure
 from diffdrive_pid.core.gains import gain_error
 from diffdrive_pid.core.metrics import metrics_from_traces, sample_diverged
+from diffdrive_pid.core.references import reference
 from diffdrive_pid.core.scenario import quote, Scenario
 from diffdrive_pid.nodes import messages
 from diffdrive_pid.nodes.controller import ControllerNode, DEFAULT_GAINS, GAIN_PARAMETERS
@@ -69,6 +70,8 @@ SINGLE_ENDPOINTS = (
     ('publisher', messages.ERROR_TOPIC, 'controller'),
     ('server', messages.CONTROLLER_RESET, 'controller'),
     ('publisher', messages.REFERENCE_TOPIC, 'trajectory'))
+MISSING_TOPICS = {'truth': '/simulator/ground_truth', 'reference': '/reference',
+                  'distance_error': '/tracking_error', 'torques': '/joint_states'}
 SPIN_PERIOD = 0.05  # longest single spin_once wait while polling, s
 END_GRACE = 1.0  # how long to wait for samples still in flight after the episode end, s
 
@@ -202,6 +205,7 @@ class SampleCollection:
         self.diverged_at: int | None = None
         self.number: int | None = None
         self.notes: dict[str, str] = {}  # topic: the first non-finite value received on it
+        self.filled = {'reference': 0, 'distance_error': 0}  # by fill_late (real time)
 
     def _index(self, kind: str, stamp: int) -> int | None:
         # Messages of the previous episode still in flight come before this one's t = 0.
@@ -298,6 +302,50 @@ class SampleCollection:
         return int(sum(count - self.have[kind][:count].sum()
                        for kind, count in self.needed(end).items()))
 
+    def fill_late(self, end: dict | None) -> bool:
+        """
+        Real time ran late: fill what a late graph skipped, if that is all that is missing.
+
+        When the plant held stale torques (``end['stale_torques'] > 0``), the controller may
+        have skipped a step (a newer ``/odom`` came before the ``/reference`` it waited for):
+        its ``e_d`` of such a sample is held from the sample before, as its torque was, and a
+        ``/reference`` that did not come is the core's table (what the trajectory node sends).
+        The true poses and the applied torques must all be there. Each kind fills at most
+        ``stale_torques`` samples; returns True when the episode can be scored.
+        """
+        stale = 0 if end is None else int(end.get('stale_torques', 0))
+        needed = self.needed(end)
+        absent = {kind: np.flatnonzero(~self.have[kind][:count])
+                  for kind, count in needed.items()}
+        if not stale or absent['truth'].size or absent['torques'].size or \
+                max(absent['reference'].size, absent['distance_error'].size) > stale:
+            return False
+        if absent['reference'].size:
+            table = reference(self.scenario.trajectory, self.scenario.control_times())
+            for index in absent['reference']:
+                step = index * self.substeps
+                yaw = messages.quaternion_to_yaw(*messages.yaw_to_quaternion(table.theta[step]))
+                self.reference[index] = table.x[step], table.y[step], yaw
+                self.have['reference'][index] = True
+                self._check(index)
+        for index in absent['distance_error']:
+            self.distance_error[index] = self.distance_error[index - 1] if index else 0.0
+            self.have['distance_error'][index] = True
+        self.filled = {kind: int(absent[kind].size) for kind in ('reference', 'distance_error')}
+        self.received += sum(self.filled.values())
+        return self.missing(end) == 0
+
+    def missing_detail(self, end: dict | None) -> str:
+        """Say which samples are missing: per kind, how many and the first one."""
+        parts = []
+        for kind, count in self.needed(end).items():
+            absent = np.flatnonzero(~self.have[kind][:count])
+            if absent.size:
+                topic = MISSING_TOPICS[kind]
+                unit = 'control step' if kind == 'torques' else 'sample'
+                parts.append(f'{absent.size} on {topic} (first: {unit} {absent[0]})')
+        return ', '.join(parts)
+
     def last_time(self) -> float:
         """Return the time of the last sample received (0 if none)."""
         have = np.flatnonzero(self.have['truth'])
@@ -324,6 +372,19 @@ class SampleCollection:
                   'e_theta': errors[:, 2], 'e_d': distance_error.copy(), 'theta': theta,
                   'tau_right': torques[:, 0].copy(), 'tau_left': torques[:, 1].copy()}
         return record, traces
+
+
+def late_note(end: dict, filled: dict) -> str:
+    """Say how late a real-time episode ran and what its scoring had to fill in."""
+    late = end.get('max_late_s')
+    text = (f'real time ran late: {end["stale_torques"]} of {end["steps"]} steps held a '
+            'stale torque' + (f', at worst {late * 1e3:.1f} ms behind' if late else ''))
+    if filled['distance_error']:
+        text += (f'; {filled["distance_error"]} /tracking_error samples the controller '
+                 'skipped were held from the sample before')
+    if filled['reference']:
+        text += f'; {filled["reference"]} /reference samples taken from the core\'s table'
+    return text
 
 
 class EpisodeClient:
@@ -650,6 +711,8 @@ class EpisodeClient:
         notes = list(collection.notes.values())
         if end is not None and end.get('cause'):
             notes.append(f'the simulator ended it: {end["cause"]}')
+        if end is not None and end.get('stale_torques'):
+            notes.append(late_note(end, collection.filled))
         self.last_episode = {'episode': collection.number, 'end': end,
                              'wall_time': time.monotonic() - started, 'notes': notes}
         if traces:
@@ -671,9 +734,12 @@ class EpisodeClient:
                 progress_at, received = now, collection.received
             if end is not None:
                 ended_at = ended_at or now
+                if now - ended_at > END_GRACE and collection.fill_late(end):
+                    return end
                 if now - ended_at > END_GRACE:
                     raise GraphError(f'episode {collection.number} ended ({end["reason"]}) with '
-                                     f'{collection.missing(end)} samples lost')
+                                     f'{collection.missing(end)} samples lost: '
+                                     f'{collection.missing_detail(end)}')
             if now - started > self.timeout:
                 raise GraphError(f'episode {collection.number} took longer than '
                                  f'{self.timeout:g} s (at t = {collection.last_time():.2f} s)')

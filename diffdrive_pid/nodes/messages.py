@@ -270,13 +270,21 @@ def read_labelled_array(msg: Float64MultiArray,
 
 
 def episode_end_message(episode: int, reason: str, sample: int, dt: float, steps: int,
-                        stale_torques: int = 0, cause: str = '') -> String:
-    """Return the ``/simulator/episode_end`` message (module docstring); ``cause``: why."""
+                        stale_torques: int = 0, cause: str = '',
+                        max_late: float | None = None) -> String:
+    """
+    Return the ``/simulator/episode_end`` message (module docstring).
+
+    ``cause``: why it diverged; ``max_late`` (real time): how far, in seconds, the plant's
+    wall timer fell behind its schedule at worst.
+    """
     data = {'episode': int(episode), 'reason': reason, 'sample': int(sample),
             't': sample * dt, 't_ns': stamp_ns(sample, dt), 'steps': int(steps),
             'stale_torques': int(stale_torques)}
     if cause:
         data['cause'] = cause
+    if max_late is not None:
+        data['max_late_s'] = float(max_late)
     return String(data=json.dumps(data))
 
 
@@ -325,4 +333,8 @@ def read_episode_end(msg: String) -> dict:
     cause = data.get('cause')
     if isinstance(cause, str) and cause:
         end['cause'] = cause[:END_CAUSE_LIMIT]
+    late = data.get('max_late_s')
+    if isinstance(late, (int, float)) and not isinstance(late, bool) and \
+            math.isfinite(late) and late >= 0:
+        end['max_late_s'] = float(late)
     return end

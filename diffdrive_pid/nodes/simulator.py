@@ -107,6 +107,7 @@ class SimulatorNode(Node):
         self.held_torques = (0.0, 0.0)
         self.held_stamp = None
         self.stale_torques = 0
+        self.max_late = 0.0
         self.retries = 0
         self._published_at = 0.0
         self._started_at = 0.0
@@ -165,6 +166,7 @@ class SimulatorNode(Node):
         self.stale_torques = 0
         self.retries = 0
         self.bad_torque = ''  # the first non-finite torque of the episode, as received
+        self.max_late = 0.0  # real time: the worst delay of a step behind its schedule, s
         self._publish_step()
         if self.mode == 'realtime':
             self._started_at = time.monotonic()
@@ -179,7 +181,7 @@ class SimulatorNode(Node):
             self._realtime_timer = None
         self.end_publisher.publish(messages.episode_end_message(
             self.episode, reason, sample, self.scenario.sampling.dt, self.step,
-            self.stale_torques, cause))
+            self.stale_torques, cause, self.max_late if self.mode == 'realtime' else None))
 
     def _publish_step(self) -> None:
         """Publish ``/clock``, the ground truth and the sensed ``/odom`` of the current step."""
@@ -252,7 +254,10 @@ class SimulatorNode(Node):
         A late timer is caught up with several steps of the held torque, as a real plant
         would move on; steps whose torque was not the answer to the step before are counted.
         """
-        due = int((time.monotonic() - self._started_at) / self.control_dt)
+        elapsed = time.monotonic() - self._started_at
+        due = int(elapsed / self.control_dt)
+        if self.step < due:
+            self.max_late = max(self.max_late, elapsed - (self.step + 1) * self.control_dt)
         while self.running and self.step < due:
             if self.held_stamp != messages.stamp_ns(self.step, self.control_dt):
                 self.stale_torques += 1
