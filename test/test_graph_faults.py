@@ -351,6 +351,18 @@ def test_a_namespaced_process_graph_has_its_own_clock_and_names_itself(tmp_path)
 
 # --- item 12: real time that runs late is scored, and says how late -------------------------
 
+def test_one_simulator_logs_both_kinds_of_divergence(ros):
+    """rclpy refuses one call site at two severities: the real logger, both kinds in a row."""
+    node = SimulatorNode(SHORT, autostart=False, namespace='/both_levels')
+    try:
+        for torque in (1e308, float('nan'), 1e308):
+            node.start_episode()
+            while node.running:
+                node._advance(torque, torque)
+    finally:
+        node.destroy_node()
+
+
 def filled_collection(skip_error: int | None = None, skip_reference: int | None = None):
     from diffdrive_pid.nodes.graph import SampleCollection
     collection = SampleCollection(SHORT)

@@ -59,7 +59,7 @@ from typing import Any
 from diffdrive_pid.cli.common import (ArgumentParser, fail, print_error, ros_args_split,
                                       run_main)
 from diffdrive_pid.cli.report_format import format_gains, format_metrics_table
-from diffdrive_pid.core.errors import UsageError
+from diffdrive_pid.core.errors import RunFailure, UsageError
 from diffdrive_pid.core.metrics import DIVERGED_COST
 from diffdrive_pid.core.optimizers import ALGORITHMS, StopOptimization
 from diffdrive_pid.core.robust import CONSTRAINED_COST
@@ -369,8 +369,17 @@ def run_tuning(node, options: dict[str, Any], algorithm: str, settings, scenario
                                                 budget))
         result = run.run()
         metrics = final_metrics(problem, result, recording, scenario)
+        mcap_file = None
+        if recording is not None:  # finished first: summary.json names it only if it is whole
+            try:
+                recording.close(result.best_x if result_has_gains(result) else None,
+                                result.status)
+                mcap_file = recording.path.name
+            except RunFailure as error:
+                print(f'tuner: warning: {error}', file=sys.stderr, flush=True)
+                recording = None
         extra = {'gains_file': 'gains.yaml' if result_has_gains(result) else None,
-                 'mcap_file': recording.path.name if recording is not None else None,
+                 'mcap_file': mcap_file,
                  'graph_samples_per_second': getattr(problem, 'steps_per_second', None)}
         if result_has_gains(result) and result.status != 'failed':
             extra.update(robust_results(problem, result.best_x, scenario, scenario_set,
@@ -378,9 +387,12 @@ def run_tuning(node, options: dict[str, Any], algorithm: str, settings, scenario
         data = summary(run, result, scenario, options['backend'], metrics, extra)
         write_results(output, result.best_x, data, scenario.to_dict()['controller'])
     finally:
-        if recording is not None:
-            recording.close(result.best_x if 'result' in locals() and result_has_gains(result)
-                            else None, result.status if 'result' in locals() else 'failed')
+        if recording is not None:  # after a failure: finish it, a write error only warns
+            try:
+                recording.close(result.best_x if 'result' in locals() and result_has_gains(
+                    result) else None, result.status if 'result' in locals() else 'failed')
+            except RunFailure as error:
+                print(f'tuner: warning: {error}', file=sys.stderr, flush=True)
         if options['set_best'] and 'result' in locals() and result_has_gains(result):
             from diffdrive_pid.nodes.graph_problem import graph_problem_of
             graph = graph_problem_of(problem)

@@ -217,9 +217,12 @@ class SimulatorNode(Node):
             cause = (f'non-finite state at t = {self.step * self.control_dt:.4f} s (sample '
                      f'{sample})' + (f': {self.bad_torque}' if self.bad_torque else
                                      ' under finite torques'))
-            # bad candidates diverge all the time while tuning; bad input is a fault
-            log = self.get_logger().warning if self.bad_torque else self.get_logger().info
-            log(f'episode {self.episode} diverged: {cause}')
+            # bad candidates diverge all the time while tuning; bad input is a fault (two
+            # calls: rclpy refuses one call site that logs at two severities)
+            if self.bad_torque:
+                self.get_logger().warning(f'episode {self.episode} diverged: {cause}')
+            else:
+                self.get_logger().info(f'episode {self.episode} diverged: {cause}')
             self._end('diverged', sample, cause)
 
     # --- callbacks --------------------------------------------------------------------------

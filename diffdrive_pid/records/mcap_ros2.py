@@ -49,7 +49,7 @@ import time
 from typing import Any, Iterator, Mapping, Sequence
 
 from diffdrive_pid import __version__
-from diffdrive_pid.core.errors import UsageError
+from diffdrive_pid.core.errors import RunFailure, UsageError
 import mcap
 from mcap.data_stream import ReadDataStream
 from mcap.exceptions import McapError
@@ -82,6 +82,10 @@ STAMP_LABEL_PREFIX = b't_ns:'
 
 class RecordError(UsageError):
     """A file that is not a readable ROS 2 MCAP record; the message is one line."""
+
+
+class RecordWriteError(RunFailure):
+    """A recording that could not be written (e.g. a full disk); it was removed."""
 
 
 # --- message types ---------------------------------------------------------------------------
@@ -361,17 +365,27 @@ def default_qos_profiles() -> list[QoSProfile]:
 # --- writing ---------------------------------------------------------------------------------
 
 class _DirectFile:
-    """A write-only file with no user-space buffer: each write reaches the OS at once."""
+    """
+    A write-only file with no user-space buffer: each write reaches the OS at once.
+
+    A failed write (a full disk) is kept in ``error`` and every later write is dropped, so
+    that the writer's callers (subscription callbacks) go on; ``McapWriter.close`` reports it.
+    """
 
     def __init__(self, path: Path, overwrite: bool = True) -> None:
         flags = os.O_WRONLY | os.O_CREAT | (os.O_TRUNC if overwrite else os.O_EXCL)
         self.descriptor = os.open(path, flags, 0o644)
         self.position = 0
+        self.error: OSError | None = None
 
     def write(self, data: bytes) -> int:
         view = memoryview(data)
-        while view:
-            written = os.write(self.descriptor, view)
+        while view and self.error is None:
+            try:
+                written = os.write(self.descriptor, view)
+            except OSError as error:
+                self.error = error
+                break
             view = view[written:]
         self.position += len(data)
         return len(data)
@@ -552,7 +566,12 @@ class McapWriter:
             self.flush()
 
     def close(self) -> None:
-        """Write the last chunk, the indexes, statistics, summary and footer; close the file."""
+        """
+        Write the last chunk, the indexes, statistics, summary and footer; close the file.
+
+        If a write failed (a full disk) the file is removed, never left half written, and
+        ``RecordWriteError`` says so in one line.
+        """
         with self._lock:
             if self.closed:
                 return
@@ -561,6 +580,15 @@ class McapWriter:
                 self._writer.finish()
             finally:
                 self._file.close()
+            error = self._file.error
+            if error is not None:
+                try:
+                    os.unlink(self.path)
+                except OSError:
+                    pass
+                raise RecordWriteError(f'{self.path}: {error.strerror or error} after '
+                                       f'{self.message_count} messages: the recording was '
+                                       'removed')
 
 
 # --- reading ---------------------------------------------------------------------------------

@@ -61,7 +61,13 @@ class RunRecording:
         return record
 
     def close(self, best_gains: Sequence[float] | None, status: str) -> None:
-        """Write the run metadata (with the best gains) and finalise the file."""
+        """
+        Write the run metadata (with the best gains) and finalise the file (once).
+
+        A file that could not be written is removed (``RecordWriteError``, one line).
+        """
+        if self.recorder.writer.closed:
+            return
         gains = None if best_gains is None else [float(g) for g in best_gains]
         self.recorder.add_run_metadata(self.scenario, gains=gains, status=status,
                                        **self.metadata)
