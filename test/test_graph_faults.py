@@ -352,7 +352,7 @@ def test_a_namespaced_process_graph_has_its_own_clock_and_names_itself(tmp_path)
 # --- item 12: real time that runs late is scored, and says how late -------------------------
 
 def test_one_simulator_logs_both_kinds_of_divergence(ros):
-    """rclpy refuses one call site at two severities: the real logger, both kinds in a row."""
+    """Log both kinds in a row on the real logger (rclpy refuses a site at two severities)."""
     node = SimulatorNode(SHORT, autostart=False, namespace='/both_levels')
     try:
         for torque in (1e308, float('nan'), 1e308):
