@@ -103,3 +103,10 @@ def test_deeply_nested_json_in_the_run_metadata_is_one_line(tmp_path):
         writer.add_metadata(RUN_METADATA, {'scenario': '[' * 100_000 + ']' * 100_000})
     with pytest.raises(UsageError, match='JSON nested too deeply'):
         run_scenario(McapReader(path))
+
+
+@pytest.mark.parametrize('path, words', [('/dev/zero', 'larger than 16 MiB'),
+                                         ('/', 'a folder, not a config file')])
+def test_a_config_that_is_not_a_file_is_refused_without_reading_it_all(path, words):
+    with pytest.raises(UsageError, match=words):
+        read_yaml(path)

@@ -221,7 +221,7 @@ def test_missing_file(tmp_path):
 
 
 def test_a_directory_is_not_readable(tmp_path):
-    with pytest.raises(UsageError, match='cannot read'):
+    with pytest.raises(UsageError, match='a folder, not a config file'):
         read_yaml(tmp_path)
 
 

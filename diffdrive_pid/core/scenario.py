@@ -163,10 +163,14 @@ def read_yaml(path: str | os.PathLike) -> Any:
     """Parse a YAML file; a missing or malformed file is a ``UsageError``."""
     path = Path(path)
     try:
-        if path.is_file() and path.stat().st_size > MAX_YAML_BYTES:
+        if path.is_dir():
+            raise UsageError(f'{path}: a folder, not a config file')
+        with open(path, 'rb') as stream:  # at most the limit: /dev/zero or a pipe too
+            data = stream.read(MAX_YAML_BYTES + 1)
+        if len(data) > MAX_YAML_BYTES:
             raise UsageError(f'{path}: larger than {MAX_YAML_BYTES // 2 ** 20} MiB: not a '
                              'config file')
-        text = path.read_text(encoding='utf-8')
+        text = data.decode('utf-8')
     except FileNotFoundError:
         raise UsageError(f'{path}: no such file') from None
     except OSError as error:
