@@ -73,7 +73,7 @@ SINGLE_ENDPOINTS = (
 MISSING_TOPICS = {'truth': '/simulator/ground_truth', 'reference': '/reference',
                   'distance_error': '/tracking_error', 'torques': '/joint_states'}
 SPIN_PERIOD = 0.05  # longest single spin_once wait while polling, s
-END_GRACE = 1.0  # how long to wait for samples still in flight after the episode end, s
+END_GRACE = 1.0  # wait for samples in flight: this long after the end and after the last one, s
 
 
 class GraphError(RunFailure):
@@ -734,9 +734,12 @@ class EpisodeClient:
                 progress_at, received = now, collection.received
             if end is not None:
                 ended_at = ended_at or now
-                if now - ended_at > END_GRACE and collection.fill_late(end):
+                # samples still arriving after the end are in flight (a loaded machine): wait
+                # while they come, give up END_GRACE after the end and the last of them
+                quiet = now - max(ended_at, progress_at) > END_GRACE
+                if quiet and collection.fill_late(end):
                     return end
-                if now - ended_at > END_GRACE:
+                if quiet:
                     raise GraphError(f'episode {collection.number} ended ({end["reason"]}) with '
                                      f'{collection.missing(end)} samples lost: '
                                      f'{collection.missing_detail(end)}')
