@@ -42,7 +42,10 @@ def build_parser() -> ArgumentParser:
     add_scenario_arguments(parser)
     parser.add_argument('--json', action='store_true', help='print one JSON object')
     parser.add_argument('--record', metavar='FILE',
-                        help="also record the episode's topics to this MCAP file")
+                        help="also record the episode's topics to this MCAP file (an existing "
+                             'one is refused unless --overwrite)')
+    parser.add_argument('--overwrite', action='store_true',
+                        help='replace the --record file if it exists')
     return parser
 
 
@@ -57,7 +60,8 @@ def run_episode(argv: list) -> int:
         client.wait_for_graph()
         recorder = None
         if args.record:
-            recorder = start_recorder(graph, client, args.record, scenario, gains)
+            recorder = start_recorder(graph, client, args.record, scenario, gains,
+                                      args.overwrite)
         try:
             record = client.run(gains)
         finally:
@@ -70,10 +74,10 @@ def run_episode(argv: list) -> int:
     return 0
 
 
-def start_recorder(graph, client, path, scenario, gains):
+def start_recorder(graph, client, path, scenario, gains, overwrite=False):
     """Return a recorder of the run topics, subscribed and matched."""
     from diffdrive_pid.records.recorder import Recorder, RUN_TOPICS, wait_for_topics
-    recorder = Recorder(client.node, path, RUN_TOPICS)
+    recorder = Recorder(client.node, path, RUN_TOPICS, overwrite=overwrite)
     recorder.add_run_metadata(scenario, gains=list(gains), source='run_episode.py')
     wait_for_topics(graph.executor, recorder)
     return recorder
