@@ -148,8 +148,16 @@ def test_episode_cli_with_an_injector_on_episode_end_is_one_line(tmp_path):
             [sys.executable, '-m', 'diffdrive_pid', 'episode', '--gains', '50', '1', '0.5',
              '30', '0', '0.5', '--wait', '30'], env=os.environ.copy(), capture_output=True,
             text=True, timeout=90)
+        tuner = subprocess.run(
+            [sys.executable, '-m', 'diffdrive_pid', 'tuner', '--algo', 'random',
+             '--evaluations', '3', '--backend', 'graph', '--output', str(tmp_path / 'run')],
+            env=os.environ.copy(), capture_output=True, text=True, timeout=90)
     finally:
         stop(processes + [injector])
+    # the graph tuner refuses the same graph before any work: no result from mixed episodes
+    assert tuner.returncode == 2, tuner.stderr
+    assert 'publishers of /simulator/episode_end (/injector, /simulator)' in tuner.stderr
+    assert 'Traceback' not in tuner.stderr and not (tmp_path / 'run' / 'summary.json').exists()
     assert 'Traceback' not in result.stderr, result.stderr
     assert result.returncode in (1, 2), (result.stdout, result.stderr)
     error_lines = [line for line in result.stderr.splitlines() if 'error:' in line]

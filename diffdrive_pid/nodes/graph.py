@@ -72,6 +72,8 @@ SINGLE_ENDPOINTS = (
     ('publisher', messages.REFERENCE_TOPIC, 'trajectory'))
 MISSING_TOPICS = {'truth': '/simulator/ground_truth', 'reference': '/reference',
                   'distance_error': '/tracking_error', 'torques': '/joint_states'}
+UNKNOWN_NAMESPACE, UNKNOWN_NODE = '_NODE_NAMESPACE_UNKNOWN_', '_NODE_NAME_UNKNOWN_'  # rmw's
+NAME_WAIT = 2.0  # how long a duplicate's owner may stay unnamed before it is shown so, s
 SPIN_PERIOD = 0.05  # longest single spin_once wait while polling, s
 END_GRACE = 1.0  # wait for samples in flight: this long after the end and after the last one, s
 
@@ -548,6 +550,13 @@ class EpisodeClient:
 
     def _refuse_duplicates(self, when: str) -> None:
         duplicates = self.duplicates()
+        if UNKNOWN_NODE in duplicates:  # its endpoints came before its name: give it a moment
+            deadline = time.monotonic() + NAME_WAIT
+            while UNKNOWN_NODE in duplicates and time.monotonic() < deadline:
+                self.executor.spin_once(timeout_sec=SPIN_PERIOD)
+                duplicates = self.duplicates()
+            duplicates = duplicates.replace(f'{UNKNOWN_NAMESPACE}/{UNKNOWN_NODE}',
+                                            '<a node not yet named>')
         if duplicates:
             raise GraphError(f'{when}: more than one graph answers here: {duplicates}; stop '
                              'the extra nodes, or give each graph its own namespace or '
