@@ -62,7 +62,7 @@ def test_outputs_are_consistent(tmp_path):
     assert summary['metrics']['mse'] == pytest.approx(summary['best_cost'], rel=1e-12)
     assert 'results:' in result.stdout and 'best gains' in result.stdout
     parameters = yaml.safe_load((out / 'gains.yaml').read_text())
-    names = set(parameters['controller']['ros__parameters'])
+    names = set(parameters['/**']['ros__parameters'])
     assert names == {'velocity', 'azimuth', 'distance_error', 'torque_limit',
                      'antiwindup_strategy', 'tracking_time_constant',
                      'derivative_filter_time_constant'}
@@ -124,7 +124,8 @@ def test_signal_keeps_best_so_far(tmp_path, signum, status):
     (['--algo', 'abc', '--output', '/proc/diffdrive_pid_cannot_write'], 'not writable'),
     (['--algo'], 'expected one argument'),
     (['--algo', 'abc', '--seed', '-1'], '--seed must be >= 0'),
-    (['--algo', 'abc', '--ros-args', '-p', 'seed:=abc'], "parameter 'seed' to 'abc'"),
+    (['--algo', 'abc', '--seed', str(2 ** 64)], '--seed must be < 2^63, got 18446744073709551616'),
+    (['--algo', 'abc', '--ros-args', '-p', 'seed:=abc'], "seed must be an integer, got 'abc'"),
 ])
 def test_bad_input_is_one_line_and_exit_2(args, message):
     result = tuner(*args)

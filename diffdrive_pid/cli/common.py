@@ -33,6 +33,11 @@ def print_error(message: str) -> None:
     print(f'{Path(sys.argv[0]).name}: error: {message}', file=sys.stderr, flush=True)
 
 
+def print_warning(message: str) -> None:
+    """Print ``<prog>: warning: message`` on stderr."""
+    print(f'{Path(sys.argv[0]).name}: warning: {message}', file=sys.stderr, flush=True)
+
+
 def fail(message: str) -> NoReturn:
     """Print ``<prog>: error: message`` on stderr and exit with status 2."""
     print_error(message)
@@ -68,10 +73,13 @@ def run_main(function: Callable[[], int | None]) -> int:
     Call an executable's body and turn expected failures into one line on stderr.
 
     A ``UsageError`` or rclpy's rejection of ``--ros-args`` or of a parameter value exits 2;
-    a ``RunFailure`` (e.g. the node graph stopped answering) exits 1.
+    a ``RunFailure`` (e.g. the node graph stopped answering) exits 1; a Ctrl-C before the
+    executable took over SIGINT (``stop.StopSignals``) exits 130 without a traceback.
     """
     try:
         return int(function() or 0)
+    except KeyboardInterrupt:
+        return EXIT_INTERRUPTED
     except UsageError as error:
         fail(str(error))
     except RunFailure as error:

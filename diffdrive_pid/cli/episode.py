@@ -17,12 +17,13 @@
 
     episode --gains KP1 KI1 KD1 KP2 KI2 KD2 | --paper-gains ga|abc | --gains-file FILE
             [--trajectory circle|sine] [--config FILE] [--preset NAME] [--json]
-            [--timeout S] [--wait S] [--ros-args ...]
+            [--timeout S] [--wait S] [--keep-gains] [--ros-args ...]
 
 Sets the controller's gains through its parameter service, resets the controller and then
 the simulator, and collects /tracking_error until the episode is complete or has diverged.
 Without --preset, --config and --trajectory it uses the scenario the running simulator has;
-with any of them it pushes that scenario to the three nodes first.
+with any of them it pushes that scenario to the three nodes first. Afterwards the controller
+gets the gains it had back (--keep-gains leaves the episode's gains on it).
 
 Exit status: 0 done, 2 bad input or a node missing (named within --wait seconds),
 1 the graph stopped answering during the episode, 130 interrupted.
@@ -34,7 +35,7 @@ import argparse
 import sys
 
 from diffdrive_pid.cli.common import (ArgumentParser, EXIT_INTERRUPTED, fail, print_error,
-                                      ros_args_split, run_main)
+                                      print_warning, ros_args_split, run_main)
 from diffdrive_pid.cli.evaluate import add_gains_arguments, gains_from_arguments, print_record
 from diffdrive_pid.core.scenario import load_scenario
 from diffdrive_pid.stop import StopSignals
@@ -57,6 +58,9 @@ def build_parser() -> ArgumentParser:
                         help='longest episode in wall seconds (default: 60)')
     parser.add_argument('--wait', type=float, default=5.0, metavar='S',
                         help='how long to wait for the three nodes (default: 5)')
+    parser.add_argument('--keep-gains', action='store_true',
+                        help="leave the episode's gains on the controller (default: put back "
+                             'the gains it had)')
     return parser
 
 
@@ -76,11 +80,14 @@ def episode(argv: list[str]) -> int:
     from diffdrive_pid.nodes.graph import EpisodeClient, EpisodeInterrupted, GraphError
     from rclpy.executors import ExternalShutdownException
     from rclpy.signals import SignalHandlerOptions
-    rclpy.init(args=['episode'] + ros, signal_handler_options=SignalHandlerOptions.NO)
-    node = rclpy.create_node('episode')
-    client = None
-    try:
-        with StopSignals() as stop:
+    # From here to the exit a signal only sets a flag (start-up included): no traceback
+    with StopSignals() as stop:
+        from diffdrive_pid.nodes.node_support import namespace_clock_remap
+        rclpy.init(args=['episode'] + namespace_clock_remap(ros),
+                   signal_handler_options=SignalHandlerOptions.NO)
+        node = rclpy.create_node('episode')
+        client = None
+        try:
             client = EpisodeClient(node, scenario, timeout=args.timeout, stop=stop)
             try:
                 scenario = client.wait_for_graph(args.wait)
@@ -95,16 +102,29 @@ def episode(argv: list[str]) -> int:
             except GraphError as error:
                 print_error(str(error))
                 return EXIT_GRAPH_FAILED
-    except ExternalShutdownException:
-        return EXIT_INTERRUPTED
-    finally:
-        if client is not None:
-            client.close()
-        node.destroy_node()
-        if rclpy.ok():
-            rclpy.shutdown()
-    print_record(record, scenario, gains, args.json)
+            for note in client.last_episode['notes']:
+                print_warning(f'episode {client.last_episode["episode"]}: {note}')
+        except ExternalShutdownException:
+            return EXIT_INTERRUPTED
+        finally:
+            if client is not None:
+                if not args.keep_gains:
+                    restore(client)
+                client.close()
+            node.destroy_node()
+            if rclpy.ok():
+                rclpy.shutdown()
+        print_record(record, scenario, gains, args.json)
     return 0
+
+
+def restore(client) -> None:
+    """Give the controller its gains back; a warning if it cannot be reached any more."""
+    from diffdrive_pid.nodes.graph import GraphError
+    try:
+        client.restore_gains()
+    except GraphError as error:
+        print_warning(f'could not give /controller its gains back: {error}')
 
 
 def main() -> int:

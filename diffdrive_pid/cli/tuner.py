@@ -19,11 +19,11 @@
           [--config FILE] [--preset NAME] [--algo-config FILE]
           [--scenarios SET.yaml [--aggregate mean|worst|cvar:ALPHA]]
           [--min-phase-margin DEG] [--min-delay-margin S]
-          [--seed N] [--backend model|graph] [--graph inprocess] [--graphs NS,...|K]
-          [--plant model|mujoco]
+          [--seed N] [--backend model|graph [--graph inprocess | --set-best]]
+          [--graphs NS,...|K] [--plant model|mujoco]
           [--cluster none|ray [--ray-address auto|HOST:PORT]] [--iterations N]
           [--population N] [--evaluations N] [--warm-start K K K K K K | rule]
-          [--output DIR] [--record | --no-record] [--ros-args ...]
+          [--output DIR [--overwrite]] [--record | --no-record] [--ros-args ...]
 
 GA (Table 2) and ABC (Table 4) run the paper's iteration budgets unless ``--evaluations N``
 is given; the library algorithms (CMA-ES, differential evolution, particle swarm, Nelder-Mead,
@@ -42,10 +42,14 @@ Ray instance sized to this machine, or the cluster at ``--ray-address``); the re
 same bit for bit. ``--min-phase-margin`` / ``--min-delay-margin`` rank
 every candidate whose linearised loops miss them below every candidate that meets them.
 
+On a running graph (``--backend graph`` without ``--graph inprocess``) the controller gets
+the gains it had back at the end, or the best ones with ``--set-best``.
+
 Every option is also a ROS parameter of the ``tuner`` node (``--ros-args -p seed:=3``).
 Writes ``gains.yaml`` (a controller parameter file), ``summary.json`` and, with
 ``--record``, ``run.mcap`` into the output folder (default
-``runs/<date-time>-<algo>-<shape>-seed<N>``).
+``runs/<date-time>-<algo>-<shape>-seed<N>``). A folder that already holds a run's files is
+refused unless ``--overwrite``, which removes them before the run starts.
 Exit status: 0 done, 2 bad input, 1 a graph fault ended the run, 130/143 stopped by
 SIGINT/SIGTERM (the best result so far is written either way).
 """
@@ -63,17 +67,17 @@ from diffdrive_pid.cli.common import (ArgumentParser, fail, print_error, ros_arg
                                       run_main)
 from diffdrive_pid.cli.report_format import format_gains, format_metrics_table
 from diffdrive_pid.cluster import add_cluster_arguments, check_cluster
-from diffdrive_pid.core.errors import UsageError
+from diffdrive_pid.core.errors import RunFailure, UsageError
 from diffdrive_pid.core.metrics import DIVERGED_COST
-from diffdrive_pid.core.optimizers import ALGORITHMS
+from diffdrive_pid.core.optimizers import ALGORITHMS, StopOptimization
 from diffdrive_pid.core.robust import CONSTRAINED_COST
-from diffdrive_pid.core.scenario import load_scenario, quote
+from diffdrive_pid.core.scenario import load_scenario, MAX_SEED, quote
 from diffdrive_pid.core.scenario_set import (holdout_line, holdout_summary, load_scenario_set,
                                              parse_aggregate)
 from diffdrive_pid.physics import check_plant, episode_runner, runner_factory
 from diffdrive_pid.stop import StopSignals
 from diffdrive_pid.tuning import (algorithm_settings, BACKENDS, default_output_dir,
-                                  ITERATION_KEYS, prepare_output_dir, summary, TuningRun,
+                                  ITERATION_KEYS, prepare_run_dir, summary, TuningRun,
                                   write_results)
 import numpy as np
 
@@ -129,6 +133,12 @@ def build_parser() -> ArgumentParser:
     parser.add_argument('--output', default='', metavar='DIR',
                         help='output folder (default: '
                              'runs/<date-time>-<algo>-<trajectory>-seed<N>)')
+    parser.add_argument('--set-best', action='store_true',
+                        help='with --backend graph on a running graph: leave the best gains on '
+                             'the controller (default: put back the gains it had)')
+    parser.add_argument('--overwrite', action='store_true',
+                        help='replace the run already in --output (its files are removed '
+                             'first); without it such a folder is refused')
     parser.add_argument('--record', action=argparse.BooleanOptionalAction, default=False,
                         help='also write run.mcap: progress, run parameters and the best '
                              "gains' episode through the node graph (default: off)")
@@ -158,7 +168,8 @@ def parameter_defaults(args: argparse.Namespace) -> dict[str, Any]:
             'population': args.population, 'evaluations': args.evaluations,
             'warm_start': warm_start_gains(args.warm_start),
             'warm_start_rule': args.warm_start == [RULE_WARM_START],
-            'output': args.output, 'record': args.record,
+            'output': args.output, 'overwrite': args.overwrite, 'record': args.record,
+            'set_best': args.set_best,
             'scenarios': args.scenarios, 'aggregate': args.aggregate,
             'min_phase_margin': args.min_phase_margin,
             'min_delay_margin': args.min_delay_margin}
@@ -204,6 +215,8 @@ def check_options(options: dict[str, Any]) -> None:
                          'episodes on its node graph)')
     if options['seed'] < 0:
         raise UsageError(f'--seed must be >= 0, got {options["seed"]}')
+    if options['seed'] > MAX_SEED:  # a ROS integer parameter is 64 bits
+        raise UsageError(f'--seed must be < 2^63, got {quote(options["seed"])}')
     if options['evaluations'] < -1:
         raise UsageError("--evaluations must be >= 0 (or -1: the settings file's), got "
                          f'{options["evaluations"]}')
@@ -279,21 +292,26 @@ def tune(argv: list[str]) -> int:
     ours, ros_args = ros_args_split(argv)
     args = build_parser().parse_args(ours)
     check_options(parameter_defaults(args))
-    import rclpy
-    from rclpy.signals import SignalHandlerOptions
-    rclpy.init(args=['tuner'] + ros_args, signal_handler_options=SignalHandlerOptions.NO)
-    node = None
-    try:
-        from diffdrive_pid.nodes.tuner import TunerNode
-        node = TunerNode(parameter_defaults(args))
-        options = node.settings()
-        check_options(options)
-        return tune_with_node(node, options, quiet=args.quiet)
-    finally:
-        if node is not None:
-            node.destroy_node()
-        if rclpy.ok():
-            rclpy.shutdown()
+    # From here to the exit a signal only sets a flag: during start-up it stops the run before
+    # any work, after the results are written it changes neither them nor the exit status.
+    with StopSignals() as stop:
+        import rclpy
+        from rclpy.signals import SignalHandlerOptions
+        from diffdrive_pid.nodes.node_support import namespace_clock_remap
+        rclpy.init(args=['tuner'] + namespace_clock_remap(ros_args),
+                   signal_handler_options=SignalHandlerOptions.NO)
+        node = None
+        try:
+            from diffdrive_pid.nodes.tuner import TunerNode
+            node = TunerNode(parameter_defaults(args))
+            options = node.settings()
+            check_options(options)
+            return tune_with_node(node, options, quiet=args.quiet, stop=stop)
+        finally:
+            if node is not None:
+                node.destroy_node()
+            if rclpy.ok():
+                rclpy.shutdown()
 
 
 def build_problem(options: dict[str, Any], scenario, settings, node, stop: StopSignals,
@@ -387,8 +405,9 @@ def required_margins(options: dict[str, Any], scenario_set=None) -> dict[str, fl
             for name in ('min_phase_margin', 'min_delay_margin')}
 
 
-def tune_with_node(node, options: dict[str, Any], quiet: bool = False) -> int:
-    """Run the tuning described by the node's parameters."""
+def tune_with_node(node, options: dict[str, Any], quiet: bool = False,
+                   stop: StopSignals | None = None) -> int:
+    """Run the tuning described by the node's parameters (``stop``: the caller's signals)."""
     algorithm = options['algo']
     warm_start = list(options['warm_start'])
     settings = algorithm_settings(
@@ -413,8 +432,12 @@ def tune_with_node(node, options: dict[str, Any], quiet: bool = False) -> int:
     if options['warm_start_rule']:
         settings = rule_warm_start(settings, scenario, scenario_set, options, quiet)
     name = scenario_set.name if scenario_set is not None else scenario.trajectory.shape
-    output = prepare_output_dir(options['output']
-                                or default_output_dir(algorithm, name, f'seed{options["seed"]}'))
+    output = prepare_run_dir(options['output']
+                             or default_output_dir(algorithm, name, f'seed{options["seed"]}'),
+                             options['overwrite'])
+    if stop is not None:
+        return run_tuning(node, options, algorithm, settings, scenario, output, stop, quiet,
+                          scenario_set)
     with StopSignals() as stop:
         return run_tuning(node, options, algorithm, settings, scenario, output, stop, quiet,
                           scenario_set)
@@ -446,7 +469,12 @@ def rule_warm_start(settings, scenario, scenario_set, options: dict[str, Any], q
 def run_tuning(node, options: dict[str, Any], algorithm: str, settings, scenario, output: Path,
                stop: StopSignals, quiet: bool, scenario_set=None) -> int:
     """Search, write the results, report; ``stop`` is set by SIGINT or SIGTERM."""
-    problem = build_problem(options, scenario, settings, node, stop, scenario_set)
+    try:
+        problem = build_problem(options, scenario, settings, node, stop, scenario_set)
+    except StopOptimization as stopped:  # a signal before the graph was up: no result at all
+        print(f'tuner: {stopped.message} before the search started: nothing written',
+              file=sys.stderr, flush=True)
+        return stop.exit_status
     recording = None
     try:
         run = TuningRun(algorithm, settings, options['seed'], problem, stop)
@@ -478,9 +506,18 @@ def run_tuning(node, options: dict[str, Any], algorithm: str, settings, scenario
                                                 budget))
         result = run.run()
         metrics = final_metrics(problem, result, recording, scenario, options['plant'])
+        mcap_file = None
+        if recording is not None:  # finished first: summary.json names it only if it is whole
+            try:
+                recording.close(result.best_x if result_has_gains(result) else None,
+                                result.status)
+                mcap_file = recording.path.name
+            except RunFailure as error:
+                print(f'tuner: warning: {error}', file=sys.stderr, flush=True)
+                recording = None
         extra = {'plant': options['plant'], 'cluster': cluster_summary(problem),
                  'gains_file': 'gains.yaml' if result_has_gains(result) else None,
-                 'mcap_file': recording.path.name if recording is not None else None,
+                 'mcap_file': mcap_file,
                  'graph_samples_per_second': getattr(problem, 'steps_per_second', None)}
         if result_has_gains(result) and result.status != 'failed':
             extra.update(robust_results(problem, result.best_x, scenario, scenario_set,
@@ -488,9 +525,17 @@ def run_tuning(node, options: dict[str, Any], algorithm: str, settings, scenario
         data = summary(run, result, scenario, options['backend'], metrics, extra)
         write_results(output, result.best_x, data, scenario.to_dict()['controller'])
     finally:
-        if recording is not None:
-            recording.close(result.best_x if 'result' in locals() and result_has_gains(result)
-                            else None, result.status if 'result' in locals() else 'failed')
+        if recording is not None:  # after a failure: finish it, a write error only warns
+            try:
+                recording.close(result.best_x if 'result' in locals() and result_has_gains(
+                    result) else None, result.status if 'result' in locals() else 'failed')
+            except RunFailure as error:
+                print(f'tuner: warning: {error}', file=sys.stderr, flush=True)
+        if options['set_best'] and 'result' in locals() and result_has_gains(result):
+            from diffdrive_pid.nodes.graph_problem import graph_problem_of
+            graph = graph_problem_of(problem)
+            if graph is not None:
+                graph.final_gains = list(result.best_x)
         close = getattr(problem, 'close', None)
         if close is not None:
             close()

@@ -38,7 +38,8 @@ from diffdrive_pid.core.control import distance_error_mode, tracking_errors
 from diffdrive_pid.core.errors import RunFailure
 from diffdrive_pid.core.gains import gain_error
 from diffdrive_pid.core.metrics import metrics_from_traces, sample_diverged
-from diffdrive_pid.core.scenario import Scenario
+from diffdrive_pid.core.references import reference
+from diffdrive_pid.core.scenario import quote, Scenario
 from diffdrive_pid.nodes import messages
 from diffdrive_pid.nodes.controller import ControllerNode, DEFAULT_GAINS, GAIN_PARAMETERS
 from diffdrive_pid.nodes.node_support import (CONTROLLER_SECTIONS, make_executor,
@@ -56,8 +57,25 @@ from std_srvs.srv import Trigger
 NODE_SECTIONS = {'simulator': SIMULATOR_SECTIONS, 'controller': CONTROLLER_SECTIONS,
                  'trajectory': TRAJECTORY_SECTIONS}
 NODE_NAMES = tuple(NODE_SECTIONS)
+# Where a graph has exactly one endpoint: (publisher | server, name, the node that owns it).
+# A second simulator (or controller, trajectory node) on the domain would mix two episodes.
+SINGLE_ENDPOINTS = (
+    ('publisher', messages.CLOCK_TOPIC, 'simulator'),
+    ('publisher', messages.ODOM_TOPIC, 'simulator'),
+    ('publisher', messages.GROUND_TRUTH_TOPIC, 'simulator'),
+    ('publisher', messages.JOINT_STATES_TOPIC, 'simulator'),
+    ('publisher', messages.EPISODE_END_TOPIC, 'simulator'),
+    ('server', messages.SIMULATOR_RESET, 'simulator'),
+    ('publisher', messages.TORQUE_TOPIC, 'controller'),
+    ('publisher', messages.ERROR_TOPIC, 'controller'),
+    ('server', messages.CONTROLLER_RESET, 'controller'),
+    ('publisher', messages.REFERENCE_TOPIC, 'trajectory'))
+MISSING_TOPICS = {'truth': '/simulator/ground_truth', 'reference': '/reference',
+                  'distance_error': '/tracking_error', 'torques': '/joint_states'}
+UNKNOWN_NAMESPACE, UNKNOWN_NODE = '_NODE_NAMESPACE_UNKNOWN_', '_NODE_NAME_UNKNOWN_'  # rmw's
+NAME_WAIT = 2.0  # how long a duplicate's owner may stay unnamed before it is shown so, s
 SPIN_PERIOD = 0.05  # longest single spin_once wait while polling, s
-END_GRACE = 1.0  # how long to wait for samples still in flight after the episode end, s
+END_GRACE = 1.0  # wait for samples in flight: this long after the end and after the last one, s
 
 
 class GraphError(RunFailure):
@@ -192,6 +210,8 @@ class SampleCollection:
         self.received = 0
         self.diverged_at: int | None = None
         self.number: int | None = None
+        self.notes: dict[str, str] = {}  # topic: the first non-finite value received on it
+        self.filled = {'reference': 0, 'distance_error': 0}  # by fill_late (real time)
 
     def _index(self, kind: str, stamp: int) -> int | None:
         # Messages of the previous episode still in flight come before this one's t = 0.
@@ -210,6 +230,13 @@ class SampleCollection:
         self.have[kind][index] = True
         return index
 
+    def _note(self, topic: str, stamp: int, values: Sequence[float]) -> None:
+        """Remember the first non-finite ``values`` received on ``topic`` (why it diverged)."""
+        if topic not in self.notes and not all(map(np.isfinite, values)):
+            shown = ', '.join(repr(float(v)) for v in values)
+            self.notes[topic] = f'received non-finite {topic} [{shown}] at t = ' \
+                                f'{stamp * 1e-9:.4f} s'
+
     def add_truth(self, stamp: int, x: float, y: float, theta: float) -> None:
         """Take the true pose of a sample (``/simulator/ground_truth``)."""
         index = self._index('truth', stamp)
@@ -221,19 +248,23 @@ class SampleCollection:
         """Take the desired pose of a sample (``/reference``)."""
         index = self._index('reference', stamp)
         if index is not None:
+            self._note('/reference', stamp, (x, y, theta))
             self.reference[index] = x, y, theta
             self._check(index)
 
-    def add_distance_error(self, stamp: int, distance_error: float) -> None:
-        """Take the controller's ``e_d`` of a sample (``/tracking_error``)."""
+    def add_distance_error(self, stamp: int, distance_error: float,
+                           values: Sequence[float] = ()) -> None:
+        """Take the controller's ``e_d`` of a sample (of ``values``, its ``/tracking_error``)."""
         index = self._index('distance_error', stamp)
         if index is not None:
+            self._note('/tracking_error', stamp, tuple(values) or (distance_error,))
             self.distance_error[index] = distance_error
 
     def add_torques(self, stamp: int, tau_right: float, tau_left: float) -> None:
         """Take the torques applied over a control step (``/joint_states`` efforts)."""
         index = self._index('torques', stamp)
         if index is not None:
+            self._note('/joint_states efforts', stamp, (tau_right, tau_left))
             self.torques[index] = tau_right, tau_left
 
     def _check(self, index: int) -> None:
@@ -277,11 +308,49 @@ class SampleCollection:
         return int(sum(count - self.have[kind][:count].sum()
                        for kind, count in self.needed(end).items()))
 
-    def missing_kinds(self, end: dict | None) -> str:
-        """Name the kinds of sample still missing and how many of each."""
-        counts = {kind: int(count - self.have[kind][:count].sum())
-                  for kind, count in self.needed(end).items()}
-        return ', '.join(f'{kind} {count}' for kind, count in counts.items() if count) or 'none'
+    def fill_late(self, end: dict | None) -> bool:
+        """
+        Real time ran late: fill what a late graph skipped, if that is all that is missing.
+
+        When the plant held stale torques (``end['stale_torques'] > 0``), the controller may
+        have skipped a step (a newer ``/odom`` came before the ``/reference`` it waited for):
+        its ``e_d`` of such a sample is held from the sample before, as its torque was, and a
+        ``/reference`` that did not come is the core's table (what the trajectory node sends).
+        The true poses and the applied torques must all be there. Each kind fills at most
+        ``stale_torques`` samples; returns True when the episode can be scored.
+        """
+        stale = 0 if end is None else int(end.get('stale_torques', 0))
+        needed = self.needed(end)
+        absent = {kind: np.flatnonzero(~self.have[kind][:count])
+                  for kind, count in needed.items()}
+        if not stale or absent['truth'].size or absent['torques'].size or \
+                max(absent['reference'].size, absent['distance_error'].size) > stale:
+            return False
+        if absent['reference'].size:
+            table = reference(self.scenario.trajectory, self.scenario.control_times())
+            for index in absent['reference']:
+                step = index * self.substeps
+                yaw = messages.quaternion_to_yaw(*messages.yaw_to_quaternion(table.theta[step]))
+                self.reference[index] = table.x[step], table.y[step], yaw
+                self.have['reference'][index] = True
+                self._check(index)
+        for index in absent['distance_error']:
+            self.distance_error[index] = self.distance_error[index - 1] if index else 0.0
+            self.have['distance_error'][index] = True
+        self.filled = {kind: int(absent[kind].size) for kind in ('reference', 'distance_error')}
+        self.received += sum(self.filled.values())
+        return self.missing(end) == 0
+
+    def missing_detail(self, end: dict | None) -> str:
+        """Say which samples are missing: per kind, how many and the first one."""
+        parts = []
+        for kind, count in self.needed(end).items():
+            absent = np.flatnonzero(~self.have[kind][:count])
+            if absent.size:
+                topic = MISSING_TOPICS[kind]
+                unit = 'control step' if kind == 'torques' else 'sample'
+                parts.append(f'{absent.size} on {topic} (first: {unit} {absent[0]})')
+        return ', '.join(parts)
 
     def last_time(self) -> float:
         """Return the time of the last sample received (0 if none)."""
@@ -309,6 +378,19 @@ class SampleCollection:
                   'e_theta': errors[:, 2], 'e_d': distance_error.copy(), 'theta': theta,
                   'tau_right': torques[:, 0].copy(), 'tau_left': torques[:, 1].copy()}
         return record, traces
+
+
+def late_note(end: dict, filled: dict) -> str:
+    """Say how late a real-time episode ran and what its scoring had to fill in."""
+    late = end.get('max_late_s')
+    text = (f'real time ran late: {end["stale_torques"]} of {end["steps"]} steps held a '
+            'stale torque' + (f', at worst {late * 1e3:.1f} ms behind' if late else ''))
+    if filled['distance_error']:
+        text += (f'; {filled["distance_error"]} /tracking_error samples the controller '
+                 'skipped were held from the sample before')
+    if filled['reference']:
+        text += f'; {filled["reference"]} /reference samples taken from the core\'s table'
+    return text
 
 
 class EpisodeClient:
@@ -358,6 +440,8 @@ class EpisodeClient:
         self._odom_at = 0.0
         self._started = 0.0
         self._ready = False
+        self.ignored_ends = 0  # malformed /simulator/episode_end messages ignored
+        self.original_gains: list[float] | None = None  # the controller's, before our first
         self.last_traces: dict | None = None
         self.last_episode: dict | None = None
 
@@ -371,7 +455,7 @@ class EpisodeClient:
         except messages.MessageError:
             return
         if stamp is not None:
-            self._collection.add_distance_error(stamp, values[3])
+            self._collection.add_distance_error(stamp, values[3], values)
 
     def _on_odom(self, msg) -> None:
         self._odom_at = time.monotonic()
@@ -395,9 +479,12 @@ class EpisodeClient:
     def _on_end(self, msg) -> None:
         try:
             end = messages.read_episode_end(msg)
-        except messages.MessageError:
+        except messages.MessageError as error:  # untrusted input: say so, keep going
+            self.ignored_ends += 1
+            self.node.get_logger().warning(f'ignoring /simulator/episode_end: {error}',
+                                           throttle_duration_sec=2.0)
             return
-        self._ends[int(end['episode'])] = end
+        self._ends[end['episode']] = end
 
     # --- waiting ----------------------------------------------------------------------------
 
@@ -421,11 +508,64 @@ class EpisodeClient:
             raise GraphError(f'{what}: {future.exception()}')
         return future.result()
 
+    def _full(self, name: str) -> str:
+        """Return the full name of graph node ``name`` in the client's namespace."""
+        return f'{self.node.get_namespace().rstrip("/")}/{name}'
+
     def _presence(self) -> str:
-        names = set(self.node.get_node_names())
-        missing = [name for name in NODE_NAMES if name not in names]
+        names = {f'{namespace.rstrip("/")}/{name}'
+                 for name, namespace in self.node.get_node_names_and_namespaces()}
+        missing = [self._full(name) for name in NODE_NAMES if self._full(name) not in names]
         return f'missing node{"s" if len(missing) > 1 else ""}: {", ".join(missing)}' \
             if missing else 'all three nodes are in the graph'
+
+    def duplicates(self) -> str:
+        """
+        Return what has more than one publisher or server where one is expected ('' if none).
+
+        Names the nodes behind each (``SINGLE_ENDPOINTS``), e.g. ``2 publishers of /odom
+        (/simulator, /simulator)``.
+        """
+        node = self.node
+        found = []
+        for kind, name, _ in SINGLE_ENDPOINTS:
+            if kind == 'publisher':
+                resolved = node.resolve_topic_name(name)
+                count = node.count_publishers(resolved)
+            else:
+                resolved = node.resolve_service_name(name)
+                count = node.count_services(resolved)
+            if count > 1:
+                found.append(f'{count} {kind}s of {resolved} '
+                             f'({", ".join(self._owners(kind, resolved))})')
+        return '; '.join(found)
+
+    def _owners(self, kind: str, resolved: str) -> list[str]:
+        """Return the full names of the nodes with a publisher or server of ``resolved``."""
+        node = self.node
+        if kind == 'publisher':
+            pairs = [(info.node_namespace, info.node_name)
+                     for info in node.get_publishers_info_by_topic(resolved)]
+        else:
+            pairs = [(namespace, name) for name, namespace in
+                     node.get_node_names_and_namespaces()
+                     if any(service == resolved for service, _ in
+                            node.get_service_names_and_types_by_node(name, namespace))]
+        return sorted(f'{namespace.rstrip("/")}/{name}' for namespace, name in pairs)
+
+    def _refuse_duplicates(self, when: str) -> None:
+        duplicates = self.duplicates()
+        if UNKNOWN_NODE in duplicates:  # its endpoints came before its name: give it a moment
+            deadline = time.monotonic() + NAME_WAIT
+            while UNKNOWN_NODE in duplicates and time.monotonic() < deadline:
+                self.executor.spin_once(timeout_sec=SPIN_PERIOD)
+                duplicates = self.duplicates()
+            duplicates = duplicates.replace(f'{UNKNOWN_NAMESPACE}/{UNKNOWN_NODE}',
+                                            '<a node not yet named>')
+        if duplicates:
+            raise GraphError(f'{when}: more than one graph answers here: {duplicates}; stop '
+                             'the extra nodes, or give each graph its own namespace or '
+                             'ROS_DOMAIN_ID')
 
     def wait_for_graph(self, timeout: float = 10.0) -> Scenario:
         """
@@ -433,21 +573,24 @@ class EpisodeClient:
 
         Raises ``GraphError`` naming what is missing after ``timeout`` seconds.
         """
+        topic, service = self.node.resolve_topic_name, self.node.resolve_service_name
+        subscriptions = self._subscriptions
         needs = [
-            ('simulator', 'service /simulator/reset', self._resets['simulator'].service_is_ready),
-            ('simulator', 'topic /odom',
-             lambda: self._subscriptions[1].get_publisher_count() > 0),
-            ('controller', 'service /controller/reset',
+            ('simulator', f'service {service(messages.SIMULATOR_RESET)}',
+             self._resets['simulator'].service_is_ready),
+            ('simulator', f'topic {topic(messages.ODOM_TOPIC)}',
+             lambda: subscriptions[1].get_publisher_count() > 0),
+            ('controller', f'service {service(messages.CONTROLLER_RESET)}',
              self._resets['controller'].service_is_ready),
-            ('controller', 'topic /tracking_error',
-             lambda: self._subscriptions[0].get_publisher_count() > 0),
-            ('simulator', 'topic /simulator/ground_truth',
-             lambda: self._subscriptions[3].get_publisher_count() > 0),
-            ('simulator', 'topic /joint_states',
-             lambda: self._subscriptions[5].get_publisher_count() > 0),
-            ('trajectory', 'topic /reference',
-             lambda: self._subscriptions[4].get_publisher_count() > 0),
-        ] + [(name, f'parameter services of /{name}', client.services_are_ready)
+            ('controller', f'topic {topic(messages.ERROR_TOPIC)}',
+             lambda: subscriptions[0].get_publisher_count() > 0),
+            ('simulator', f'topic {topic(messages.GROUND_TRUTH_TOPIC)}',
+             lambda: subscriptions[3].get_publisher_count() > 0),
+            ('simulator', f'topic {topic(messages.JOINT_STATES_TOPIC)}',
+             lambda: subscriptions[5].get_publisher_count() > 0),
+            ('trajectory', f'topic {topic(messages.REFERENCE_TOPIC)}',
+             lambda: subscriptions[4].get_publisher_count() > 0),
+        ] + [(name, f'parameter services of {self._full(name)}', client.services_are_ready)
              for name, client in self._parameters.items()]
         self._spin_until(lambda: all(ready() for _, _, ready in needs), timeout)
         missing = [(name, what) for name, what, ready in needs if not ready()]
@@ -455,10 +598,14 @@ class EpisodeClient:
             nodes = list(dict.fromkeys(name for name, _ in missing))
             node_word = 'node' if len(nodes) == 1 else 'nodes'
             start = nodes[0] if len(nodes) == 1 else '<node>'
-            raise GraphError(f'no {", ".join(nodes)} {node_word} found within {timeout:g} s '
-                             f'(missing {", ".join(what for _, what in missing)}); start '
-                             f'{"it" if len(nodes) == 1 else "them"} with `ros2 run '
-                             f'diffdrive_pid {start}` or `python -m diffdrive_pid {start}`')
+            namespace = self.node.get_namespace().rstrip('/')
+            where = f' --ros-args -r __ns:={namespace}' if namespace else ''
+            raise GraphError(f'no {", ".join(map(self._full, nodes))} {node_word} found within '
+                             f'{timeout:g} s (missing {", ".join(what for _, what in missing)});'
+                             f' start {"it" if len(nodes) == 1 else "them"} with `ros2 run '
+                             f'diffdrive_pid {start}{where}` or `python -m diffdrive_pid '
+                             f'{start}{where}`')
+        self._refuse_duplicates('refusing the graph')
         self.configure()
         self._ready = True
         return self.scenario
@@ -483,21 +630,47 @@ class EpisodeClient:
             parameters = [Parameter(key, value=value) for key, value in
                           scenario_parameters(self.scenario, sections).items()]
             result = self._result(self._parameters[name].set_parameters_atomically(parameters),
-                                  f'setting the scenario of /{name}')
+                                  f'setting the scenario of {self._full(name)}')
             if not result.result.successful:
-                raise GraphError(f'/{name} rejected the scenario: {result.result.reason}')
+                raise GraphError(f'{self._full(name)} rejected the scenario: '
+                                 f'{result.result.reason}')
         return self.scenario
 
     def _get_parameters(self, name: str, sections: Sequence[str]) -> dict:
         names = list(scenario_parameters(Scenario(), sections))
         result = self._result(self._parameters[name].get_parameters(names),
-                              f'reading the scenario of /{name}')
+                              f'reading the scenario of {self._full(name)}')
         return {key: parameter_value_to_python(value) for key, value in zip(names, result.values)}
 
     # --- episodes ---------------------------------------------------------------------------
 
+    def controller_gains(self) -> list[float]:
+        """Return the controller's six gains as it has them now."""
+        result = self._result(self._parameters['controller'].get_parameters(
+            list(GAIN_PARAMETERS)), f'reading the gains of {self._full("controller")}')
+        return [float(parameter_value_to_python(value)) for value in result.values]
+
+    def restore_gains(self, gains: Sequence[float] | None = None) -> list[float] | None:
+        """
+        Give the controller back the gains it had before this client's first episode.
+
+        With ``gains`` (e.g. a tuner's best), set those instead. Runs even after a stop
+        request (it is the clean-up); returns what was set (``None``: nothing to put back).
+        """
+        target = self.original_gains if gains is None else [float(g) for g in gains]
+        if target is None:
+            return None
+        stop, self.stop = self.stop, None
+        try:
+            self.set_gains(target)
+        finally:
+            self.stop = stop
+        return target
+
     def set_gains(self, gains: Sequence[float]) -> None:
         """Set the controller's six gains ``[kp1, ki1, kd1, kp2, ki2, kd2]``."""
+        if self.original_gains is None:  # what restore_gains puts back
+            self.original_gains = self.controller_gains()
         gains = [float(g) for g in gains]
         if len(gains) != len(GAIN_PARAMETERS):
             raise ValueError(f'expected 6 gains, got {len(gains)}')
@@ -507,15 +680,16 @@ class EpisodeClient:
                 raise ValueError(problem)
         parameters = [Parameter(name, value=value) for name, value in zip(GAIN_PARAMETERS, gains)]
         result = self._result(self._parameters['controller'].set_parameters_atomically(
-            parameters), 'setting the gains of /controller')
+            parameters), f'setting the gains of {self._full("controller")}')
         if not result.result.successful:
-            raise GraphError(f'/controller rejected the gains: {result.result.reason}')
+            raise GraphError(f'{self._full("controller")} rejected the gains: '
+                             f'{result.result.reason}')
 
     def _reset(self, name: str) -> str:
         response = self._result(self._resets[name].call_async(Trigger.Request()),
-                                f'/{name}/reset')
+                                f'{self._full(name)}/reset')
         if not response.success:
-            raise GraphError(f'/{name}/reset failed: {response.message}')
+            raise GraphError(f'{self._full(name)}/reset failed: {response.message}')
         return response.message
 
     def run(self, gains: Sequence[float], traces: bool = False) -> dict:
@@ -548,7 +722,8 @@ class EpisodeClient:
             try:
                 collection.number = int(message.split()[1])
             except (IndexError, ValueError):
-                raise GraphError(f'/simulator/reset answered {message!r}, expected '
+                raise GraphError(f'{self._full("simulator")}/reset answered {quote(message)}, '
+                                 'expected '
                                  '"episode <n> started"') from None
         except BaseException:
             self._collection = None
@@ -563,9 +738,16 @@ class EpisodeClient:
             end = self._collect(collection, self._started)
         finally:
             self._collection = None
+        # a second simulator or controller that joined during the episode may have mixed in
+        self._refuse_duplicates(f'episode {collection.number} not scored')
         record, self.last_traces = collection.record(end)
+        notes = list(collection.notes.values())
+        if end is not None and end.get('cause'):
+            notes.append(f'the simulator ended it: {end["cause"]}')
+        if end is not None and end.get('stale_torques'):
+            notes.append(late_note(end, collection.filled))
         self.last_episode = {'episode': collection.number, 'end': end,
-                             'wall_time': time.monotonic() - self._started}
+                             'wall_time': time.monotonic() - self._started, 'notes': notes}
         if traces:
             record['traces'] = self.last_traces
         return record
@@ -577,7 +759,7 @@ class EpisodeClient:
             end = self._ends.get(collection.number)
             if end is not None and end['reason'] == 'interrupted':
                 raise GraphError(f'episode {collection.number} was interrupted by another '
-                                 '/simulator/reset')
+                                 f'{self._full("simulator")}/reset')
             if collection.complete(end):
                 return end
             now = time.monotonic()
@@ -585,10 +767,15 @@ class EpisodeClient:
                 progress_at, received = now, collection.received
             if end is not None:
                 ended_at = ended_at or now
-                if now - ended_at > END_GRACE:
+                # samples still arriving after the end are in flight (a loaded machine): wait
+                # while they come, give up END_GRACE after the end and the last of them
+                quiet = now - max(ended_at, progress_at) > END_GRACE
+                if quiet and collection.fill_late(end):
+                    return end
+                if quiet:
                     raise GraphError(f'episode {collection.number} ended ({end["reason"]}) with '
-                                     f'{collection.missing(end)} samples lost '
-                                     f'({collection.missing_kinds(end)})')
+                                     f'{collection.missing(end)} samples lost: '
+                                     f'{collection.missing_detail(end)}')
             if now - started > self.timeout:
                 raise GraphError(f'episode {collection.number} took longer than '
                                  f'{self.timeout:g} s (at t = {collection.last_time():.2f} s)')

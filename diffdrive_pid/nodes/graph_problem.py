@@ -26,6 +26,7 @@ that speaks the same topics and services is used.
 from __future__ import annotations
 
 import os
+import sys
 from typing import Any, Sequence
 
 from diffdrive_pid.core.errors import UsageError
@@ -93,6 +94,7 @@ class GraphProblem:
                                                   executor=self.executor, **options))
         self.graph = self.graphs[0] if self.graphs else None
         self.client = self.clients[0]
+        self.final_gains = None  # what close() leaves on running graphs' controllers
         self.samples = 0
         self.seconds = 0.0
         self._best_cost = np.inf
@@ -100,6 +102,9 @@ class GraphProblem:
         for k, client in enumerate(self.clients):
             try:
                 client.wait_for_graph(timeout=START_TIMEOUT)
+            except EpisodeInterrupted as error:  # SIGINT or SIGTERM while waiting: not bad input
+                self.close()
+                raise StopOptimization('interrupted', str(error)) from None
             except GraphError as error:
                 self.close()
                 where = f' (graph {namespaces[k]})' if namespaces else ''
@@ -178,10 +183,29 @@ class GraphProblem:
         return self.samples / self.seconds if self.seconds > 0 else None
 
     def close(self) -> None:
-        """Stop the clients, the in-process graphs and the executor made here (once)."""
+        """
+        Stop the clients, the in-process graphs and the executor made here (once).
+
+        Running graphs get their controllers' gains back (the gains they had before the first
+        episode), or ``final_gains`` when they are set (``tuner --set-best``); a controller
+        that cannot be reached any more is a warning on stderr.
+        """
         if getattr(self, '_closed', False):
             return
         self._closed = True
+        if not self.graphs:
+            for client in self.clients:
+                if client.original_gains is None:
+                    continue
+                where = client.node.get_namespace().rstrip('/') + '/controller'
+                try:
+                    gains = client.restore_gains(self.final_gains)
+                    what = 'the best' if self.final_gains is not None else 'its own'
+                    print(f'tuner: {where} has {what} gains again: '
+                          f'{" ".join(f"{g:g}" for g in gains)}', file=sys.stderr, flush=True)
+                except (GraphError, ValueError) as error:
+                    print(f'tuner: warning: could not set the gains of {where} back: {error}',
+                          file=sys.stderr, flush=True)
         for client in self.clients:
             client.close()
         for graph in self.graphs:
@@ -214,4 +238,14 @@ class GraphScenarioView:
         self.graph.close()
 
 
-__all__ = ['GraphProblem', 'GraphScenarioView']
+def graph_problem_of(problem) -> GraphProblem | None:
+    """Return the ``GraphProblem`` behind a problem (itself, or a set's shared one), or None."""
+    if isinstance(problem, GraphProblem):
+        return problem
+    for part in getattr(problem, 'problems', ()):
+        if isinstance(part, GraphScenarioView):
+            return part.graph
+    return None
+
+
+__all__ = ['graph_problem_of', 'GraphProblem', 'GraphScenarioView']

@@ -47,10 +47,10 @@ from diffdrive_pid.core.errors import UsageError
 from diffdrive_pid.core.model import body_velocity, limit_torque
 from diffdrive_pid.core.plant import ModelPlant, Plant
 from diffdrive_pid.core.scenario import Scenario
-from diffdrive_pid.core.sensing import PoseSensor
+from diffdrive_pid.core.sensing import pose_covariance, PoseSensor
 from diffdrive_pid.nodes import messages
-from diffdrive_pid.nodes.node_support import (add_scenario_arguments, run_node,
-                                              ScenarioParameters, SIMULATOR_SECTIONS)
+from diffdrive_pid.nodes.node_support import (add_scenario_arguments, declare, describe,
+                                              run_node, ScenarioParameters, SIMULATOR_SECTIONS)
 from rcl_interfaces.msg import SetParametersResult
 from rclpy import clock as rclpy_clock
 from rclpy.node import Node
@@ -76,9 +76,15 @@ class SimulatorNode(Node):
         super().__init__(name, **kwargs)
         self.scenario_parameters = ScenarioParameters(self, scenario or Scenario(),
                                                       self.SECTIONS)
-        self.declare_parameter('mode', mode)
-        self.declare_parameter('autostart', autostart)
-        self.declare_parameter('retry_timeout', float(retry_timeout))
+        declare(self, 'mode', mode, describe(
+            'mode', mode, 'lockstep: step when the torque arrives; realtime: a wall timer of '
+            'dt/substeps (applies at the next reset)', choices=MODES))
+        declare(self, 'autostart', autostart, describe(
+            'autostart', autostart, 'start episode 1 once a controller and a trajectory node '
+            'are matched'))
+        declare(self, 'retry_timeout', float(retry_timeout), describe(
+            'retry_timeout', float(retry_timeout), 'lockstep: publish a step again after this '
+            'long without its torque [s] (> 0)'))
         self._check_own({'mode': self.get_parameter('mode').value,
                          'retry_timeout': self.get_parameter('retry_timeout').value})
         self.add_on_set_parameters_callback(self._on_set_parameters)
@@ -109,6 +115,7 @@ class SimulatorNode(Node):
         self.held_torques = (0.0, 0.0)
         self.held_stamp = None
         self.stale_torques = 0
+        self.max_late = 0.0
         self.retries = 0
         self._published_at = 0.0
         self._started_at = 0.0
@@ -156,6 +163,7 @@ class SimulatorNode(Node):
         self.tau_max = scenario.robot.tau_max
         self.plant = self.make_plant(scenario)
         self.sensor = PoseSensor(scenario)
+        self.odometry.msg.pose.covariance = pose_covariance(scenario)  # what the noise is
         self.initial = tuple(float(v) for v in scenario.initial_state_vector())
         self.control_dt = scenario.control_dt
         self.substeps = scenario.sampling.substeps
@@ -178,6 +186,8 @@ class SimulatorNode(Node):
         self.held_stamp = None
         self.stale_torques = 0
         self.retries = 0
+        self.bad_torque = ''  # the first non-finite torque of the episode, as received
+        self.max_late = 0.0  # real time: the worst delay of a step behind its schedule, s
         self._publish_step()
         if self.mode == 'realtime':
             self._started_at = time.monotonic()
@@ -185,14 +195,14 @@ class SimulatorNode(Node):
                                                      clock=self._wall)
         return self.episode
 
-    def _end(self, reason: str, sample: int) -> None:
+    def _end(self, reason: str, sample: int, cause: str = '') -> None:
         self.running = False
         if self._realtime_timer is not None:
             self.destroy_timer(self._realtime_timer)
             self._realtime_timer = None
         self.end_publisher.publish(messages.episode_end_message(
             self.episode, reason, sample, self.scenario.sampling.dt, self.step,
-            self.stale_torques))
+            self.stale_torques, cause, self.max_late if self.mode == 'realtime' else None))
 
     def _publish_step(self) -> None:
         """Publish ``/clock``, the ground truth and the sensed ``/odom`` of the current step."""
@@ -210,6 +220,9 @@ class SimulatorNode(Node):
         if self.step >= self.last_step:
             self._end('completed', self.step // self.substeps)
             return
+        if not self.bad_torque and not (math.isfinite(tau_right) and math.isfinite(tau_left)):
+            self.bad_torque = (f'received non-finite /wheel_torques [{tau_right!r}, '
+                               f'{tau_left!r}] for t = {self.step * self.control_dt:.4f} s')
         tau_right = limit_torque(tau_right, self.tau_max)
         tau_left = limit_torque(tau_left, self.tau_max)
         self.joint_publisher.publish(self.joints.message(
@@ -222,10 +235,16 @@ class SimulatorNode(Node):
         x, y, theta = self.state[:3]
         if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(theta)):
             sample = -(-self.step // self.substeps)
-            self.get_logger().warning(
-                f'episode {self.episode} diverged: non-finite state at t = '
-                f'{self.step * self.control_dt:.4f} s (sample {sample})')
-            self._end('diverged', sample)
+            cause = (f'non-finite state at t = {self.step * self.control_dt:.4f} s (sample '
+                     f'{sample})' + (f': {self.bad_torque}' if self.bad_torque else
+                                     ' under finite torques'))
+            # bad candidates diverge all the time while tuning; bad input is a fault (two
+            # calls: rclpy refuses one call site that logs at two severities)
+            if self.bad_torque:
+                self.get_logger().warning(f'episode {self.episode} diverged: {cause}')
+            else:
+                self.get_logger().info(f'episode {self.episode} diverged: {cause}')
+            self._end('diverged', sample, cause)
 
     # --- callbacks --------------------------------------------------------------------------
 
@@ -259,7 +278,10 @@ class SimulatorNode(Node):
         A late timer is caught up with several steps of the held torque, as a real plant
         would move on; steps whose torque was not the answer to the step before are counted.
         """
-        due = int((time.monotonic() - self._started_at) / self.control_dt)
+        elapsed = time.monotonic() - self._started_at
+        due = int(elapsed / self.control_dt)
+        if self.step < due:
+            self.max_late = max(self.max_late, elapsed - (self.step + 1) * self.control_dt)
         while self.running and self.step < due:
             if self.held_stamp != messages.stamp_ns(self.step, self.control_dt):
                 self.stale_torques += 1

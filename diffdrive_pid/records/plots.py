@@ -24,11 +24,12 @@ together. Every file is written atomically (a temporary file in the same folder,
 
 from __future__ import annotations
 
+import io
 import os
 from pathlib import Path
-import tempfile
 from typing import Mapping, Sequence
 
+from diffdrive_pid.files import write_atomic
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 import numpy as np
@@ -47,21 +48,12 @@ def _figure(title: str) -> tuple[Figure, object]:
 
 
 def _save(figure: Figure, path: str | os.PathLike) -> Path:
-    """Write ``figure`` as PNG to ``path`` atomically (a temporary file, then a rename)."""
+    """Render the PNG in memory, then write it atomically (never a 0-byte or half figure)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    descriptor, temporary = tempfile.mkstemp(dir=path.parent, prefix=f'.{path.name}.')
-    try:
-        with os.fdopen(descriptor, 'wb') as stream:
-            figure.savefig(stream, format='png')
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(temporary, 0o666 & ~umask)  # mkstemp makes it private; use the usual mode
-        os.replace(temporary, path)
-    except BaseException:
-        if os.path.exists(temporary):
-            os.unlink(temporary)
-        raise
+    buffer = io.BytesIO()
+    figure.savefig(buffer, format='png')
+    write_atomic(path, buffer.getvalue())
     return path
 
 
