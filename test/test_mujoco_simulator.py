@@ -36,7 +36,8 @@ GAINS = {'robust': [5.506, 2.259, 0.698, 1.852, 5.854, 0.154],
 @pytest.fixture(scope='module')
 def client():
     rclpy.init()
-    with InProcessGraph(load_scenario(), plant='mujoco') as graph:
+    # under a namespace of its own: the process tests below start root-namespace graphs
+    with InProcessGraph(load_scenario(), plant='mujoco', namespace='/mujoco_test') as graph:
         client = graph.client(stall_timeout=10.0)
         client.wait_for_graph()
         yield client
