@@ -75,7 +75,10 @@ MISSING_TOPICS = {'truth': '/simulator/ground_truth', 'reference': '/reference',
 UNKNOWN_NAMESPACE, UNKNOWN_NODE = '_NODE_NAMESPACE_UNKNOWN_', '_NODE_NAME_UNKNOWN_'  # rmw's
 NAME_WAIT = 2.0  # how long a duplicate's owner may stay unnamed before it is shown so, s
 SPIN_PERIOD = 0.05  # longest single spin_once wait while polling, s
-END_GRACE = 1.0  # wait for samples in flight: this long after the end and after the last one, s
+# Wait for samples in flight this long after the end and after the last one [s]. Two graphs
+# of three processes each on 2 CPUs delivered samples more than 1 s late (bench_cluster.py
+# (d) lost 285-577 of them at 1 s, none at 10 s); a real loss is said this much later.
+END_GRACE = 5.0
 
 
 class GraphError(RunFailure):

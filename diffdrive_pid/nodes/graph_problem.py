@@ -25,6 +25,7 @@ that speaks the same topics and services is used.
 
 from __future__ import annotations
 
+import itertools
 import os
 import sys
 from typing import Any, Sequence
@@ -43,6 +44,7 @@ START_TIMEOUT = 10.0  # seconds to find the graph's nodes before naming the miss
 # An in-process graph lives under a namespace of its own (``/clock`` included), so it cannot
 # talk to another graph on the same ROS domain.
 INPROCESS_NAMESPACE = f'/diffdrive_pid_tuner_{os.getpid()}'
+_CLIENTS = itertools.count()  # numbers the client nodes this process makes
 
 
 class GraphProblem:
@@ -87,7 +89,10 @@ class GraphProblem:
                 self.clients.append(EpisodeClient(node, scenario, executor=self.executor,
                                                   **options))
             for k, namespace in enumerate(namespaces):
-                client_node = rclpy.create_node(f'tuner_client_{k}', context=node.context,
+                # a name of its own: a client node named as one that just left the graph
+                # lost samples on it (measured with bench_cluster.py (d))
+                client_node = rclpy.create_node(f'tuner_client_{os.getpid()}_{next(_CLIENTS)}',
+                                                context=node.context,
                                                 **namespace_options(namespace))
                 self._client_nodes.append(client_node)
                 self.clients.append(EpisodeClient(client_node, scenario,
