@@ -20,11 +20,13 @@ import subprocess
 import sys
 import time
 
+from diffdrive_pid.core.metrics import DIVERGED_COST
 from diffdrive_pid.core.scenario import load_scenario, merge, scenario_from_dict
 from diffdrive_pid.nodes import messages
 from diffdrive_pid.nodes.graph import GraphError, InProcessGraph, namespace_options
 from diffdrive_pid.nodes.simulator import SimulatorNode
 from graph_helpers import GAINS, output, start_node, stop
+import numpy as np
 import pytest
 import rclpy
 from std_msgs.msg import String
@@ -204,6 +206,30 @@ def test_nan_torques_end_the_episode_saying_what_was_received(ros):
     notes = client.last_episode['notes']
     assert any('received non-finite /wheel_torques [nan' in note for note in notes), notes
     assert client.last_episode['end']['cause'].startswith('non-finite state at t = ')
+
+
+def test_the_graph_tuner_keeps_the_notes_of_its_episodes_for_the_summary(ros):
+    from diffdrive_pid.cli.tuner import graph_notes
+    from diffdrive_pid.nodes.graph_problem import GraphProblem
+    node = rclpy.create_node('test_notes_tuner')
+    problem = GraphProblem(node, SHORT, inprocess=True)
+    try:
+        controller = problem.graph.controller
+        original = controller._on_parameters_set
+
+        def keep_nan(parameters):
+            original(parameters)
+            controller.pair.gains[0] = float('nan')
+        controller._on_parameters_set = keep_nan
+        controller._post_set_parameters_callbacks = [keep_nan]
+        costs = problem.evaluate(np.array([GAINS['tuned'], GAINS['modest']]))
+        notes = graph_notes(problem)
+    finally:
+        problem.close()
+        node.destroy_node()
+    assert np.all(costs >= DIVERGED_COST)
+    assert notes['episodes'] >= 2
+    assert any('received non-finite /wheel_torques [nan' in note for note in notes['notes'])
 
 
 def test_nan_tracking_errors_are_named(ros):

@@ -386,6 +386,15 @@ def _ros_name(token: str) -> bool:
         c.isalnum() or c == '_' for c in token) and token.isascii()
 
 
+def graph_notes(problem) -> dict | None:
+    """Return what the graph's episodes received beyond the metrics (non-finite values)."""
+    from diffdrive_pid.nodes.graph_problem import graph_problem_of
+    graph = graph_problem_of(problem)
+    if graph is None or not graph.notes:
+        return None
+    return {'episodes': graph.noted_episodes, 'notes': list(graph.notes)}
+
+
 def cluster_evaluator(problem):
     """Return the problem's ``cluster.RayEvaluator``, or ``None``."""
     runner = getattr(problem, 'runner', None)
@@ -518,7 +527,8 @@ def run_tuning(node, options: dict[str, Any], algorithm: str, settings, scenario
         extra = {'plant': options['plant'], 'cluster': cluster_summary(problem),
                  'gains_file': 'gains.yaml' if result_has_gains(result) else None,
                  'mcap_file': mcap_file,
-                 'graph_samples_per_second': getattr(problem, 'steps_per_second', None)}
+                 'graph_samples_per_second': getattr(problem, 'steps_per_second', None),
+                 'graph_notes': graph_notes(problem)}
         if result_has_gains(result) and result.status != 'failed':
             extra.update(robust_results(problem, result.best_x, scenario, scenario_set,
                                         options))
@@ -540,6 +550,10 @@ def run_tuning(node, options: dict[str, Any], algorithm: str, settings, scenario
         if close is not None:
             close()
     report(output, result, metrics, quiet, recording)
+    notes = data.get('graph_notes')
+    if notes:
+        print(f'tuner: warning: {notes["episodes"]} episode notes from the graph (summary.json '
+              f'graph_notes), first: {notes["notes"][0]}', file=sys.stderr, flush=True)
     if data.get('holdout') is not None:
         print(f'held-out check: {holdout_line(data["holdout"])}', flush=True)
     if data.get('margins') is not None:

@@ -40,6 +40,7 @@ from diffdrive_pid.nodes.node_support import make_executor
 import numpy as np
 import rclpy
 
+MAX_NOTES = 10  # distinct episode notes kept for the summary
 START_TIMEOUT = 10.0  # seconds to find the graph's nodes before naming the missing one
 # An in-process graph lives under a namespace of its own (``/clock`` included), so it cannot
 # talk to another graph on the same ROS domain.
@@ -102,6 +103,8 @@ class GraphProblem:
         self.final_gains = None  # what close() leaves on running graphs' controllers
         self.samples = 0
         self.seconds = 0.0
+        self.notes: list[str] = []  # what episodes received that the metrics do not show
+        self.noted_episodes = 0
         self._best_cost = np.inf
         self._best_records: dict[tuple, dict] = {}  # the records of the lowest cost so far
         for k, client in enumerate(self.clients):
@@ -118,6 +121,10 @@ class GraphProblem:
     def _account(self, client: EpisodeClient) -> None:
         self.samples += len(client.last_traces['t'])
         self.seconds += client.last_episode['wall_time']
+        for note in client.last_episode.get('notes', ()):
+            self.noted_episodes += 1
+            if len(self.notes) < MAX_NOTES and note not in self.notes:
+                self.notes.append(note)
 
     def episode(self, gains, check_stop: bool = True) -> dict:
         """Run one episode; a graph fault stops the optimizer with status ``failed``."""
