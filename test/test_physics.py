@@ -150,6 +150,10 @@ def test_a_user_mjcf_is_checked_for_its_names(tmp_path):
         MujocoModel(scenario_with(plant={'mjcf': str(good)}))
     with pytest.raises(UsageError, match="plant.chassis_body 'chassis' is not a body"):
         MujocoModel(scenario_with(plant={'mjcf': str(good), 'right_actuator': 'r_motor'}))
+    loose = tmp_path / 'no_free_joint.xml'
+    loose.write_text(text.replace('<freejoint name="base_link"/>', ''))
+    with pytest.raises(UsageError, match="plant.chassis_body 'chassis' .* needs a free joint"):
+        MujocoModel(scenario_with(plant={'mjcf': str(loose)}))
     broken = tmp_path / 'broken.xml'
     broken.write_text('<mujoco><worldbody>')
     with pytest.raises(UsageError, match='plant.mjcf: .*XML'):
@@ -171,6 +175,15 @@ def test_evaluate_on_a_bad_plant_says_one_line_and_exits_2(tmp_path, config, mes
     assert result.stdout == ''
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and message in lines[0], result.stderr
+
+
+def test_an_unknown_plant_is_one_line_and_exit_2():
+    result = subprocess.run([sys.executable, '-m', 'diffdrive_pid', 'evaluate', '--paper-gains',
+                             'abc', '--plant', 'bullet'], capture_output=True, text=True,
+                            timeout=120)
+    assert result.returncode == 2
+    assert result.stderr.strip() == ("diffdrive_pid evaluate: error: unknown plant 'bullet' "
+                                     '(known: model, mujoco)')
 
 
 def test_evaluate_on_mujoco_prints_the_mujoco_record():
