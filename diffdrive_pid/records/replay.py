@@ -33,8 +33,8 @@ LAST complete episode is used: every sample from 0 to ``t_end`` (or up to the di
 each with its ``/reference``; an incomplete last episode (a killed run) falls back to the
 previous complete one, with a warning.
 
-``--republish`` plays the messages back on their topics (QoS as recorded) like ``ros2 bag
-play``: if the file has ``/clock``, on the sim-time line (stamped messages at their stamp,
+``--republish`` plays the messages back on their topics (QoS as recorded; reliable, keep
+last 1000 where the file has none) like ``ros2 bag play``: if the file has ``/clock``, on the sim-time line (stamped messages at their stamp,
 the others at the latest stamp before them; episodes follow one another), else on the log-time
 line with a ``/clock`` published from it; ``--rate`` scales the speed.
 """
@@ -58,7 +58,7 @@ from diffdrive_pid.core.metrics import (DIVERGED_COST, EFFORT_KEYS, metrics_from
 from diffdrive_pid.core.model import limit_torque
 from diffdrive_pid.core.scenario import Scenario, scenario_from_dict
 from diffdrive_pid.nodes.messages import (MessageError, PROGRESS_TOPIC, read_pose,
-                                          read_wheel_efforts, STAMP_PREFIX)
+                                          read_wheel_efforts, STAMP_PREFIX, STREAM_QOS)
 from diffdrive_pid.records.mcap_ros2 import (McapReader, message_class, RecordError,
                                              sim_time_ns, stamp_kind)
 from diffdrive_pid.records.recorder import RUN_METADATA
@@ -551,7 +551,6 @@ def republish(reader: McapReader, rate: float, wait_for_subscribers: bool,
     import rclpy
     from rclpy.duration import Duration
     from rclpy.node import Node
-    from rclpy.qos import QoSProfile
     from rclpy.signals import SignalHandlerOptions
     from rosgraph_msgs.msg import Clock
 
@@ -564,7 +563,9 @@ def republish(reader: McapReader, rate: float, wait_for_subscribers: bool,
             if not reader.message_counts.get(channel.topic) or channel.topic in publishers:
                 continue
             offers = channel.qos_profiles
-            qos = offers[0] if offers else QoSProfile(depth=10)
+            # without a recorded offer: the package's stream QoS (reliable, keep last 1000); a
+            # keep-last-10 default dropped a sample at --rate 25 on a loaded machine
+            qos = offers[0] if offers else STREAM_QOS
             publishers[channel.topic] = node.create_publisher(
                 message_class(channel.type_name), channel.topic, qos)
         clock_publisher = None
