@@ -24,6 +24,7 @@ about half a second), before it takes over the signals (``stop.StopSignals``), e
 """
 
 import importlib
+import os
 from pathlib import Path
 import signal
 import sys
@@ -36,8 +37,17 @@ class _Terminated(BaseException):
     """SIGTERM before the executable took over the signals."""
 
 
-def _terminate(_number, _frame) -> None:
+_SIGNALLED: list[int] = []  # the signals that arrived before the executable took them over
+
+
+def _terminate(number, _frame) -> None:
+    _SIGNALLED.append(number)
     raise _Terminated()
+
+
+def _interrupt(number, _frame) -> None:
+    _SIGNALLED.append(number)
+    raise KeyboardInterrupt
 
 
 EXECUTABLES = {
@@ -59,12 +69,21 @@ def run(name: str) -> int:
     """Import and call executable ``name``'s function; returns its exit status."""
     try:
         signal.signal(signal.SIGTERM, _terminate)
+        signal.signal(signal.SIGINT, _interrupt)
         module, function = EXECUTABLES[name].split(':')
         return int(getattr(importlib.import_module(module), function)() or 0)
     except KeyboardInterrupt:  # before the executable took over SIGINT
         return EXIT_INTERRUPTED
     except _Terminated:
         return EXIT_TERMINATED
+    except ImportError:
+        if not _SIGNALLED:
+            raise
+        # The signal landed while a C extension initialised (matplotlib's ft2font, measured):
+        # Python reports that as an ImportError, and the half-made module can crash the
+        # interpreter's finalisation, so leave at once: nothing has been written yet.
+        sys.stderr.flush()
+        os._exit(EXIT_INTERRUPTED if _SIGNALLED[0] == signal.SIGINT else EXIT_TERMINATED)
 
 
 def launch() -> int:
