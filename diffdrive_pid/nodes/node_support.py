@@ -102,6 +102,14 @@ PARAMETER_DOCS = {
     'sensing.delay_samples': ('/odom reports the pose of this many samples ago', (0, 2 ** 31),
                               None),
     'sensing.seed': ('seed of the fixed /odom noise sequence', (0, 2 ** 63 - 1), None),
+    'plant.mjcf': ("mujoco_simulator: the robot's MJCF file; '' = generated from robot.*",
+                   None, None),
+    'plant.timestep': ("mujoco_simulator: MuJoCo's timestep [s]; must divide dt / substeps",
+                       None, None),
+    'plant.right_actuator': ('mujoco_simulator: the right wheel motor in the MJCF', None, None),
+    'plant.left_actuator': ('mujoco_simulator: the left wheel motor in the MJCF', None, None),
+    'plant.chassis_body': ('mujoco_simulator: the chassis body (base_link, a free joint)',
+                           None, None),
 }
 
 
