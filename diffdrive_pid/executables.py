@@ -19,36 +19,14 @@ The package's executables: ``name -> module:function``.
 that calls ``launch``; ``python -m diffdrive_pid <name>`` calls ``run`` the same way. This file
 holds the table and those two small functions: an executable's module is imported only once
 its name is known, and a SIGINT or SIGTERM while it is imported (numpy, numba and rclpy take
-about half a second), before it takes over the signals (``stop.StopSignals``), exits 130 or
-143 without a traceback.
+about half a second), before it takes over the signals (``stop.StopSignals``), ends the
+process by the signal's default action: the shell's 130 or 143, no traceback.
 """
 
 import importlib
-import os
 from pathlib import Path
 import signal
 import sys
-
-EXIT_INTERRUPTED = 130
-EXIT_TERMINATED = 143
-
-
-class _Terminated(BaseException):
-    """SIGTERM before the executable took over the signals."""
-
-
-_SIGNALLED: list[int] = []  # the signals that arrived before the executable took them over
-
-
-def _terminate(number, _frame) -> None:
-    _SIGNALLED.append(number)
-    raise _Terminated()
-
-
-def _interrupt(number, _frame) -> None:
-    _SIGNALLED.append(number)
-    raise KeyboardInterrupt
-
 
 EXECUTABLES = {
     'evaluate': 'diffdrive_pid.cli.evaluate:main',
@@ -67,23 +45,15 @@ EXECUTABLES = {
 
 def run(name: str) -> int:
     """Import and call executable ``name``'s function; returns its exit status."""
-    try:
-        signal.signal(signal.SIGTERM, _terminate)
-        signal.signal(signal.SIGINT, _interrupt)
-        module, function = EXECUTABLES[name].split(':')
-        return int(getattr(importlib.import_module(module), function)() or 0)
-    except KeyboardInterrupt:  # before the executable took over SIGINT
-        return EXIT_INTERRUPTED
-    except _Terminated:
-        return EXIT_TERMINATED
-    except ImportError:
-        if not _SIGNALLED:
-            raise
-        # The signal landed while a C extension initialised (matplotlib's ft2font, measured):
-        # Python reports that as an ImportError, and the half-made module can crash the
-        # interpreter's finalisation, so leave at once: nothing has been written yet.
-        sys.stderr.flush()
-        os._exit(EXIT_INTERRUPTED if _SIGNALLED[0] == signal.SIGINT else EXIT_TERMINATED)
+    # Until the executable takes the signals over (``stop.StopSignals``), SIGINT and SIGTERM
+    # keep the kernel's default action: the process ends at once, killed by the signal (the
+    # shell's 130 or 143). A Python handler that raised instead could land inside importlib's
+    # module lock or a finaliser, where Python prints "Exception ignored ..." and carries on
+    # with the signal lost (seen in CI); nothing has been written before the takeover.
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+    module, function = EXECUTABLES[name].split(':')
+    return int(getattr(importlib.import_module(module), function)() or 0)
 
 
 def launch() -> int:

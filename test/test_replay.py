@@ -30,6 +30,7 @@ from diffdrive_pid.nodes.tuner import PROGRESS_LABELS
 from diffdrive_pid.records.mcap_ros2 import McapReader, McapWriter
 from diffdrive_pid.records.recorder import (drain, Recorder, RUN_METADATA, run_metadata,
                                             RUN_TOPICS)
+from diffdrive_pid.records.replay import player_qos
 from mcap.reader import make_reader
 from nav_msgs.msg import Odometry, Path as PathMsg
 import numpy as np
@@ -222,7 +223,9 @@ def test_bad_files_exit_2_with_one_line(tmp_path):
     assert result.returncode == 2 and len(result.stderr.strip().splitlines()) == 1
 
 
-def test_republish_plays_the_messages_back(tmp_path):
+# 500: a burst of the whole file (1,503 messages in ~10 ms) that a keep-last-10 player lost
+@pytest.mark.parametrize('rate', ['25', '500'])
+def test_republish_plays_the_messages_back(tmp_path, rate):
     path = tmp_path / 'play.mcap'
     write_core_episodes(path, [STABLE], metadata=False)
     reference_path = PathMsg()
@@ -250,7 +253,7 @@ def test_republish_plays_the_messages_back(tmp_path):
         node.create_subscription(cls, topic, received[topic].append, qos)
     process = subprocess.Popen(
         [sys.executable, '-m', 'diffdrive_pid', 'replay', str(path.with_name('play_path.mcap')),
-         '--republish', '--rate', '25', '--wait-for-subscribers'],
+         '--republish', '--rate', rate, '--wait-for-subscribers'],
         env=os.environ.copy(), start_new_session=True, stderr=subprocess.PIPE, text=True)
     expected = {'/odom': len(recorded), '/clock': len(recorded),
                 '/wheel_torques': len(recorded), '/reference_path': 1}
@@ -275,3 +278,11 @@ def test_republish_plays_the_messages_back(tmp_path):
     assert process.returncode == 0, process.stderr.read()
     assert received['/odom'] == recorded
     assert {t: len(m) for t, m in received.items()} == expected
+
+
+def test_the_player_keeps_a_history_deep_enough_for_a_burst():
+    volatile = QoSProfile(depth=10)
+    latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    assert player_qos(volatile).depth == messages.STREAM_QOS.depth
+    assert player_qos(QoSProfile(depth=5000)).depth == 5000
+    assert player_qos(latched).depth == 1  # a late subscriber gets the last one only

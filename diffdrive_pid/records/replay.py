@@ -546,11 +546,50 @@ def play_times(reader: McapReader) -> list[tuple[int, Any]]:
     return out
 
 
+def player_qos(offer):
+    """
+    Return the QoS to republish a recorded offer with: the offer, its history deep enough.
+
+    A player sends faster than the recorded publisher did (``--rate``, bursts after a slow
+    start): a volatile keep-last writer overwrites the messages a subscriber has not yet
+    acknowledged once more than ``depth`` are in flight, and a reliable subscriber then
+    gets a gap, not the messages (measured: the recorded keep-last 10 lost blocks of
+    samples at ``--rate 25`` and ``500``). The depth does not take part in QoS matching, so
+    the player keeps at least ``STREAM_QOS.depth`` of them. A transient-local offer keeps its
+    own depth: that is how many a late subscriber is meant to get.
+    """
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy
+
+    if (offer.history == HistoryPolicy.KEEP_LAST
+            and offer.durability != DurabilityPolicy.TRANSIENT_LOCAL):
+        offer.depth = max(int(offer.depth), STREAM_QOS.depth)
+    return offer
+
+
+# A sample lost on the way (a full receive buffer) comes again only when the subscriber
+# answers the publisher's next heartbeat, up to Fast DDS's 3 s heartbeat period later;
+# destroying the publisher before then loses it for good (measured: a 2 s wait lost samples
+# at --rate 25 and more often at --rate 500).
+ACK_TIMEOUT_S = 10.0
+
+
+def wait_for_acknowledgements(publishers, timeout_s: float) -> list[str]:
+    """Wait until every reliable subscriber has every message; return the topics short."""
+    from rclpy.duration import Duration
+
+    deadline = time.monotonic() + timeout_s
+    short = []
+    for publisher in publishers:
+        left = max(0.0, deadline - time.monotonic())
+        if not publisher.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9))):
+            short.append(publisher.topic_name)
+    return short
+
+
 def republish(reader: McapReader, rate: float, wait_for_subscribers: bool,
               stop: StopSignals, ros_args: Sequence[str]) -> int:
     """Publish the file's messages on their topics at ``rate`` times their recorded pace."""
     import rclpy
-    from rclpy.duration import Duration
     from rclpy.node import Node
     from rclpy.signals import SignalHandlerOptions
     from rosgraph_msgs.msg import Clock
@@ -564,9 +603,7 @@ def republish(reader: McapReader, rate: float, wait_for_subscribers: bool,
             if not reader.message_counts.get(channel.topic) or channel.topic in publishers:
                 continue
             offers = channel.qos_profiles
-            # without a recorded offer: the package's stream QoS (reliable, keep last 1000); a
-            # keep-last-10 default dropped a sample at --rate 25 on a loaded machine
-            qos = offers[0] if offers else STREAM_QOS
+            qos = player_qos(offers[0]) if offers else STREAM_QOS
             publishers[channel.topic] = node.create_publisher(
                 message_class(channel.type_name), channel.topic, qos)
         clock_publisher = None
@@ -594,10 +631,10 @@ def republish(reader: McapReader, rate: float, wait_for_subscribers: bool,
                 clock.clock.sec, clock.clock.nanosec = divmod(item.log_time, 1_000_000_000)
                 clock_publisher.publish(clock)
             publishers[item.topic].publish(item.data)
-        deadline = time.monotonic() + 2.0
-        for publisher in publishers.values():  # let reliable subscribers take the last ones
-            left = max(0.0, deadline - time.monotonic())
-            publisher.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9)))
+        unacknowledged = wait_for_acknowledgements(publishers.values(), ACK_TIMEOUT_S)
+        if unacknowledged:
+            raise RunFailure(f'a reliable subscriber of {", ".join(unacknowledged)} did not '
+                             f'acknowledge every message within {ACK_TIMEOUT_S:g} s of the end')
         print(f'replay: republished {len(schedule)} messages on {len(publishers)} topics',
               file=sys.stderr)
         node.destroy_node()
