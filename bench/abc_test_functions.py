@@ -18,7 +18,7 @@ Karaboga fidelity check: the project's ABC on the standard test functions, and t
     .venv/bin/python bench/abc_test_functions.py [--seeds 30] [--cycles 500 ...]
                                                  [--colonies 20 40] [--no-tracking]
 
-Runs ``diffdrive_pid.core.optimizers.ABC`` (sequential, as Karaboga's) on sphere, Rosenbrock,
+Runs ``diffdrive_pid.tuning.optimizers.ABC`` (sequential, as Karaboga's) on sphere, Rosenbrock,
 Rastrigin and Griewank in 10 dimensions with Karaboga & Basturk's settings (2007, "A powerful
 and efficient algorithm for numerical function optimization: artificial bee colony (ABC)
 algorithm", J. Global Optim. 39:459-471): colony 20 and 40, ``limit = SN * D`` (SN = colony
@@ -42,7 +42,7 @@ import math
 import sys
 import time
 
-from diffdrive_pid.core.optimizers import ABC, ABCSettings
+from diffdrive_pid.tuning.optimizers import ABC, ABCSettings
 import numpy as np
 
 DIMENSION = 10
@@ -130,7 +130,7 @@ def test_function_table(seeds: int, cycles_list: list[int], colonies: list[int])
 def scout_table(seeds: range) -> None:
     """Print the tracking problem's best cost with at most one and up to five scouts a cycle."""
     from diffdrive_pid.core.metrics import DIVERGED_COST
-    from diffdrive_pid.core.problem import TrackingProblem
+    from diffdrive_pid.tuning.problem import TrackingProblem
     from diffdrive_pid.core.scenario import load_scenario
     problem = TrackingProblem(load_scenario())
     print()

@@ -40,11 +40,11 @@ os.environ.setdefault('ROS_DOMAIN_ID', str(150 + os.getpid() % 80))
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 os.environ.setdefault('ROS_LOG_DIR', tempfile.mkdtemp(prefix='bench_cluster_log_'))
 
-from diffdrive_pid.cluster import node_id, RayCluster, RayEvaluator  # noqa: E402
-from diffdrive_pid.core.problem import TrackingProblem  # noqa: E402
-from diffdrive_pid.core.robust import RobustProblem  # noqa: E402
 from diffdrive_pid.core.scenario_set import load_scenario_set  # noqa: E402
 from diffdrive_pid.physics import runner_factory  # noqa: E402
+from diffdrive_pid.tuning.cluster import node_id, RayCluster, RayEvaluator  # noqa: E402
+from diffdrive_pid.tuning.problem import TrackingProblem  # noqa: E402
+from diffdrive_pid.tuning.robust import RobustProblem  # noqa: E402
 import numpy as np  # noqa: E402
 
 BATCH = 8
@@ -122,7 +122,7 @@ def graph_section() -> None:
     import sys
     import rclpy
     from diffdrive_pid.core.scenario import load_scenario
-    from diffdrive_pid.nodes.graph_problem import GraphProblem
+    from diffdrive_pid.ros.graph_problem import GraphProblem
     processes = []
     for namespace in ('/bench1', '/bench2'):
         remap = ['--ros-args', '-r', f'__ns:={namespace}', '-r', f'/clock:={namespace}/clock']

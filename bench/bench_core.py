@@ -45,9 +45,9 @@ import types
 
 from diffdrive_pid.core import episode
 from diffdrive_pid.core.metrics import finalize, SUM_SIZE
-from diffdrive_pid.core.optimizers import ABC, GA
-from diffdrive_pid.core.problem import TrackingProblem
 from diffdrive_pid.core.scenario import load_scenario
+from diffdrive_pid.tuning.optimizers import ABC, GA
+from diffdrive_pid.tuning.problem import TrackingProblem
 import numba
 from numba.core.registry import CPUDispatcher
 import numpy as np

@@ -116,9 +116,9 @@ def robust_scenarios() -> list:
 
 def print_robust_run() -> None:
     """Print (d): the robust paper-budget ABC run with either kernel (a warm-up run first)."""
-    from diffdrive_pid.core.robust import RobustProblem
+    from diffdrive_pid.tuning.robust import RobustProblem
     from diffdrive_pid.core.scenario_set import load_scenario_set
-    from diffdrive_pid.tuning import algorithm_settings, TuningRun
+    from diffdrive_pid.tuning.runs import algorithm_settings, TuningRun
     scenario_set = load_scenario_set('robust_default')
     print(f'(d) robust paper-budget run: ABC seed 0 on robust_default '
           f'({len(scenario_set.training)} training scenarios, bounds {scenario_set.bounds}, '

@@ -39,9 +39,9 @@ os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 os.environ.setdefault('ROS_LOG_DIR', tempfile.mkdtemp(prefix='bench_graph_log_'))
 
 from diffdrive_pid.core.scenario import load_scenario  # noqa: E402
-from diffdrive_pid.nodes import messages  # noqa: E402
-from diffdrive_pid.nodes.graph import EpisodeClient, InProcessGraph  # noqa: E402
-from diffdrive_pid.nodes.node_support import EXECUTOR_ENV, make_executor  # noqa: E402
+from diffdrive_pid.ros import messages  # noqa: E402
+from diffdrive_pid.ros.graph import EpisodeClient, InProcessGraph  # noqa: E402
+from diffdrive_pid.ros.node_support import EXECUTOR_ENV, make_executor  # noqa: E402
 
 from geometry_msgs.msg import PoseStamped  # noqa: E402
 from nav_msgs.msg import Odometry  # noqa: E402

@@ -32,7 +32,7 @@ import time
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
-from diffdrive_pid.records.mcap_ros2 import McapWriter  # noqa: E402 (after the path)
+from diffdrive_pid.ros.mcap_ros2 import McapWriter  # noqa: E402 (after the path)
 
 WORK = Path(tempfile.mkdtemp(prefix='diffdrive_pid_hostile_'))
 ENV = dict(os.environ, PYTHONPATH=str(ROOT), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')

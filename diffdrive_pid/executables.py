@@ -31,14 +31,14 @@ import sys
 EXECUTABLES = {
     'evaluate': 'diffdrive_pid.cli.evaluate:main',
     'tuner': 'diffdrive_pid.cli.tuner:main',
-    'recorder': 'diffdrive_pid.records.recorder:main',
-    'replay': 'diffdrive_pid.records.replay:main',
+    'recorder': 'diffdrive_pid.cli.recorder:main',
+    'replay': 'diffdrive_pid.cli.replay:main',
     'reproduce': 'diffdrive_pid.cli.reproduce:main',
-    'simulator': 'diffdrive_pid.nodes.simulator:main',
-    'mujoco_simulator': 'diffdrive_pid.nodes.mujoco_simulator:main',
+    'simulator': 'diffdrive_pid.cli.simulator:main',
+    'mujoco_simulator': 'diffdrive_pid.cli.mujoco_simulator:main',
     'validate': 'diffdrive_pid.cli.validate:main',
-    'controller': 'diffdrive_pid.nodes.controller:main',
-    'trajectory': 'diffdrive_pid.nodes.trajectory:main',
+    'controller': 'diffdrive_pid.cli.controller:main',
+    'trajectory': 'diffdrive_pid.cli.trajectory:main',
     'episode': 'diffdrive_pid.cli.episode:main',
 }
 

@@ -62,7 +62,7 @@ def demo(argv: list) -> int:
         gains = check_gains(args.gains or DEMO_GAINS, '--gains')
     scenario = scenario_from_arguments(args)
     from diffdrive_pid.core.episode import EpisodeRunner
-    from diffdrive_pid.nodes.graph import InProcessGraph
+    from diffdrive_pid.ros.graph import InProcessGraph
     t_end = scenario.trajectory.t_end
     with InProcessGraph(scenario, mode='realtime') as graph:
         client = graph.client(timeout=2 * t_end + 10)

@@ -58,7 +58,7 @@ def run_episode(argv: list) -> int:
     args = build_parser().parse_args(argv)
     gains = gains_from_arguments(args)
     scenario = scenario_from_arguments(args)
-    from diffdrive_pid.nodes.graph import InProcessGraph
+    from diffdrive_pid.ros.graph import InProcessGraph
     with InProcessGraph(scenario, plant=args.plant) as graph:
         client = graph.client()
         client.wait_for_graph()
@@ -70,7 +70,7 @@ def run_episode(argv: list) -> int:
             record = client.run(gains)
         finally:
             if recorder is not None:
-                from diffdrive_pid.records.recorder import drain
+                from diffdrive_pid.ros.recorder import drain
                 drain(graph.executor, recorder)
                 recorder.close()
         client.close()
@@ -80,7 +80,7 @@ def run_episode(argv: list) -> int:
 
 def start_recorder(graph, client, path, scenario, gains, overwrite=False):
     """Return a recorder of the run topics, subscribed and matched."""
-    from diffdrive_pid.records.recorder import Recorder, RUN_TOPICS, wait_for_topics
+    from diffdrive_pid.ros.recorder import Recorder, RUN_TOPICS, wait_for_topics
     recorder = Recorder(client.node, path, RUN_TOPICS, overwrite=overwrite)
     recorder.add_run_metadata(scenario, gains=list(gains), source='run_episode.py')
     wait_for_topics(graph.executor, recorder)

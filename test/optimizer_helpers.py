@@ -14,7 +14,7 @@
 
 """Shared by the optimizer tests: a problem wrapper that records what it is asked."""
 
-from diffdrive_pid.core.optimizers import StopOptimization
+from diffdrive_pid.tuning.optimizers import StopOptimization
 import numpy as np
 
 

@@ -20,10 +20,10 @@ import signal
 import subprocess
 import sys
 
-from diffdrive_pid.cluster import FAULT_ENV, RayCluster, RayEvaluator
-from diffdrive_pid.core.robust import RobustProblem
 from diffdrive_pid.core.scenario_set import load_scenario_set
 from diffdrive_pid.physics import episode_runner
+from diffdrive_pid.tuning.cluster import FAULT_ENV, RayCluster, RayEvaluator
+from diffdrive_pid.tuning.robust import RobustProblem
 import numpy as np
 import pytest
 

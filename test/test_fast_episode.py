@@ -18,8 +18,8 @@ import math
 
 from diffdrive_pid.core.control import wrap_angle
 from diffdrive_pid.core.episode import EpisodeRunner
-from diffdrive_pid.core.fast_episode import (BLOCK, divide, FastRunner, NEAR, run_batch,
-                                             sincos, SINCOS_LIMIT, turn, wrap)
+from diffdrive_pid.core.fast_episode import (BLOCK, divide, FastRunner, NEAR, run_batch, sincos,
+                                             SINCOS_LIMIT, turn, wrap)
 from diffdrive_pid.core.gains import paper_gains
 from diffdrive_pid.core.metrics import finalize, SUM_SIZE
 from diffdrive_pid.core.scenario import load_scenario, merge, scenario_from_dict

@@ -22,9 +22,9 @@ import time
 
 from diffdrive_pid.core.metrics import DIVERGED_COST
 from diffdrive_pid.core.scenario import load_scenario, merge, scenario_from_dict
-from diffdrive_pid.nodes import messages
-from diffdrive_pid.nodes.graph import GraphError, InProcessGraph, namespace_options
-from diffdrive_pid.nodes.simulator import SimulatorNode
+from diffdrive_pid.ros import messages
+from diffdrive_pid.ros.graph import GraphError, InProcessGraph, namespace_options
+from diffdrive_pid.ros.simulator import SimulatorNode
 from graph_helpers import GAINS, output, start_node, stop
 import numpy as np
 import pytest
@@ -172,7 +172,7 @@ def test_episode_cli_with_an_injector_on_episode_end_is_one_line(tmp_path):
 INJECTOR = """
 import json, time, rclpy
 from std_msgs.msg import String
-from diffdrive_pid.nodes import messages
+from diffdrive_pid.ros import messages
 rclpy.init()
 node = rclpy.create_node('injector')
 publisher = node.create_publisher(String, messages.EPISODE_END_TOPIC, messages.CONTROL_QOS)
@@ -210,7 +210,7 @@ def test_nan_torques_end_the_episode_saying_what_was_received(ros):
 
 def test_the_graph_tuner_keeps_the_notes_of_its_episodes_for_the_summary(ros):
     from diffdrive_pid.cli.tuner import graph_notes
-    from diffdrive_pid.nodes.graph_problem import GraphProblem
+    from diffdrive_pid.ros.graph_problem import GraphProblem
     node = rclpy.create_node('test_notes_tuner')
     problem = GraphProblem(node, SHORT, inprocess=True)
     try:
@@ -233,7 +233,7 @@ def test_the_graph_tuner_keeps_the_notes_of_its_episodes_for_the_summary(ros):
 
 
 def test_nan_tracking_errors_are_named(ros):
-    from diffdrive_pid.nodes.graph import SampleCollection
+    from diffdrive_pid.ros.graph import SampleCollection
     collection = SampleCollection(SHORT)
     collection.add_distance_error(0, float('nan'), (0.0, 0.0, float('nan'), float('nan')))
     collection.add_distance_error(10_000_000, float('nan'), (float('nan'),) * 4)
@@ -260,7 +260,7 @@ def controller_gains_of_processes() -> list:
     context = rclpy.Context()
     rclpy.init(context=context)
     try:
-        from diffdrive_pid.nodes.graph import EpisodeClient
+        from diffdrive_pid.ros.graph import EpisodeClient
         node = rclpy.create_node('gains_probe', context=context)
         client = EpisodeClient(node)
         deadline = time.monotonic() + 30
@@ -398,7 +398,7 @@ def test_one_simulator_logs_both_kinds_of_divergence(ros):
 
 
 def filled_collection(skip_error: int | None = None, skip_reference: int | None = None):
-    from diffdrive_pid.nodes.graph import SampleCollection
+    from diffdrive_pid.ros.graph import SampleCollection
     collection = SampleCollection(SHORT)
     for k in range(collection.n):
         stamp = messages.stamp_ns(k, collection.dt)
@@ -419,7 +419,7 @@ def end_of(collection, stale: int) -> dict:
 
 
 def test_a_late_real_time_episode_is_scored_with_what_it_skipped_held():
-    from diffdrive_pid.nodes.graph import late_note
+    from diffdrive_pid.ros.graph import late_note
     collection = filled_collection(skip_error=7, skip_reference=9)
     assert not collection.complete(end_of(collection, 0))
     assert not collection.fill_late(end_of(collection, 0))  # lockstep: a loss is a loss

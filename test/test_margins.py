@@ -19,12 +19,11 @@ import json
 import math
 
 import control
-from diffdrive_pid.core.margins import (batch_min_margins, loop_margins, loop_plants,
-                                        margins_of, margins_record, min_margins,
-                                        PHASE_CROSSOVER_FLOOR, pid_loop, pid_loop_polynomials,
-                                        pid_polynomials)
 from diffdrive_pid.core.model import RobotParams, state_derivative
 from diffdrive_pid.core.scenario import load_scenario, merge, scenario_from_dict
+from diffdrive_pid.tuning.margins import (batch_min_margins, loop_margins, loop_plants, margins_of,
+                                          margins_record, min_margins, PHASE_CROSSOVER_FLOOR,
+                                          pid_loop, pid_loop_polynomials, pid_polynomials)
 import numpy as np
 import pytest
 from scipy.optimize import brentq
@@ -394,7 +393,7 @@ def test_batch_min_margins_is_min_margins_per_row():
 def test_crossover_margins_are_python_controls_stability_margins():
     """The tuner's shortcut (no stability margin) gives python-control's numbers exactly."""
     import warnings
-    from diffdrive_pid.core.margins import crossover_margins
+    from diffdrive_pid.tuning.margins import crossover_margins
     rng = np.random.default_rng(5)
     scenario = load_scenario('realistic')
     checked = 0

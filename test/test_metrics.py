@@ -17,9 +17,8 @@
 import json
 import math
 
-from diffdrive_pid.core.metrics import (DIVERGED_COST, DIVERGENCE_DISTANCE, finalize,
-                                        METRIC_KEYS, metrics_from_traces, metrics_record,
-                                        SUM_SIZE)
+from diffdrive_pid.core.metrics import (DIVERGED_COST, DIVERGENCE_DISTANCE, finalize, METRIC_KEYS,
+                                        metrics_from_traces, metrics_record, SUM_SIZE)
 import numpy as np
 import pytest
 

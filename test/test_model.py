@@ -16,9 +16,9 @@
 
 import math
 
-from diffdrive_pid.core.model import (body_velocity, derivative_batch, P_C, P_C0, P_K, P_L,
-                                      P_M11, P_M12, P_R, rk4_step, rk4_step_batch,
-                                      RobotParams, state_derivative)
+from diffdrive_pid.core.model import (body_velocity, derivative_batch, P_C, P_C0, P_K, P_L, P_M11,
+                                      P_M12, P_R, rk4_step, rk4_step_batch, RobotParams,
+                                      state_derivative)
 import numpy as np
 import pytest
 

@@ -21,8 +21,8 @@ import subprocess
 import sys
 
 from diffdrive_pid.core.scenario import load_scenario
-from diffdrive_pid.nodes.graph import InProcessGraph
 from diffdrive_pid.physics import episode_runner
+from diffdrive_pid.ros.graph import InProcessGraph
 from graph_helpers import assert_same_metrics, output, start_node, stop
 import pytest
 from rcl_interfaces.srv import GetParameters

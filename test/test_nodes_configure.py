@@ -18,7 +18,7 @@ import time
 
 from diffdrive_pid.core.episode import EpisodeRunner
 from diffdrive_pid.core.scenario import load_scenario, merge, scenario_from_dict
-from diffdrive_pid.nodes.graph import InProcessGraph
+from diffdrive_pid.ros.graph import InProcessGraph
 from graph_helpers import assert_same_metrics, GAINS
 import pytest
 import rclpy

@@ -23,7 +23,7 @@ import time
 
 from diffdrive_pid.core.episode import EpisodeRunner
 from diffdrive_pid.core.scenario import load_scenario
-from diffdrive_pid.nodes import messages
+from diffdrive_pid.ros import messages
 from graph_helpers import assert_same_metrics, GAINS, start_node, stop
 import pytest
 import rclpy
@@ -67,7 +67,7 @@ def ros():
 
 
 def spin_until(node, done, timeout):
-    from diffdrive_pid.nodes.node_support import make_executor
+    from diffdrive_pid.ros.node_support import make_executor
     executor = make_executor()
     executor.add_node(node)
     try:

@@ -19,11 +19,11 @@ import time
 
 from diffdrive_pid.core.episode import EpisodeRunner
 from diffdrive_pid.core.scenario import load_scenario, merge, scenario_from_dict
-from diffdrive_pid.nodes import messages
-from diffdrive_pid.nodes.graph import EpisodeClient, GraphError, InProcessGraph
-from diffdrive_pid.nodes.node_support import make_executor
-from diffdrive_pid.nodes.simulator import SimulatorNode
-from diffdrive_pid.nodes.trajectory import TrajectoryNode
+from diffdrive_pid.ros import messages
+from diffdrive_pid.ros.graph import EpisodeClient, GraphError, InProcessGraph
+from diffdrive_pid.ros.node_support import make_executor
+from diffdrive_pid.ros.simulator import SimulatorNode
+from diffdrive_pid.ros.trajectory import TrajectoryNode
 from graph_helpers import assert_same_metrics, STABLE
 from nav_msgs.msg import Odometry, Path
 import numpy as np
@@ -116,7 +116,7 @@ class Probe:
 
 @pytest.fixture
 def controller_and_probe(ros):
-    from diffdrive_pid.nodes.controller import ControllerNode
+    from diffdrive_pid.ros.controller import ControllerNode
     executor = make_executor()
     controller = ControllerNode(load_scenario(), gains=STABLE['modest'])
     executor.add_node(controller)
@@ -319,7 +319,7 @@ def test_wait_for_graph_names_the_missing_nodes(ros):
 
 
 def test_collection_skips_the_previous_episode_and_takes_the_simulators_divergence():
-    from diffdrive_pid.nodes.graph import SampleCollection
+    from diffdrive_pid.ros.graph import SampleCollection
     scenario = load_scenario()
     collection = SampleCollection(scenario)
     dt = scenario.sampling.dt

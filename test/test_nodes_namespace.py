@@ -16,7 +16,7 @@
 
 from diffdrive_pid.core.episode import EpisodeRunner
 from diffdrive_pid.core.scenario import load_scenario
-from diffdrive_pid.nodes.graph import InProcessGraph
+from diffdrive_pid.ros.graph import InProcessGraph
 from graph_helpers import assert_same_metrics, GAINS
 from nav_msgs.msg import Odometry
 import rclpy

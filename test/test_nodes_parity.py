@@ -16,7 +16,7 @@
 
 from diffdrive_pid.core.episode import EpisodeRunner
 from diffdrive_pid.core.scenario import load_scenario, merge, scenario_from_dict
-from diffdrive_pid.nodes.graph import InProcessGraph
+from diffdrive_pid.ros.graph import InProcessGraph
 from graph_helpers import (assert_graph_episode_is_the_core, assert_same_metrics, GAINS,
                            REALISTIC_GAINS, STABLE)
 import numpy as np

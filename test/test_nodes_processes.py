@@ -17,7 +17,7 @@
 import signal
 
 from diffdrive_pid.core.scenario import load_scenario
-from diffdrive_pid.nodes.graph import EpisodeClient
+from diffdrive_pid.ros.graph import EpisodeClient
 from graph_helpers import (assert_graph_episode_is_the_core, GAINS, output, REALISTIC_GAINS,
                            start_node, stop)
 import pytest

@@ -17,11 +17,11 @@
 import math
 
 from diffdrive_pid.core.errors import UsageError
-from diffdrive_pid.core.optimizers import (ABC, ABCSettings, ALGORITHMS, GA, GASettings,
-                                           StopOptimization)
-from diffdrive_pid.core.optimizers.base import settings_from_dict
-from diffdrive_pid.core.problem import TrackingProblem
 from diffdrive_pid.core.scenario import load_scenario
+from diffdrive_pid.tuning.optimizers import (ABC, ABCSettings, ALGORITHMS, GA, GASettings,
+                                             StopOptimization)
+from diffdrive_pid.tuning.optimizers.base import settings_from_dict
+from diffdrive_pid.tuning.problem import TrackingProblem
 import numpy as np
 from optimizer_helpers import RecordingProblem
 import pytest

@@ -31,14 +31,14 @@ import sys
 
 from diffdrive_pid.core.errors import UsageError
 from diffdrive_pid.core.metrics import DIVERGED_COST
-from diffdrive_pid.core.optimizers import (ABCSettings, ALGORITHMS, CMAES, CMAESSettings, DE,
-                                           DESettings, GASettings, NelderMead,
-                                           NelderMeadSettings, PSO, PSOSettings, RandomSearch,
-                                           RandomSearchSettings, TABLE4_EVALUATIONS)
-from diffdrive_pid.core.optimizers.base import settings_from_dict
-from diffdrive_pid.core.problem import TrackingProblem
 from diffdrive_pid.core.scenario import load_scenario
-from diffdrive_pid.tuning import algorithm_settings
+from diffdrive_pid.tuning.optimizers import (ABCSettings, ALGORITHMS, CMAES, CMAESSettings, DE,
+                                             DESettings, GASettings, NelderMead,
+                                             NelderMeadSettings, PSO, PSOSettings, RandomSearch,
+                                             RandomSearchSettings, TABLE4_EVALUATIONS)
+from diffdrive_pid.tuning.optimizers.base import settings_from_dict
+from diffdrive_pid.tuning.problem import TrackingProblem
+from diffdrive_pid.tuning.runs import algorithm_settings
 import numpy as np
 from optimizer_helpers import RecordingProblem
 import pytest

@@ -18,9 +18,9 @@ import math
 import time
 
 from diffdrive_pid.core.scenario import load_scenario
-from diffdrive_pid.nodes.controller import GAIN_PARAMETERS
-from diffdrive_pid.nodes.graph import InProcessGraph
-from diffdrive_pid.nodes.tuner import TunerNode
+from diffdrive_pid.ros.controller import GAIN_PARAMETERS
+from diffdrive_pid.ros.graph import InProcessGraph
+from diffdrive_pid.ros.tuner import TunerNode
 import pytest
 from rcl_interfaces.msg import ParameterType
 import rclpy

@@ -18,8 +18,8 @@ import json
 from pathlib import Path
 
 from builtin_interfaces.msg import Time
-from diffdrive_pid.records.mcap_ros2 import (McapReader, McapWriter, message_definition,
-                                             RecordError, share_directory, type_hash)
+from diffdrive_pid.ros.mcap_ros2 import (McapReader, McapWriter, message_definition, RecordError,
+                                         share_directory, type_hash)
 from geometry_msgs.msg import PoseStamped
 from mcap.exceptions import McapError
 from mcap.reader import make_reader

@@ -24,8 +24,8 @@ import time
 
 from diffdrive_pid.core.errors import RunFailure
 from diffdrive_pid.core.scenario import load_scenario
-from diffdrive_pid.records.mcap_ros2 import McapReader
-from diffdrive_pid.records.recorder import Recorder, RUN_METADATA, wait_for_topics
+from diffdrive_pid.ros.mcap_ros2 import McapReader
+from diffdrive_pid.ros.recorder import Recorder, RUN_METADATA, wait_for_topics
 from geometry_msgs.msg import PoseStamped
 from mcap.reader import make_reader
 from mcap.records import Message

@@ -24,13 +24,12 @@ import time
 from diffdrive_pid.core.episode import EpisodeRunner
 from diffdrive_pid.core.gains import paper_gains
 from diffdrive_pid.core.scenario import load_scenario
-from diffdrive_pid.nodes import messages
-from diffdrive_pid.nodes.graph import InProcessGraph
-from diffdrive_pid.nodes.tuner import PROGRESS_LABELS
-from diffdrive_pid.records.mcap_ros2 import McapReader, McapWriter
-from diffdrive_pid.records.recorder import (drain, Recorder, RUN_METADATA, run_metadata,
-                                            RUN_TOPICS)
-from diffdrive_pid.records.replay import player_qos
+from diffdrive_pid.ros import messages
+from diffdrive_pid.ros.graph import InProcessGraph
+from diffdrive_pid.ros.mcap_ros2 import McapReader, McapWriter
+from diffdrive_pid.ros.recorder import drain, Recorder, RUN_METADATA, run_metadata, RUN_TOPICS
+from diffdrive_pid.ros.replay import player_qos
+from diffdrive_pid.ros.tuner import PROGRESS_LABELS
 from mcap.reader import make_reader
 from nav_msgs.msg import Odometry, Path as PathMsg
 import numpy as np

@@ -21,9 +21,9 @@ import subprocess
 import sys
 
 from diffdrive_pid.core.episode import EpisodeRunner
-from diffdrive_pid.core.problem import TrackingProblem
 from diffdrive_pid.core.scenario import load_scenario
-from diffdrive_pid.tuning import algorithm_settings, TuningRun
+from diffdrive_pid.tuning.problem import TrackingProblem
+from diffdrive_pid.tuning.runs import algorithm_settings, TuningRun
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -74,7 +74,7 @@ def test_published_gains_reported_diverged(report):
 
 
 def test_robustness_table_is_the_core_on_each_plant(report):
-    from diffdrive_pid.records.paper_report import robustness, scaled_masses
+    from diffdrive_pid.experiments.paper_report import robustness, scaled_masses
     _, text = report
     section = text.split('## Robustness')[1].split('\n## ')[0]
     circle = section.split('### Circle')[1].split('### Sine')[0]
@@ -98,7 +98,7 @@ def test_robustness_table_is_the_core_on_each_plant(report):
 
 
 def test_scenarios_section_compares_nominal_and_robust_tuned_gains(tmp_path):
-    from diffdrive_pid.core.robust import evaluate_scenarios
+    from diffdrive_pid.tuning.robust import evaluate_scenarios
     from diffdrive_pid.core.scenario_set import holdout_summary, load_scenario_set
     import yaml
     set_file = tmp_path / 'tiny.yaml'

@@ -21,13 +21,13 @@ import sys
 
 from diffdrive_pid.core.episode import EpisodeRunner
 from diffdrive_pid.core.gains import gains_from_parameter_file
-from diffdrive_pid.core.margins import loop_margins, min_margins
 from diffdrive_pid.core.metrics import DIVERGED_COST
-from diffdrive_pid.core.problem import TrackingProblem
-from diffdrive_pid.core.robust import (CONSTRAINED_COST, margin_deficit, MarginConstraints,
-                                       RobustProblem)
 from diffdrive_pid.core.scenario import load_scenario
 from diffdrive_pid.core.scenario_set import load_scenario_set
+from diffdrive_pid.tuning.margins import loop_margins, min_margins
+from diffdrive_pid.tuning.problem import TrackingProblem
+from diffdrive_pid.tuning.robust import (CONSTRAINED_COST, margin_deficit, MarginConstraints,
+                                         RobustProblem)
 from graph_helpers import assert_same_metrics
 import numpy as np
 import pytest

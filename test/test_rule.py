@@ -22,11 +22,11 @@ import sys
 
 from diffdrive_pid.core.episode import EpisodeRunner
 from diffdrive_pid.core.errors import UsageError
-from diffdrive_pid.core.margins import loop_margins, loop_plants, min_margins
-from diffdrive_pid.core.rule import (placement_gains, rule_gains, RULE_PHASE_MARGIN,
-                                     set_rule_gains)
 from diffdrive_pid.core.scenario import load_scenario
 from diffdrive_pid.core.scenario_set import load_scenario_set
+from diffdrive_pid.tuning.margins import loop_margins, loop_plants, min_margins
+from diffdrive_pid.tuning.rule import (placement_gains, rule_gains, RULE_PHASE_MARGIN,
+                                       set_rule_gains)
 import numpy as np
 import pytest
 

@@ -21,10 +21,10 @@ from pathlib import Path
 import subprocess
 import sys
 
-from diffdrive_pid import files
+from diffdrive_pid.core import files
 from diffdrive_pid.core.errors import RunFailure, UsageError
-from diffdrive_pid.records.mcap_ros2 import McapReader, McapWriter, RecordError
-from diffdrive_pid.tuning import prepare_run_dir, write_results
+from diffdrive_pid.ros.mcap_ros2 import McapReader, McapWriter, RecordError
+from diffdrive_pid.tuning.runs import prepare_run_dir, write_results
 import pytest
 
 
@@ -130,7 +130,7 @@ def test_results_are_written_together(tmp_path):
 
 
 def test_a_figure_is_whole_or_absent(tmp_path, monkeypatch):
-    from diffdrive_pid.records import plots
+    from diffdrive_pid.experiments import plots
 
     def full(descriptor):
         raise OSError(errno.ENOSPC, 'No space left on device')
@@ -148,7 +148,7 @@ def test_a_figure_is_whole_or_absent(tmp_path, monkeypatch):
 def test_gains_file_applies_to_a_namespaced_and_renamed_controller(tmp_path):
     import rclpy
     from diffdrive_pid.core.gains import gains_from_parameter_file
-    from diffdrive_pid.nodes.controller import ControllerNode, GAIN_PARAMETERS
+    from diffdrive_pid.ros.controller import ControllerNode, GAIN_PARAMETERS
     gains = [11.0, 1.5, 0.25, 7.0, 0.5, 0.125]
     summary = {'best_gains': gains, 'metrics': None}
     write_results(tmp_path, gains, summary, {'distance_error': 'unsigned'})

@@ -21,8 +21,8 @@ from diffdrive_pid.core.errors import UsageError
 from diffdrive_pid.core.scenario import (config_dir, load_scenario, presets, read_yaml,
                                          scenario_from_dict)
 from diffdrive_pid.core.scenario_set import (aggregate, apply_overrides, flatten, holdout_line,
-                                             holdout_summary, load_scenario_set,
-                                             parse_aggregate, ScenarioSet)
+                                             holdout_summary, load_scenario_set, parse_aggregate,
+                                             ScenarioSet)
 import numpy as np
 import pytest
 import yaml

@@ -23,16 +23,16 @@ import sys
 
 from diffdrive_pid.core.episode import EpisodeRunner
 from diffdrive_pid.core.errors import UsageError
-from diffdrive_pid.core.margins import loop_margins, min_margins
 from diffdrive_pid.core.metrics import DIVERGED_COST
-from diffdrive_pid.core.problem import TrackingProblem
-from diffdrive_pid.core.rule import rule_gains
 from diffdrive_pid.core.scenario import load_scenario
-from diffdrive_pid.records.paper_report import scaled_masses
-from diffdrive_pid.records.study import (best_after, holm, parse_algorithms, rank_test,
-                                         run_study, seed_quantiles, study_settings, StudyRun,
-                                         write_study_report)
-from diffdrive_pid.tuning import algorithm_settings, TuningRun
+from diffdrive_pid.experiments.paper_report import scaled_masses
+from diffdrive_pid.experiments.study import (best_after, holm, parse_algorithms, rank_test,
+                                             run_study, seed_quantiles, study_settings, StudyRun,
+                                             write_study_report)
+from diffdrive_pid.tuning.margins import loop_margins, min_margins
+from diffdrive_pid.tuning.problem import TrackingProblem
+from diffdrive_pid.tuning.rule import rule_gains
+from diffdrive_pid.tuning.runs import algorithm_settings, TuningRun
 import numpy as np
 import pytest
 from scipy.stats import friedmanchisquare, wilcoxon
@@ -152,7 +152,7 @@ def test_anytime_and_quantiles_follow_the_history():
 
 
 def test_a_quantile_between_a_stable_and_a_diverged_run_is_diverged():
-    from diffdrive_pid.records.study import cost_quantile
+    from diffdrive_pid.experiments.study import cost_quantile
     assert cost_quantile([1.0, 2.0, 3.0, 4.0], 0.5) == np.quantile([1.0, 2.0, 3.0, 4.0], 0.5)
     assert cost_quantile([1e-7, 1.5e6], 0.25) == 1.5e6
     assert cost_quantile([1e-7, 2e-7, 1.5e6], 0.5) == 2e-7

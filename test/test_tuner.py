@@ -25,7 +25,7 @@ import time
 from diffdrive_pid.core.episode import EpisodeRunner
 from diffdrive_pid.core.gains import gains_from_parameter_file
 from diffdrive_pid.core.scenario import load_scenario
-from diffdrive_pid.tuning import default_output_dir, prepare_output_dir
+from diffdrive_pid.tuning.runs import default_output_dir, prepare_output_dir
 import pytest
 import rclpy
 from rclpy.parameter_client import AsyncParameterClient

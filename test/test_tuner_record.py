@@ -21,9 +21,9 @@ import sys
 import time
 
 from diffdrive_pid.core.metrics import METRIC_KEYS
-from diffdrive_pid.nodes.tuner import PROGRESS_LABELS
-from diffdrive_pid.records.mcap_ros2 import McapReader
-from diffdrive_pid.records.recorder import RUN_METADATA, RUN_TOPICS
+from diffdrive_pid.ros.mcap_ros2 import McapReader
+from diffdrive_pid.ros.recorder import RUN_METADATA, RUN_TOPICS
+from diffdrive_pid.ros.tuner import PROGRESS_LABELS
 import pytest
 import rclpy
 from rclpy.executors import SingleThreadedExecutor

@@ -20,8 +20,8 @@ import sys
 
 from diffdrive_pid.core.scenario import load_scenario
 from diffdrive_pid.core.scenario_set import load_scenario_set
+from diffdrive_pid.experiments.validation import open_loop
 from diffdrive_pid.physics import episode_runner
-from diffdrive_pid.records.validation import open_loop
 import pytest
 
 

@@ -21,11 +21,8 @@ from pathlib import Path
 import sys
 from typing import Any, Callable, NoReturn, Sequence
 
-from diffdrive_pid.core.errors import RunFailure, UsageError
-
-EXIT_FAILED = 1
-EXIT_USAGE = 2
-EXIT_INTERRUPTED = 130
+from diffdrive_pid.core.errors import (EXIT_FAILED, EXIT_INTERRUPTED, EXIT_USAGE,  # noqa: F401
+                                       RunFailure, UsageError)
 
 
 def print_error(message: str) -> None:

@@ -38,7 +38,7 @@ from diffdrive_pid.cli.common import (ArgumentParser, EXIT_INTERRUPTED, fail, pr
                                       print_warning, ros_args_split, run_main)
 from diffdrive_pid.cli.evaluate import add_gains_arguments, gains_from_arguments, print_record
 from diffdrive_pid.core.scenario import load_scenario
-from diffdrive_pid.stop import StopSignals
+from diffdrive_pid.tuning.stop import StopSignals
 
 EXIT_GRAPH_FAILED = 1
 
@@ -77,12 +77,12 @@ def episode(argv: list[str]) -> int:
             fail(f'--{name} must be > 0, got {getattr(args, name)}')
 
     import rclpy
-    from diffdrive_pid.nodes.graph import EpisodeClient, EpisodeInterrupted, GraphError
+    from diffdrive_pid.ros.graph import EpisodeClient, EpisodeInterrupted, GraphError
     from rclpy.executors import ExternalShutdownException
     from rclpy.signals import SignalHandlerOptions
     # From here to the exit a signal only sets a flag (start-up included): no traceback
     with StopSignals() as stop:
-        from diffdrive_pid.nodes.node_support import namespace_clock_remap
+        from diffdrive_pid.ros.node_support import namespace_clock_remap
         rclpy.init(args=['episode'] + namespace_clock_remap(ros),
                    signal_handler_options=SignalHandlerOptions.NO)
         node = rclpy.create_node('episode')
@@ -120,7 +120,7 @@ def episode(argv: list[str]) -> int:
 
 def restore(client) -> None:
     """Give the controller its gains back; a warning if it cannot be reached any more."""
-    from diffdrive_pid.nodes.graph import GraphError
+    from diffdrive_pid.ros.graph import GraphError
     try:
         client.restore_gains()
     except GraphError as error:

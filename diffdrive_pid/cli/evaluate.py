@@ -41,9 +41,9 @@ import json
 import sys
 
 from diffdrive_pid.cli.common import ArgumentParser, run_main
-from diffdrive_pid.cli.report_format import format_gains, format_metrics_table
 from diffdrive_pid.core.errors import RunFailure, UsageError
 from diffdrive_pid.core.gains import check_gains, gains_from_parameter_file, paper_gains
+from diffdrive_pid.core.report_format import format_gains, format_metrics_table
 from diffdrive_pid.core.scenario import load_scenario
 
 
@@ -134,7 +134,7 @@ def build_parser() -> ArgumentParser:
                         help='with --scenarios: how the costs fold into one (default: mean)')
     parser.add_argument('--plant', default='model', metavar='model|mujoco',
                         help="the robot: the core's model (default) or MuJoCo")
-    from diffdrive_pid.cluster import add_cluster_arguments
+    from diffdrive_pid.tuning.cluster import add_cluster_arguments
     add_cluster_arguments(parser, 'with --scenarios, one task per scenario')
     parser.add_argument('--json', action='store_true', help='print one JSON object')
     return parser
@@ -143,7 +143,7 @@ def build_parser() -> ArgumentParser:
 def evaluate(argv: list[str] | None = None) -> int:
     """Parse, run the episodes on the core, print the result."""
     args = build_parser().parse_args(argv)
-    from diffdrive_pid.cluster import check_cluster
+    from diffdrive_pid.tuning.cluster import check_cluster
     from diffdrive_pid.physics import check_plant, episode_runner
     check_plant(args.plant)
     check_cluster(args.cluster, args.ray_address)
@@ -156,12 +156,12 @@ def evaluate(argv: list[str] | None = None) -> int:
     scenario = scenario_from_arguments(args)
     rule = None
     if args.rule_gains:
-        from diffdrive_pid.core.rule import rule_gains
+        from diffdrive_pid.tuning.rule import rule_gains
         rule = rule_gains([scenario])
         gains = list(rule.gains)
     else:
         gains = gains_from_arguments(args)
-    from diffdrive_pid.core.margins import loop_margins, margins_record
+    from diffdrive_pid.tuning.margins import loop_margins, margins_record
     record = episode_runner(scenario, args.plant).run([gains]).record(0)
     margins = margins_record(loop_margins(scenario, gains))
     if args.json:
@@ -185,14 +185,14 @@ def rule_fields(rule) -> dict:
 def print_rule(rule) -> None:
     """Print the rule's bandwidths and margins (nothing without a rule)."""
     if rule is not None:
-        from diffdrive_pid.core.rule import rule_line
+        from diffdrive_pid.tuning.rule import rule_line
         print(f'rule gains (pole placement, linearised loops): {rule_line(rule)}')
 
 
 def evaluate_set(args: argparse.Namespace) -> int:
     """Run the gains on every scenario of a set; print the table (or JSON) and the summary."""
     from diffdrive_pid.core.metrics import record_cost
-    from diffdrive_pid.core.robust import evaluate_scenarios, labelled_results
+    from diffdrive_pid.tuning.robust import evaluate_scenarios, labelled_results
     from diffdrive_pid.core.scenario_set import (holdout_line, holdout_summary,
                                                  load_scenario_set, parse_aggregate)
     if args.trajectory:
@@ -203,7 +203,7 @@ def evaluate_set(args: argparse.Namespace) -> int:
                                      args.config)
     rule = None
     if args.rule_gains:
-        from diffdrive_pid.core.rule import set_rule_gains
+        from diffdrive_pid.tuning.rule import set_rule_gains
         rule = set_rule_gains(scenario_set)
     gains = list(rule.gains) if rule is not None else gains_from_arguments(args)
     which = 'holdout' if args.holdout else 'training'
@@ -214,8 +214,8 @@ def evaluate_set(args: argparse.Namespace) -> int:
     overrides = (scenario_set.holdout_overrides if args.holdout
                  else scenario_set.training_overrides)
     if args.cluster == 'ray':
-        from diffdrive_pid.cluster import RayCluster, RayEvaluator
-        from diffdrive_pid.core.optimizers import StopOptimization
+        from diffdrive_pid.tuning.cluster import RayCluster, RayEvaluator
+        from diffdrive_pid.tuning.optimizers import StopOptimization
         cluster = RayCluster(args.ray_address)
         try:
             records = RayEvaluator(cluster, scenarios, args.plant).records(gains)

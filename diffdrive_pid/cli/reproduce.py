@@ -41,10 +41,10 @@ import shlex
 import sys
 
 from diffdrive_pid.cli.common import ArgumentParser, EXIT_INTERRUPTED, print_error, run_main
-from diffdrive_pid.cluster import add_cluster_arguments, check_cluster
 from diffdrive_pid.core.errors import UsageError
-from diffdrive_pid.core.optimizers import StopOptimization
-from diffdrive_pid.tuning import default_output_dir, prepare_output_dir
+from diffdrive_pid.tuning.cluster import add_cluster_arguments, check_cluster
+from diffdrive_pid.tuning.optimizers import StopOptimization
+from diffdrive_pid.tuning.runs import default_output_dir, prepare_output_dir
 
 EXIT_FAILED = 1
 
@@ -98,7 +98,7 @@ def reproduce(argv: list[str]) -> int:
         from diffdrive_pid.core.scenario_set import load_scenario_set
         load_scenario_set(args.scenarios)  # a bad set fails before any work
     output = prepare_output_dir(args.output or default_output_dir('reproduce'))
-    from diffdrive_pid.records.paper_report import run_experiment, write_report
+    from diffdrive_pid.experiments.paper_report import run_experiment, write_report
     experiment = run_experiment(args.seeds or 10, args.preset,
                                 log=lambda line: print(line, flush=True),
                                 scenarios=args.scenarios or None)
@@ -109,8 +109,9 @@ def reproduce(argv: list[str]) -> int:
 
 def study(args: argparse.Namespace, argv: list[str]) -> int:
     """Run the optimizer study of ``--algorithms``; write its report."""
-    from diffdrive_pid.records.study import (check_study, parse_algorithms, ranking_sentence,
-                                             run_study, study_rank_test, write_study_report)
+    from diffdrive_pid.experiments.study import (check_study, parse_algorithms,
+                                                 ranking_sentence, run_study, study_rank_test,
+                                                 write_study_report)
     algorithms = parse_algorithms(args.algorithms)
     if args.warm_start not in ('', 'rule'):
         raise UsageError(f"--warm-start in the study must be 'rule', got {args.warm_start[:60]!r}")
@@ -124,7 +125,7 @@ def study(args: argparse.Namespace, argv: list[str]) -> int:
     check_study(algorithms, seeds, evaluations, args.preset, args.scenarios, args.aggregate)
     cluster = None
     if args.cluster == 'ray':
-        from diffdrive_pid.cluster import RayCluster
+        from diffdrive_pid.tuning.cluster import RayCluster
         cluster = RayCluster(args.ray_address)
     output = prepare_output_dir(args.output or default_output_dir('study'))
     try:

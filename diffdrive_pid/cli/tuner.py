@@ -63,22 +63,21 @@ from pathlib import Path
 import sys
 from typing import Any
 
-from diffdrive_pid.cli.common import (ArgumentParser, fail, print_error, ros_args_split,
-                                      run_main)
-from diffdrive_pid.cli.report_format import format_gains, format_metrics_table
-from diffdrive_pid.cluster import add_cluster_arguments, check_cluster
+from diffdrive_pid.cli.common import ArgumentParser, fail, print_error, ros_args_split, run_main
 from diffdrive_pid.core.errors import RunFailure, UsageError
 from diffdrive_pid.core.metrics import DIVERGED_COST
-from diffdrive_pid.core.optimizers import ALGORITHMS, StopOptimization
-from diffdrive_pid.core.robust import CONSTRAINED_COST
+from diffdrive_pid.core.report_format import format_gains, format_metrics_table
 from diffdrive_pid.core.scenario import load_scenario, MAX_SEED, quote
 from diffdrive_pid.core.scenario_set import (holdout_line, holdout_summary, load_scenario_set,
                                              parse_aggregate)
 from diffdrive_pid.physics import check_plant, episode_runner, runner_factory
-from diffdrive_pid.stop import StopSignals
-from diffdrive_pid.tuning import (algorithm_settings, BACKENDS, default_output_dir,
-                                  ITERATION_KEYS, prepare_run_dir, summary, TuningRun,
-                                  write_results)
+from diffdrive_pid.tuning.cluster import add_cluster_arguments, check_cluster
+from diffdrive_pid.tuning.optimizers import ALGORITHMS, StopOptimization
+from diffdrive_pid.tuning.robust import CONSTRAINED_COST
+from diffdrive_pid.tuning.runs import (algorithm_settings, BACKENDS, default_output_dir,
+                                       ITERATION_KEYS, prepare_run_dir, summary, TuningRun,
+                                       write_results)
+from diffdrive_pid.tuning.stop import StopSignals
 import numpy as np
 
 EXIT_FAILED = 1
@@ -297,12 +296,12 @@ def tune(argv: list[str]) -> int:
     with StopSignals() as stop:
         import rclpy
         from rclpy.signals import SignalHandlerOptions
-        from diffdrive_pid.nodes.node_support import namespace_clock_remap
+        from diffdrive_pid.ros.node_support import namespace_clock_remap
         rclpy.init(args=['tuner'] + namespace_clock_remap(ros_args),
                    signal_handler_options=SignalHandlerOptions.NO)
         node = None
         try:
-            from diffdrive_pid.nodes.tuner import TunerNode
+            from diffdrive_pid.ros.tuner import TunerNode
             node = TunerNode(parameter_defaults(args))
             options = node.settings()
             check_options(options)
@@ -317,25 +316,25 @@ def tune(argv: list[str]) -> int:
 def build_problem(options: dict[str, Any], scenario, settings, node, stop: StopSignals,
                   scenario_set=None):
     """Return the problem of the chosen backend: one scenario, or a set (``RobustProblem``)."""
-    from diffdrive_pid.core.robust import fast_runner, MarginConstraints, RobustProblem
+    from diffdrive_pid.tuning.robust import fast_runner, MarginConstraints, RobustProblem
     constraints = MarginConstraints(**required_margins(options, scenario_set))
     scenarios = scenario_set.training if scenario_set is not None else [scenario]
     plant = options['plant']
     remote = None
     if options['cluster'] == 'ray':
-        from diffdrive_pid.cluster import RayCluster, RayEvaluator
+        from diffdrive_pid.tuning.cluster import RayCluster, RayEvaluator
         vectorised = plant == 'model' and fast_runner(scenarios) is not None
         remote = RayEvaluator(RayCluster(options['ray_address']), scenarios, plant,
                               vectorised=vectorised, stop=stop)
         if scenario_set is None and not constraints.active:
-            from diffdrive_pid.core.problem import TrackingProblem
+            from diffdrive_pid.tuning.problem import TrackingProblem
             return TrackingProblem(scenario, settings.lower, settings.upper, remote.runner(0))
     if options['backend'] == 'model':
-        from diffdrive_pid.core.problem import TrackingProblem
+        from diffdrive_pid.tuning.problem import TrackingProblem
         problems = [TrackingProblem(s, settings.lower, settings.upper, episode_runner(s, plant))
                     for s in scenarios]
     else:
-        from diffdrive_pid.nodes.graph_problem import GraphProblem
+        from diffdrive_pid.ros.graph_problem import GraphProblem
         namespaces, count = graph_list(options)
         graph = GraphProblem(node, scenario, settings.lower, settings.upper, stop=stop,
                              inprocess=options['graph'] == 'inprocess', plant=plant,
@@ -388,7 +387,7 @@ def _ros_name(token: str) -> bool:
 
 def graph_notes(problem) -> dict | None:
     """Return what the graph's episodes received beyond the metrics (non-finite values)."""
-    from diffdrive_pid.nodes.graph_problem import graph_problem_of
+    from diffdrive_pid.ros.graph_problem import graph_problem_of
     graph = graph_problem_of(problem)
     if graph is None or not graph.notes:
         return None
@@ -459,7 +458,7 @@ def rule_warm_start(settings, scenario, scenario_set, options: dict[str, Any], q
     On the set's nominal paths (``set_rule_gains``) or the one scenario, within the settings'
     bounds, with a phase margin of at least ``RULE_PHASE_MARGIN`` and the required margins.
     """
-    from diffdrive_pid.core.rule import rule_gains, rule_line, RULE_PHASE_MARGIN, set_rule_gains
+    from diffdrive_pid.tuning.rule import rule_gains, rule_line, RULE_PHASE_MARGIN, set_rule_gains
     if scenario_set is not None:
         rule = set_rule_gains(scenario_set, settings.lower, settings.upper)
     else:
@@ -488,7 +487,7 @@ def run_tuning(node, options: dict[str, Any], algorithm: str, settings, scenario
     try:
         run = TuningRun(algorithm, settings, options['seed'], problem, stop)
         if options['record']:
-            from diffdrive_pid.records.run_recording import RunRecording
+            from diffdrive_pid.ros.run_recording import RunRecording
             recording = RunRecording(node, output / 'run.mcap', scenario, algorithm=algorithm,
                                      settings=asdict(settings), seed=run.seed,
                                      backend=options['backend'])
@@ -542,7 +541,7 @@ def run_tuning(node, options: dict[str, Any], algorithm: str, settings, scenario
             except RunFailure as error:
                 print(f'tuner: warning: {error}', file=sys.stderr, flush=True)
         if options['set_best'] and 'result' in locals() and result_has_gains(result):
-            from diffdrive_pid.nodes.graph_problem import graph_problem_of
+            from diffdrive_pid.ros.graph_problem import graph_problem_of
             graph = graph_problem_of(problem)
             if graph is not None:
                 graph.final_gains = list(result.best_x)
@@ -575,8 +574,8 @@ def robust_results(problem, gains, scenario, scenario_set, options: dict[str, An
     the problem's backend) and ``holdout`` (the records on the held-out sample, on the core's
     model or with ``--plant mujoco`` on MuJoCo, with their ``holdout_summary``).
     """
-    from diffdrive_pid.core.margins import loop_margins, margins_record
-    from diffdrive_pid.core.robust import evaluate_scenarios, labelled_results
+    from diffdrive_pid.tuning.margins import loop_margins, margins_record
+    from diffdrive_pid.tuning.robust import evaluate_scenarios, labelled_results
     nominal = scenario_set.nominal if scenario_set is not None else [scenario]
     out: dict[str, Any] = {
         'margins': {s.trajectory.shape: margins_record(loop_margins(s, gains)) for s in nominal},
@@ -586,7 +585,7 @@ def robust_results(problem, gains, scenario, scenario_set, options: dict[str, An
     training = problem.scenario_records(gains)
     remote = cluster_evaluator(problem)
     if remote is not None and scenario_set.holdout:
-        from diffdrive_pid.cluster import RayEvaluator
+        from diffdrive_pid.tuning.cluster import RayEvaluator
         holdout = RayEvaluator(remote.cluster, scenario_set.holdout, options['plant']).records(
             gains)
     else:
@@ -608,7 +607,7 @@ def robust_results(problem, gains, scenario, scenario_set, options: dict[str, An
 
 def margins_line(margins: dict) -> str:
     """Return one line of the worst phase and delay margin per nominal path."""
-    from diffdrive_pid.core.margins import min_margins
+    from diffdrive_pid.tuning.margins import min_margins
     parts = []
     for shape, record in margins.items():
         phase, delay = min_margins(record)
@@ -643,8 +642,8 @@ def final_metrics(problem, result, recording, scenario, plant: str = 'model') ->
                 namespace = graph.namespace if graph is not None else ''
                 recording.episode(client, problem.executor, result.best_x, namespace)
             else:
-                from diffdrive_pid.nodes.graph import InProcessGraph
-                from diffdrive_pid.nodes.graph_problem import INPROCESS_NAMESPACE
+                from diffdrive_pid.ros.graph import InProcessGraph
+                from diffdrive_pid.ros.graph_problem import INPROCESS_NAMESPACE
                 with InProcessGraph(scenario, quiet=True, namespace=INPROCESS_NAMESPACE,
                                     plant=plant) as graph:
                     graph.add_node(recording.node)

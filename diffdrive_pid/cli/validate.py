@@ -34,7 +34,7 @@ import sys
 from diffdrive_pid.cli.common import ArgumentParser, run_main
 from diffdrive_pid.core.errors import UsageError
 from diffdrive_pid.core.scenario import MAX_SEED
-from diffdrive_pid.tuning import default_output_dir, prepare_output_dir
+from diffdrive_pid.tuning.runs import default_output_dir, prepare_output_dir
 
 
 def validate(argv: list[str]) -> int:
@@ -55,8 +55,8 @@ def validate(argv: list[str]) -> int:
     from diffdrive_pid.core.scenario_set import load_scenario_set
     load_scenario_set(args.scenarios)  # a bad set fails before any work
     output = prepare_output_dir(args.output or default_output_dir('validate'))
-    from diffdrive_pid.records.validation import validate as run_validation
-    from diffdrive_pid.records.validation import write_validation
+    from diffdrive_pid.experiments.validation import validate as run_validation
+    from diffdrive_pid.experiments.validation import write_validation
     log = (lambda line: print(line, file=sys.stderr, flush=True)) if args.json else (
         lambda line: print(line, flush=True))
     validation = run_validation(args.scenarios, args.seed, log)

@@ -12,7 +12,11 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""Errors the command-line faces turn into one line on stderr and exit status 2."""
+"""Errors the command-line faces turn into one line on stderr, and the exit statuses."""
+
+EXIT_FAILED = 1
+EXIT_USAGE = 2
+EXIT_INTERRUPTED = 130
 
 
 class UsageError(Exception):

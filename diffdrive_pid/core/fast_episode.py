@@ -54,14 +54,14 @@ from __future__ import annotations
 
 import math
 
-from diffdrive_pid.core.control import (AW_BACK_CALCULATION, AW_CONDITIONAL,
-                                        back_calculation_gain, C_FILTER, C_LIMIT, C_STRATEGY,
-                                        C_TRACKING, GAIN_NAMES, MODE_ALONG, MODE_UNSIGNED)
+from diffdrive_pid.core.control import (AW_BACK_CALCULATION, AW_CONDITIONAL, back_calculation_gain,
+                                        C_FILTER, C_LIMIT, C_STRATEGY, C_TRACKING, GAIN_NAMES,
+                                        MODE_ALONG, MODE_UNSIGNED)
 from diffdrive_pid.core.episode import EpisodeRunner
-from diffdrive_pid.core.metrics import (DIVERGENCE_DISTANCE, finalize, S_APPLIED, S_EFFORT,
-                                        S_PEAK, S_PREVIOUS_DISTANCE, S_PREVIOUS_LEFT,
-                                        S_PREVIOUS_RIGHT, S_SATURATED, S_SIGN_CHANGES,
-                                        S_SMOOTH, S_VARIATION, SUM_SIZE)
+from diffdrive_pid.core.metrics import (DIVERGENCE_DISTANCE, finalize, S_APPLIED, S_EFFORT, S_PEAK,
+                                        S_PREVIOUS_DISTANCE, S_PREVIOUS_LEFT, S_PREVIOUS_RIGHT,
+                                        S_SATURATED, S_SIGN_CHANGES, S_SMOOTH, S_VARIATION,
+                                        SUM_SIZE)
 from diffdrive_pid.core.model import P_C, P_C0, P_K, P_L, P_M11, P_M12, P_R
 from diffdrive_pid.core.scenario import Scenario
 from llvmlite import ir

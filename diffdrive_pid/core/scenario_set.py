@@ -86,8 +86,8 @@ import re
 from typing import Any
 
 from diffdrive_pid.core.errors import UsageError
-from diffdrive_pid.core.scenario import (config_dir, merge, numeric, presets, quote,
-                                         read_yaml, Scenario, scenario_from_dict)
+from diffdrive_pid.core.scenario import (config_dir, merge, numeric, presets, quote, read_yaml,
+                                         Scenario, scenario_from_dict)
 import numpy as np
 from scipy.stats import qmc
 

@@ -1,0 +1,43 @@
+# Copyright 2026 The diffdrive_pid Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""``controller``: the ``ros.controller`` node as an executable."""
+
+import argparse
+
+from diffdrive_pid.cli.common import ArgumentParser
+from diffdrive_pid.cli.evaluate import add_scenario_arguments
+from diffdrive_pid.cli.node_runner import run_node
+from diffdrive_pid.ros import controller as node_module
+from diffdrive_pid.ros.controller import ControllerNode, DEFAULT_GAINS
+
+
+def build_parser() -> ArgumentParser:
+    """Return the command-line parser of ``controller``."""
+    doc = node_module.__doc__
+    parser = ArgumentParser(prog='controller', description=doc.split('\n\n')[0].strip(),
+                            formatter_class=argparse.RawDescriptionHelpFormatter,
+                            epilog=doc.split('\n\n', 2)[2])
+    add_scenario_arguments(parser)
+    parser.add_argument('--gains', nargs=6, metavar='K', type=float,
+                        help='initial gains kp1 ki1 kd1 kp2 ki2 kd2 (default: '
+                             f'{" ".join(f"{g:g}" for g in DEFAULT_GAINS)}); a gains file '
+                             'loads with --ros-args --params-file FILE')
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of ``controller``."""
+    return run_node(lambda args, scenario: ControllerNode(
+        scenario, gains=args.gains or DEFAULT_GAINS), build_parser(), argv)

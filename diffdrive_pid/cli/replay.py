@@ -1,0 +1,99 @@
+# Copyright 2026 The diffdrive_pid Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""``replay FILE.mcap``: the metrics, figures or messages of a recording (``ros.replay``)."""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+from typing import Any, Sequence
+
+from diffdrive_pid.cli.common import ArgumentParser, ros_args_split, run_main
+from diffdrive_pid.core.errors import RunFailure
+from diffdrive_pid.core.report_format import format_metrics_table
+from diffdrive_pid.ros import replay as replay_module
+from diffdrive_pid.ros.mcap_ros2 import McapReader
+from diffdrive_pid.ros.replay import EpisodeExtractor, replay_record, republish, write_plots
+from diffdrive_pid.tuning.runs import prepare_output_dir
+from diffdrive_pid.tuning.stop import StopSignals
+
+
+def parse_args(argv: Sequence[str]) -> Any:
+    """Parse the ``replay`` command line."""
+    parser = ArgumentParser(prog='replay',
+                            description=replay_module.__doc__.split('\n\n')[0].strip())
+    parser.add_argument('file', help='a ROS 2 MCAP file (from recorder, tuner --record, ...)')
+    parser.add_argument('--plot', metavar='DIR', help='write the figures (PNG) into DIR')
+    parser.add_argument('--json', action='store_true', help='print the metrics as one JSON '
+                        'object')
+    parser.add_argument('--republish', action='store_true',
+                        help='play the messages back on their topics (with /clock)')
+    parser.add_argument('--rate', type=float, default=1.0, help='--republish speed factor')
+    parser.add_argument('--wait-for-subscribers', action='store_true',
+                        help='--republish: first wait (up to 10 s) for a subscriber on every '
+                        'topic')
+    args = parser.parse_args(argv)
+    if not (args.rate > 0 and math.isfinite(args.rate)):
+        parser.error(f'--rate must be a positive number, got {args.rate}')
+    return args
+
+
+def warn(message: str) -> None:
+    """Print a warning line on stderr."""
+    print(f'replay: warning: {message}', file=sys.stderr)
+
+
+def replay(argv: Sequence[str], ros_args: Sequence[str]) -> int:
+    """Run ``replay``; returns the exit status."""
+    args = parse_args(argv)
+    if args.plot:
+        prepare_output_dir(args.plot)  # an unwritable folder fails before any output
+    reader = McapReader(args.file)
+    if reader.warning:
+        warn(reader.warning)
+    status = 0
+    if args.republish:
+        with StopSignals() as stop:
+            status = republish(reader, args.rate, args.wait_for_subscribers, stop, ros_args)
+        if status or not (args.json or args.plot):
+            return status
+    extractor = EpisodeExtractor(reader)
+    episode = extractor.last_complete()
+    for message in extractor.warnings:
+        warn(message)
+    record = replay_record(episode, args.file)
+    if args.json:
+        print(json.dumps(record, allow_nan=False))
+    else:
+        title = (f'{args.file}: episode {episode.index} of {episode.count}, {episode.samples} '
+                 f'samples, dt = {episode.dt:g} s, t_end = {episode.t_end:g} s '
+                 f'(from {episode.timing_source})')
+        print(format_metrics_table(episode.metrics, title))
+    if args.plot:
+        try:
+            written = write_plots(reader, extractor, episode, args.plot)
+        except OSError as error:  # e.g. a full disk: each figure is whole or absent
+            raise RunFailure(f'cannot write the figures to {args.plot}: '
+                             f'{error.strerror or error}') from None
+        for path in written:
+            print(f'replay: wrote {path}', file=sys.stderr)
+    return status
+
+
+def main() -> int:
+    """Run the ``replay`` executable."""
+    argv, ros_args = ros_args_split(sys.argv[1:])
+    return run_main(lambda: replay(argv, ros_args))

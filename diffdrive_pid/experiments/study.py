@@ -1,0 +1,757 @@
+# Copyright 2026 The diffdrive_pid Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The optimizer study: every algorithm at one budget in episodes, over many seeds, both paths.
+
+``run_study`` runs each (algorithm, problem, seed) as one independent tuning run (a
+``TuningRun`` with ``evaluations`` exactly), in worker processes when ``workers > 1``; a run
+depends only on its own (algorithm, problem, seed), so the results are the same with any
+number of workers. The problems are the two nominal paths of a preset (eq 12 on the core
+model), or one scenario set's robust cost (``--scenarios``: its aggregate over the training
+scenarios, its bounds and margin constraints). Each run's best gains are also checked: their
+linearised loops' margins (``core.margins``) on the problem's nominal scenarios, and their
+episodes on perturbed scenarios (masses and inertias 0.8x and 1.2x, and the held-out sample
+of ``robust_default`` on the same path; for a set, its own held-out sample). The rule of
+``core.rule`` is scored beside them as the no-search baseline.
+
+``write_study_report`` writes ``report.md`` (tables, the Friedman test with Holm-corrected
+pairwise Wilcoxon signed-rank tests, the ranking it finds), ``convergence_<problem>.png``
+(median and quartiles over the seeds) and ``study.json`` (every run), each atomically.
+"""
+
+from __future__ import annotations
+
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import asdict, dataclass, field, replace
+import math
+import multiprocessing
+import os
+from pathlib import Path
+import time
+from typing import Any, Callable, Sequence
+
+from diffdrive_pid.core.errors import UsageError
+from diffdrive_pid.core.metrics import DIVERGED_COST
+from diffdrive_pid.tuning.optimizers import ALGORITHMS
+from diffdrive_pid.tuning.robust import CONSTRAINED_COST
+from diffdrive_pid.tuning.runs import algorithm_settings
+import numpy as np
+
+STUDY_ALGORITHMS = ('ga', 'abc', 'cmaes', 'de', 'pso', 'random')
+NAMES = {'ga': 'GA', 'abc': 'ABC', 'cmaes': 'CMA-ES', 'de': 'DE', 'pso': 'PSO',
+         'neldermead': 'Nelder-Mead', 'random': 'random', 'rule': 'rule (no search)'}
+SHAPES = ('circle', 'sine')
+ANYTIME_EPISODES = (500, 1000, 2000, 4120)
+HOLDOUT_SET = 'robust_default'  # the held-out sample the nominal problems are checked on
+MASS_FACTORS = (0.8, 1.2)
+ALPHA = 0.05  # family-wise error rate of the Holm-corrected pairwise tests
+# Costs equal to this many significant digits are ties in the tests (the kernels agree to
+# 1e-9 relative, so smaller differences are not findings).
+TIE_DIGITS = 9
+PRINTED_DIGITS = 5  # the tables' precision: the second ranking's ties
+CURVE_POINTS = 400
+
+
+@dataclass(frozen=True)
+class StudyTask:
+    """One run to do: an algorithm on a problem with a seed, at a budget."""
+
+    algorithm: str
+    problem: str  # a path ('circle', 'sine') or the scenario set's name
+    seed: int
+    evaluations: int
+    preset: str = 'default'
+    scenarios: str = ''  # a scenario set (path or name): the problem is its robust cost
+    aggregate: str = 'mean'
+    warm_start_rule: bool = False
+
+
+@dataclass
+class StudyRun:
+    """One run's result: best gains and cost, budget used, history, margins and checks."""
+
+    algorithm: str
+    problem: str
+    seed: int
+    best_gains: list[float]
+    best_cost: float
+    evaluations: int
+    wall_time_s: float
+    history_evaluations: list[int]
+    history_cost: list[float]
+    stable: bool  # both linearised loops stable on every nominal scenario of the problem
+    phase_margin_deg: float  # the worse loop's, over the nominal scenarios (-inf: unstable)
+    delay_margin_s: float
+    checks: dict[str, dict[str, float]] = field(default_factory=dict)
+    node: str = ''  # the Ray node the run ran on (``--cluster ray``), else ''
+
+
+@dataclass
+class Study:
+    """Everything the study report shows."""
+
+    algorithms: list[str]
+    problems: list[str]
+    seeds: int
+    evaluations: int
+    preset: str
+    scenarios: str
+    aggregate: str
+    workers: int
+    warm_start_rule: bool
+    runs: list[StudyRun]
+    rule: dict[str, StudyRun]  # problem -> the rule's gains scored like a run
+    check_labels: dict[str, list[str]]  # problem -> the labels of its checks
+    wall_time_s: float = 0.0
+    cluster: dict | None = None  # with --cluster ray: nodes, CPUs, runs per node
+
+    def select(self, algorithm: str, problem: str) -> list[StudyRun]:
+        """Return the runs of one algorithm on one problem, by seed."""
+        return sorted((r for r in self.runs if r.algorithm == algorithm and r.problem == problem),
+                      key=lambda r: r.seed)
+
+
+def parse_algorithms(text: str) -> list[str]:
+    """Return the algorithms of ``--algorithms a,b,c``; ``UsageError`` for an unknown one."""
+    names = [name.strip() for name in text.split(',') if name.strip()]
+    if not names:
+        raise UsageError('--algorithms needs at least one algorithm '
+                         f'(known: {", ".join(ALGORITHMS)})')
+    for name in names:
+        if name not in ALGORITHMS:
+            raise UsageError(f'unknown algorithm {name[:60]!r} in --algorithms '
+                             f'(known: {", ".join(ALGORITHMS)})')
+    if len(set(names)) != len(names):
+        raise UsageError(f'--algorithms names an algorithm twice: {text[:60]}')
+    return names
+
+
+def study_settings(algorithm: str, evaluations: int, bounds: tuple[float, float] | None = None,
+                   warm_start: Sequence[float] | None = None) -> Any:
+    """
+    Return the settings of one algorithm in the study: its config file, the exact budget.
+
+    ``bounds`` (a set's) replace the file's; raises ``UsageError`` for a budget below one
+    population or a warm start outside the bounds.
+    """
+    settings = algorithm_settings(algorithm, evaluations=evaluations)
+    if bounds is not None:
+        settings = replace(settings, lower=float(bounds[0]), upper=float(bounds[1]))
+    if warm_start is not None:
+        settings = replace(settings, warm_start=tuple(float(g) for g in warm_start))
+    settings.check()
+    return settings
+
+
+# --- the per-process problem cache and one run ------------------------------------------------
+
+_CACHE: dict[tuple, Any] = {}
+
+
+def _problem_parts(task: StudyTask) -> dict[str, Any]:
+    """
+    Return (memoised per process) what a task's problem needs.
+
+    ``problem`` (the cost), ``nominal`` (the scenarios of the margins), ``bounds``,
+    ``checks`` (label -> a ``FastRunner`` over the perturbed scenarios) and ``rule`` (the rule's
+    gains for this problem).
+    """
+    key = (task.problem, task.preset, task.scenarios, task.aggregate)
+    if key in _CACHE:
+        return _CACHE[key]
+    from diffdrive_pid.core.fast_episode import FastRunner
+    from diffdrive_pid.tuning.problem import TrackingProblem
+    from diffdrive_pid.tuning.robust import RobustProblem
+    from diffdrive_pid.tuning.rule import rule_gains, set_rule_gains
+    from diffdrive_pid.core.scenario import load_scenario
+    from diffdrive_pid.core.scenario_set import load_scenario_set
+    from diffdrive_pid.experiments.paper_report import scaled_masses
+    if task.scenarios:
+        scenario_set = load_scenario_set(task.scenarios, _set_preset(task.preset))
+        bounds = scenario_set.bounds or (0.0, 200.0)
+        problem = RobustProblem.for_set(scenario_set, task.aggregate)
+        nominal = list(scenario_set.nominal)
+        checks = {'held-out': scenario_set.holdout} if scenario_set.holdout else {}
+        rule = set_rule_gains(scenario_set)
+    else:
+        scenario = load_scenario(task.preset, shape=task.problem)
+        bounds = None  # the algorithms' own, [0, 200] as in the paper
+        problem = TrackingProblem(scenario)
+        nominal = [scenario]
+        checks = {f'masses {factor:g}x': [scaled_masses(scenario, factor)]
+                  for factor in MASS_FACTORS}
+        holdout = [s for s in load_scenario_set(HOLDOUT_SET).holdout
+                   if s.trajectory.shape == task.problem]
+        if holdout:
+            checks[f'{HOLDOUT_SET} held-out'] = holdout
+        rule = rule_gains(nominal)
+    parts = {'problem': problem, 'nominal': nominal, 'bounds': bounds, 'rule': rule,
+             'checks': {label: FastRunner(scenarios) for label, scenarios in checks.items()}}
+    _CACHE[key] = parts
+    return parts
+
+
+def check_results(parts: dict[str, Any], gains: Sequence[float]) -> dict[str, dict[str, float]]:
+    """Return, per check, the diverged fraction and the median MSE (NaN if all diverged)."""
+    out = {}
+    for label, runner in parts['checks'].items():
+        metrics = runner.run(np.asarray([gains], dtype=float), parallel=False)
+        diverged = np.asarray(metrics['diverged'][0], dtype=bool)
+        mse = np.asarray(metrics['mse'][0], dtype=float)[~diverged]
+        out[label] = {'scenarios': int(diverged.size),
+                      'diverged_fraction': float(diverged.mean()),
+                      'mse_median': float(np.median(mse)) if mse.size else math.nan}
+    return out
+
+
+def _margins(nominal, gains) -> tuple[bool, float, float]:
+    """Return (stable, worst phase margin, worst delay margin) over the nominal scenarios."""
+    from diffdrive_pid.tuning.margins import loop_margins, min_margins
+    phase, delay = math.inf, math.inf
+    for scenario in nominal:
+        loop_phase, loop_delay = min_margins(loop_margins(scenario, gains))
+        phase, delay = min(phase, loop_phase), min(delay, loop_delay)
+    return phase > -math.inf, phase, delay
+
+
+def run_task(task: StudyTask) -> StudyRun:
+    """Run one study task in this process and check its best gains."""
+    from diffdrive_pid.tuning.runs import TuningRun
+    parts = _problem_parts(task)
+    warm = parts['rule'].gains if task.warm_start_rule else None
+    settings = study_settings(task.algorithm, task.evaluations, parts['bounds'], warm)
+    tuning = TuningRun(task.algorithm, settings, task.seed, parts['problem'])
+    result = tuning.run()
+    gains = [float(g) for g in result.best_x]
+    stable, phase, delay = _margins(parts['nominal'], gains)
+    return StudyRun(task.algorithm, task.problem, task.seed, gains, float(result.best_cost),
+                    int(result.evaluations), tuning.wall_time,
+                    [int(h.evaluations) for h in result.history],
+                    [float(h.best_cost) for h in result.history], stable, phase, delay,
+                    check_results(parts, gains))
+
+
+def rule_run(task: StudyTask) -> StudyRun:
+    """Score the rule's gains on a task's problem as a one-episode run (the baseline)."""
+    parts = _problem_parts(task)
+    gains = [float(g) for g in parts['rule'].gains]
+    parts['problem'].evaluate(np.asarray([gains]))  # loads the compiled kernels: not timed
+    start = time.perf_counter()
+    cost = float(parts['problem'].evaluate(np.asarray([gains]))[0])
+    wall = time.perf_counter() - start
+    stable, phase, delay = _margins(parts['nominal'], gains)
+    return StudyRun('rule', task.problem, 0, gains, cost, 1, wall, [1], [cost], stable, phase,
+                    delay, check_results(parts, gains))
+
+
+def ray_task(task: StudyTask) -> StudyRun:
+    """Run one study task as a Ray task (one CPU: one numba thread); note its node."""
+    import numba
+    from diffdrive_pid.tuning.cluster import node_id
+    numba.set_num_threads(1)
+    run = run_task(task)
+    run.node = node_id()
+    return run
+
+
+def _worker_init() -> None:
+    """Keep each worker to one numba thread (they share the CPUs); Ctrl-C is the parent's."""
+    import signal
+    import numba
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    numba.set_num_threads(1)
+
+
+def _expected_seconds(task: StudyTask) -> float:
+    """Return a rough relative run time, to start the longest runs first."""
+    return {'cmaes': 5.0, 'pso': 3.0, 'de': 3.0, 'neldermead': 3.0, 'abc': 1.5,
+            'ga': 0.5}.get(task.algorithm, 0.1)
+
+
+def check_study(algorithms: Sequence[str], seeds: int, evaluations: int,
+                preset: str = 'default', scenarios: str = '', aggregate: str = 'mean'
+                ) -> list[str]:
+    """
+    Raise ``UsageError`` for a study that cannot run; return its problems' names.
+
+    Checks the algorithms, seeds and budget (at least one population of each algorithm, within
+    the set's bounds), the preset or the set and its aggregate, and that the rule has gains for
+    every problem. Loads each problem in this process (memoised), so nothing is done twice.
+    """
+    for algorithm in algorithms:
+        if algorithm not in ALGORITHMS:
+            raise UsageError(f'unknown algorithm {algorithm!r} (known: {", ".join(ALGORITHMS)})')
+    if seeds < 1:
+        raise UsageError(f'--seeds must be at least 1, got {seeds}')
+    if evaluations < 1:
+        raise UsageError(f'--evaluations must be at least 1, got {evaluations}')
+    bounds = None
+    if scenarios:
+        from diffdrive_pid.core.scenario_set import load_scenario_set, parse_aggregate
+        parse_aggregate(aggregate)
+        scenario_set = load_scenario_set(scenarios, _set_preset(preset))
+        problems = [scenario_set.name]
+        bounds = scenario_set.bounds
+    else:
+        from diffdrive_pid.core.scenario import load_scenario
+        load_scenario(preset)
+        problems = list(SHAPES)
+    for algorithm in algorithms:
+        study_settings(algorithm, evaluations, bounds)
+    for problem in problems:
+        _problem_parts(StudyTask('rule', problem, 0, evaluations, preset, scenarios, aggregate))
+    return problems
+
+
+def _set_preset(preset: str) -> str | None:
+    """Return the preset a scenario set is loaded over: ``None`` (the set's own) for default."""
+    return None if preset == 'default' else preset
+
+
+def run_study(algorithms: Sequence[str] = STUDY_ALGORITHMS, seeds: int = 30,
+              evaluations: int = 4120, preset: str = 'default', scenarios: str = '',
+              aggregate: str = 'mean', workers: int = 0, warm_start_rule: bool = False,
+              log: Callable[[str], None] = print, cluster=None, stop=None) -> Study:
+    """
+    Run every (algorithm, problem, seed) at ``evaluations`` episodes; return the ``Study``.
+
+    ``workers`` processes (0: one per CPU; 1: in this process), or with ``cluster`` (a
+    ``cluster.RayCluster``) one Ray task per run. Bad options raise ``UsageError`` before
+    any run starts (``check_study``).
+    """
+    start = time.perf_counter()
+    algorithms = list(algorithms)
+    problems = check_study(algorithms, seeds, evaluations, preset, scenarios, aggregate)
+    workers = workers or os.cpu_count() or 1
+    tasks = [StudyTask(algorithm, problem, seed, evaluations, preset, scenarios, aggregate,
+                       warm_start_rule)
+             for problem in problems for algorithm in algorithms for seed in range(seeds)]
+    rule = {problem: rule_run(StudyTask('rule', problem, 0, evaluations, preset, scenarios,
+                                        aggregate)) for problem in problems}
+    if cluster is not None:
+        ordered = sorted(tasks, key=_expected_seconds, reverse=True)
+        runs = cluster.run_tasks([(task,) for task in ordered], stop, function=ray_task)
+        workers = cluster.cpus
+    elif workers > 1:
+        ordered = sorted(tasks, key=_expected_seconds, reverse=True)
+        context = multiprocessing.get_context('spawn')
+        pool = ProcessPoolExecutor(max_workers=workers, mp_context=context,
+                                   initializer=_worker_init)
+        try:
+            runs = list(pool.map(run_task, ordered))
+        finally:  # on Ctrl-C: drop the runs not started, wait for the running ones
+            pool.shutdown(wait=True, cancel_futures=True)
+    else:
+        runs = [run_task(task) for task in tasks]
+    study = Study(algorithms, problems, seeds, evaluations, preset, scenarios, aggregate,
+                  workers, warm_start_rule, runs, rule,
+                  {problem: list(rule[problem].checks) for problem in problems})
+    study.wall_time_s = time.perf_counter() - start
+    if cluster is not None:
+        per_node: dict[str, int] = {}
+        for run in runs:
+            per_node[run.node] = per_node.get(run.node, 0) + 1
+        study.cluster = {'kind': 'ray', 'address': cluster.address or 'local',
+                         'cpus': cluster.cpus, 'nodes': cluster.nodes(),
+                         'runs_per_node': per_node}
+    for problem in problems:
+        for algorithm in algorithms:
+            costs = [r.best_cost for r in study.select(algorithm, problem)]
+            log(f'{problem:8s} {NAMES.get(algorithm, algorithm):12s} {seeds} seeds, median '
+                f'cost {cost_quantile(costs, 0.5):.4e}, best {min(costs):.4e}')
+    return study
+
+
+# --- statistics --------------------------------------------------------------------------------
+
+def best_after(run: StudyRun, episodes: int) -> float:
+    """Return the best cost known after the last iteration ending at or before ``episodes``."""
+    best = math.inf
+    for used, cost in zip(run.history_evaluations, run.history_cost):
+        if used > episodes:
+            break
+        best = cost
+    return best
+
+
+def cost_quantile(values: Sequence[float], q: float) -> float:
+    """
+    Return the ``q`` quantile of costs, linearly interpolated as numpy's default.
+
+    Where the interpolation would mix a real cost with a diverged, constrained or infinite one
+    (``>= DIVERGED_COST``) it returns the worse of the two, so a median between a stable and
+    a diverged run reads as diverged, never as a number between them.
+    """
+    ordered = np.sort(np.asarray(values, dtype=float).reshape(-1))
+    position = q * (ordered.size - 1)
+    low, high = ordered[int(math.floor(position))], ordered[int(math.ceil(position))]
+    if high >= DIVERGED_COST or low == high:
+        return float(high)
+    return float(low + (high - low) * (position - math.floor(position)))
+
+
+def tie_rounded(costs: np.ndarray, digits: int = TIE_DIGITS) -> np.ndarray:
+    """Return ``costs`` rounded to ``digits`` significant digits (ties for the tests)."""
+    return np.array([float(f'{c:.{digits - 1}e}') if math.isfinite(c) else c
+                     for c in np.asarray(costs, dtype=float).reshape(-1)]).reshape(np.shape(costs))
+
+
+def holm(p_values: Sequence[float]) -> list[float]:
+    """Return Holm's step-down adjusted p-values, in the order given."""
+    p = np.asarray(p_values, dtype=float)
+    order = np.argsort(p, kind='stable')
+    m = p.size
+    adjusted = np.empty(m)
+    running = 0.0
+    for rank, index in enumerate(order):
+        running = max(running, min(1.0, (m - rank) * p[index]))
+        adjusted[index] = running
+    return [float(v) for v in adjusted]
+
+
+@dataclass
+class RankTest:
+    """A Friedman test over blocks (seeds) and its Holm-corrected pairwise Wilcoxon tests."""
+
+    algorithms: list[str]
+    blocks: int
+    mean_ranks: dict[str, float]
+    statistic: float | None
+    p_value: float | None
+    pairs: list[dict[str, Any]]  # a, b, wins_a, wins_b, ties, p, p_holm, better
+
+    def ranking(self) -> list[str]:
+        """Return the algorithms by mean rank, best (lowest) first."""
+        return sorted(self.algorithms, key=lambda a: (self.mean_ranks[a], a))
+
+
+def rank_test(costs: dict[str, np.ndarray], digits: int = TIE_DIGITS) -> RankTest:
+    """
+    Friedman test of ``costs`` (algorithm -> cost per block, the same blocks) and the pairs.
+
+    Costs are compared to ``digits`` significant digits. Each pair gets a two-sided
+    Wilcoxon signed-rank test (``p = 1`` when every block ties), the ``m`` pairs' p-values
+    Holm-corrected; ``better`` names the pair's algorithm with the lower median difference
+    when ``p_holm < ALPHA``.
+    """
+    from scipy.stats import friedmanchisquare, rankdata, wilcoxon
+    algorithms = list(costs)
+    matrix = np.column_stack([tie_rounded(costs[a], digits) for a in algorithms])
+    ranks = np.apply_along_axis(rankdata, 1, matrix)
+    mean_ranks = {a: float(ranks[:, i].mean()) for i, a in enumerate(algorithms)}
+    statistic = p_value = None
+    if len(algorithms) >= 3 and matrix.shape[0] >= 2:
+        if np.all(matrix == matrix[:, :1]):
+            statistic, p_value = 0.0, 1.0
+        else:
+            test = friedmanchisquare(*matrix.T)
+            statistic, p_value = float(test.statistic), float(test.pvalue)
+    pairs = []
+    for i in range(len(algorithms)):
+        for j in range(i + 1, len(algorithms)):
+            a, b = matrix[:, i], matrix[:, j]
+            finite = np.isfinite(a) & np.isfinite(b)
+            difference = a[finite] - b[finite]
+            if not np.any(difference != 0):
+                p = 1.0
+            else:
+                p = float(wilcoxon(a[finite], b[finite]).pvalue)
+            pairs.append({'a': algorithms[i], 'b': algorithms[j],
+                          'wins_a': int(np.sum(a < b)), 'wins_b': int(np.sum(b < a)),
+                          'ties': int(np.sum(a == b)), 'p': p,
+                          'median_difference': float(np.median(a - b))})
+    for pair, adjusted in zip(pairs, holm([pair['p'] for pair in pairs])):
+        pair['p_holm'] = adjusted
+        pair['better'] = None
+        if adjusted < ALPHA and pair['median_difference'] != 0:
+            pair['better'] = pair['a'] if pair['median_difference'] < 0 else pair['b']
+    return RankTest(algorithms, matrix.shape[0], mean_ranks, statistic, p_value, pairs)
+
+
+def study_rank_test(study: Study, problems: Sequence[str] | None = None,
+                    digits: int = TIE_DIGITS) -> RankTest:
+    """Return ``rank_test`` over the study's seeds (blocks: every (problem, seed))."""
+    problems = list(problems or study.problems)
+    return rank_test({a: np.concatenate([[r.best_cost for r in study.select(a, p)]
+                                         for p in problems]) for a in study.algorithms}, digits)
+
+
+def seed_quantiles(runs: Sequence[StudyRun], points: int = CURVE_POINTS
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """
+    Return ``(episodes, median, q1, q3)`` of the best cost so far over the runs.
+
+    On a grid of episodes from 1 to the largest budget used; a run's best cost at ``x`` is
+    that of its last iteration ending at or before ``x`` (inf before its first), diverged
+    costs count as inf, so a quartile is finite only where enough runs have a stable best.
+    """
+    top = max(r.history_evaluations[-1] for r in runs)
+    episodes = np.unique(np.linspace(1, top, points).round())
+    curves = np.empty((len(runs), episodes.size))
+    for row, run in enumerate(runs):
+        used = np.asarray(run.history_evaluations)
+        cost = np.asarray(run.history_cost, dtype=float)
+        cost = np.where(cost >= DIVERGED_COST, np.inf, cost)
+        index = np.searchsorted(used, episodes, side='right') - 1
+        curves[row] = np.where(index >= 0, cost[np.maximum(index, 0)], np.inf)
+    q1, median, q3 = (np.array([cost_quantile(column, q) for column in curves.T])
+                      for q in (0.25, 0.5, 0.75))
+    return episodes, median, q1, q3
+
+
+# --- the report --------------------------------------------------------------------------------
+
+def _cost(value: float) -> str:
+    if not math.isfinite(value):
+        return 'none'
+    if value >= CONSTRAINED_COST:
+        return 'misses margins'
+    if value >= DIVERGED_COST:
+        return 'diverged'
+    return f'{value:.4e}'
+
+
+def _excess(value: float) -> str:
+    return 'n/a' if not math.isfinite(value) or value > 1e3 else f'{100 * value:.2g} %'
+
+
+def _phase(value: float) -> str:
+    return 'unstable' if value == -math.inf else f'{value:.1f} deg'
+
+
+def _p(value: float | None) -> str:
+    return 'n/a' if value is None else f'{value:.3g}'
+
+
+def _name(algorithm: str) -> str:
+    return NAMES.get(algorithm, algorithm)
+
+
+def _budgets(study: Study) -> list[int]:
+    return sorted({b for b in ANYTIME_EPISODES if b < study.evaluations} | {study.evaluations})
+
+
+def results_table(study: Study, problem: str) -> list[str]:
+    """Return the per-algorithm table of one problem (and the rule's row)."""
+    lines = ['| algorithm | evaluations per run | best | Q1 | median | Q3 | worst | median '
+             'excess over the best | stable best gains | phase margin (median) | wall time per '
+             'run (median) |', '|---|---|---|---|---|---|---|---|---|---|---|']
+    best = min(r.best_cost for r in study.runs if r.problem == problem)
+    for algorithm in study.algorithms:
+        runs = study.select(algorithm, problem)
+        costs = np.array([r.best_cost for r in runs])
+        q1, median, q3 = (cost_quantile(costs, q) for q in (0.25, 0.5, 0.75))
+        excess = median / best - 1.0
+        used = sorted({r.evaluations for r in runs})
+        used_text = (f'{used[0]:,}' if len(used) == 1 else f'{used[0]:,} to {used[-1]:,}')
+        stable = sum(r.stable for r in runs)
+        lines.append(f'| {_name(algorithm)} | {used_text} | {_cost(costs.min())} | {_cost(q1)} | '
+                     f'{_cost(median)} | {_cost(q3)} | {_cost(costs.max())} | {_excess(excess)} | '
+                     f'{stable} of {len(runs)} | '
+                     f'{_phase(-cost_quantile([-r.phase_margin_deg for r in runs], 0.5))} | '
+                     f'{np.median([r.wall_time_s for r in runs]):.3g} s |')
+    rule = study.rule[problem]
+    lines.append(f'| {_name("rule")} | 1 | {_cost(rule.best_cost)} | | | | | '
+                 f'{_excess(rule.best_cost / best - 1.0)} | {"yes" if rule.stable else "no"} | '
+                 f'{_phase(rule.phase_margin_deg)} | {rule.wall_time_s:.3g} s |')
+    return lines
+
+
+def anytime_table(study: Study, problem: str) -> list[str]:
+    """Return the median best cost after each anytime budget, per algorithm."""
+    budgets = _budgets(study)
+    lines = ['| algorithm | ' + ' | '.join(f'after {b:,}' for b in budgets) + ' |',
+             '|---|' + '---|' * len(budgets)]
+    for algorithm in study.algorithms:
+        runs = study.select(algorithm, problem)
+        cells = []
+        for budget in budgets:
+            cells.append(_cost(cost_quantile([best_after(r, budget) for r in runs], 0.5)))
+        lines.append(f'| {_name(algorithm)} | ' + ' | '.join(cells) + ' |')
+    return lines
+
+
+def rank_lines(test: RankTest) -> list[str]:
+    """Return the Friedman line, the mean ranks and the pairwise table of a ``RankTest``."""
+    ranking = test.ranking()
+    lines = ['Mean Friedman rank (1 = best) over ' f'{test.blocks} blocks: ' + ', '.join(
+        f'{_name(a)} {test.mean_ranks[a]:.2f}' for a in ranking) + '.', '']
+    if test.p_value is None:
+        lines += ['Friedman test: needs at least 3 algorithms and 2 seeds.', '']
+    else:
+        lines += [f'Friedman test: chi-square = {test.statistic:.2f}, p = {_p(test.p_value)}.',
+                  '']
+    lines += ['| pair | wins | losses | ties | Wilcoxon p | Holm p | better (Holm p < '
+              f'{ALPHA:g}) |', '|---|---|---|---|---|---|---|']
+    for pair in test.pairs:
+        better = _name(pair['better']) if pair['better'] else 'no difference found'
+        lines.append(f'| {_name(pair["a"])} vs {_name(pair["b"])} | {pair["wins_a"]} | '
+                     f'{pair["wins_b"]} | {pair["ties"]} | {_p(pair["p"])} | '
+                     f'{_p(pair["p_holm"])} | {better} |')
+    return lines
+
+
+def ranking_sentence(test: RankTest) -> str:
+    """Return the ranking as one sentence: by mean rank, '<' where Holm finds a difference."""
+    ranking = test.ranking()
+    better = {(p['a'], p['b']) if p['better'] == p['a'] else (p['b'], p['a'])
+              for p in test.pairs if p['better']}
+    parts = [_name(ranking[0])]
+    for previous, current in zip(ranking, ranking[1:]):
+        parts.append(('<' if (previous, current) in better else '~') + ' ' + _name(current))
+    return ' '.join(parts)
+
+
+def checks_table(study: Study, problem: str) -> list[str]:
+    """Return what the runs' best gains do on the perturbed and held-out scenarios."""
+    labels = study.check_labels[problem]
+    lines = ['| algorithm | tuned cost (median) | ' + ' | '.join(
+        f'{label}: diverged, MSE (median)' for label in labels) + ' |',
+        '|---|---|' + '---|' * len(labels)]
+    for algorithm in study.algorithms + ['rule']:
+        runs = study.select(algorithm, problem) if algorithm != 'rule' else [study.rule[problem]]
+        cells = [_cost(cost_quantile([r.best_cost for r in runs], 0.5))]
+        for label in labels:
+            diverged = np.mean([r.checks[label]['diverged_fraction'] for r in runs])
+            mse = np.array([r.checks[label]['mse_median'] for r in runs])
+            finite = mse[np.isfinite(mse)]
+            cells.append(f'{100 * diverged:.0f} %, '
+                         + (f'{np.median(finite):.3e}' if finite.size else 'all diverged'))
+        lines.append(f'| {_name(algorithm)} | ' + ' | '.join(cells) + ' |')
+    return lines
+
+
+def check_note(study: Study) -> str:
+    """Return the paragraph that says what the checks are."""
+    if study.scenarios:
+        return ("Each run's best gains on the set's held-out scenarios (its own Latin hypercube, "
+                'never seen by the tuner): the fraction of those episodes that diverged, and '
+                "the median over the runs of each run's median held-out MSE.")
+    return ("Each run's best gains on perturbed plants of the same path: every mass and inertia "
+            f'scaled by {" and ".join(f"{f:g}" for f in MASS_FACTORS)} (preset '
+            f'`{study.preset}` otherwise), and the held-out sample of `{HOLDOUT_SET}` on the '
+            'same path (the `realistic` loop: 0.25 N m torque limit, anti-windup, derivative '
+            'filter, noise, one sample of delay, masses 0.8-1.2x, start offsets). Cells: the '
+            'fraction of those episodes that diverged over all runs, and the median over the '
+            "runs of each run's median MSE there.")
+
+
+def where_run(study: Study) -> str:
+    """Return where the runs ran: worker processes here, or the Ray cluster's nodes."""
+    if study.cluster is not None:
+        per_node = ', '.join(f'{runs} on node {node[:8]}'
+                             for node, runs in sorted(study.cluster['runs_per_node'].items()))
+        return (f"one Ray task per run on {study.cluster['nodes']} node"
+                f"{'s' if study.cluster['nodes'] > 1 else ''} with {study.cluster['cpus']} "
+                f'CPUs: {per_node}')
+    return (f'{study.workers} worker process{"es" if study.workers > 1 else ""} on '
+            f'{os.cpu_count()} CPUs')
+
+
+def write_study_report(study: Study, output: Path, command: str = '') -> Path:
+    """Write ``report.md``, the convergence figures and ``study.json``; return the report."""
+    from diffdrive_pid.core.files import write_atomic, write_json_atomic
+    from diffdrive_pid.experiments import plots
+    output.mkdir(parents=True, exist_ok=True)
+    names = ', '.join(_name(a) for a in study.algorithms)
+    what = (f'the robust cost ({study.aggregate}) of the scenario set `{study.problems[0]}`'
+            if study.scenarios else f'eq 12 on the circle and the sine, preset `{study.preset}`')
+    lines = ['# The optimizer study', '',
+             f'{names} at an exact budget of {study.evaluations:,} episodes per run, seeds 0 to '
+             f'{study.seeds - 1}, on {what}, scored on the core model'
+             + (", every algorithm warm-started at the rule's gains" if study.warm_start_rule
+                else '') + '. '
+             f'Computed in {study.wall_time_s:.1f} s ({where_run(study)})'
+             + (f' by `{command}`' if command else '') + '; every number below is what that '
+             'run computed. Wall times per run are measured inside the workers, which share the '
+             'CPUs.', '']
+    pooled = study_rank_test(study)
+    lines += ['## The ranking', '']
+    for problem in study.problems:
+        test = study_rank_test(study, [problem])
+        lines.append(f'- {problem}: {ranking_sentence(test)} (Friedman p = {_p(test.p_value)})')
+    if len(study.problems) > 1:
+        lines.append(f'- both paths pooled ({pooled.blocks} blocks): {ranking_sentence(pooled)} '
+                     f'(Friedman p = {_p(pooled.p_value)})')
+    lines += ['', 'By mean Friedman rank of the final best cost, best first; `<` where the '
+              f'Holm-corrected Wilcoxon signed-rank test finds the pair different at {ALPHA:g}, '
+              '`~` where it does not. Costs equal to '
+              f'{TIE_DIGITS} significant digits count as ties. With costs compared to '
+              f'{PRINTED_DIGITS} significant digits (the precision of the tables below):', '']
+    for problem in study.problems:
+        test = study_rank_test(study, [problem], PRINTED_DIGITS)
+        lines.append(f'- {problem}: {ranking_sentence(test)} (Friedman p = {_p(test.p_value)})')
+    lines.append('')
+    for problem in study.problems:
+        figure = plots.quantile_band_figure(
+            output / f'convergence_{problem}.png',
+            {_name(a): seed_quantiles(study.select(a, problem)) for a in study.algorithms},
+            title=f'{problem}: best cost so far, median and quartiles over {study.seeds} seeds',
+            cap=DIVERGED_COST)
+        test = study_rank_test(study, [problem])
+        lines += [f'## {problem}', '', '### Final best cost over the seeds', '']
+        lines += results_table(study, problem)
+        lines += ['', '"median excess over the best": the median cost over the lowest cost any '
+                  'run found on this problem, minus 1. "stable best gains": both linearised '
+                  'loops (`core.margins`) stable on every nominal path of the problem; "phase '
+                  "margin\": the worse loop's. The rule is the no-search baseline "
+                  '(`core.rule`, one episode).', '',
+                  '### Anytime performance: median best cost after N episodes', '']
+        lines += anytime_table(study, problem)
+        lines += ['', 'The best cost after the last iteration that ended at or before N '
+                  'episodes (iterations differ in size between algorithms).', '',
+                  f'![convergence]({figure.name})', '',
+                  '### Friedman test and pairwise comparisons', '']
+        lines += rank_lines(test)
+        lines += ['', '### The best gains on perturbed and held-out scenarios', '',
+                  check_note(study), '']
+        lines += checks_table(study, problem)
+        lines += ['', 'Best gains of each algorithm (its best seed): ' + '; '.join(
+            f'{_name(a)} [' + ', '.join(f'{g:.4g}' for g in min(
+                study.select(a, problem), key=lambda r: r.best_cost).best_gains) + ']'
+            for a in study.algorithms) + '; rule [' + ', '.join(
+                f'{g:.4g}' for g in study.rule[problem].best_gains) + '].', '']
+    if len(study.problems) > 1:
+        lines += ['## Both paths pooled', '']
+        lines += rank_lines(pooled)
+        lines.append('')
+    path = output / 'report.md'
+    write_json_atomic(output / 'study.json', study_json(study))
+    write_atomic(path, '\n'.join(lines) + '\n')
+    return path
+
+
+def _plain(value: Any) -> Any:
+    """Return ``value`` with inf and NaN as ``None`` (JSON), recursively."""
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {key: _plain(item) for key, item in value.items()}
+    if isinstance(value, list):
+        return [_plain(item) for item in value]
+    return value
+
+
+def study_json(study: Study) -> dict:
+    """Return the study as a JSON-ready object: settings and every run."""
+    data = asdict(study)
+    data['rule'] = {problem: asdict(run) for problem, run in study.rule.items()}
+    return _plain(data)
+
+
+__all__ = ['best_after', 'check_study', 'cost_quantile', 'holm', 'parse_algorithms',
+           'rank_test', 'ranking_sentence', 'run_study', 'run_task', 'seed_quantiles',
+           'Study', 'study_rank_test', 'study_settings', 'StudyRun', 'StudyTask',
+           'STUDY_ALGORITHMS', 'write_study_report']

@@ -1,0 +1,179 @@
+# Copyright 2026 The diffdrive_pid Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+``controller``: the core's PID pair between ``/odom`` + ``/reference`` and ``/wheel_torques``.
+
+    controller [--preset NAME] [--config FILE] [--trajectory SHAPE] [--gains K x 6]
+               [--ros-args --params-file gains.yaml ...]
+
+Once it holds an ``/odom`` and a ``/reference`` with the same stamp it computes the errors
+(eqs 10, 11), steps both PIDs once and publishes ``/wheel_torques`` with that stamp, and, at the
+sample times (every ``substeps``-th step), ``/tracking_error``. A stamp it has already answered
+is answered again with the same message, without stepping the PIDs. A step stamped 0 starts an
+episode: the integrators and previous errors are cleared, as ``/controller/reset`` does.
+Non-finite input is logged and answered with zero torque (and NaN errors).
+
+Parameters, all changeable at any time and validated: ``velocity.kp/ki/kd`` (loop 1, on
+``e_d``), ``azimuth.kp/ki/kd`` (loop 2, on ``e_theta``) (finite, >= 0), ``distance_error``
+(``along`` | ``signed`` | ``unsigned``), ``torque_limit`` (N m per wheel, 0 = none),
+``antiwindup_strategy`` (``none`` | ``conditional_integration`` | ``back_calculation``),
+``tracking_time_constant`` (s, 0 = control_toolbox's rule), ``derivative_filter_time_constant``
+(s, 0 = none), ``sampling.dt``, ``sampling.substeps``.
+"""
+
+from __future__ import annotations
+
+import math
+
+from diffdrive_pid.core.control import PidPair
+from diffdrive_pid.core.errors import UsageError
+from diffdrive_pid.core.gains import check_gains, gain_error, gains_from_parameter_file
+from diffdrive_pid.core.scenario import config_dir, Scenario
+from diffdrive_pid.ros import messages
+from diffdrive_pid.ros.node_support import (CONTROLLER_SECTIONS, declare, describe, NON_NEGATIVE,
+                                            ScenarioParameters)
+from geometry_msgs.msg import PoseStamped
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.node import Node
+from std_srvs.srv import Trigger
+
+GAIN_PARAMETERS = ('velocity.kp', 'velocity.ki', 'velocity.kd',
+                   'azimuth.kp', 'azimuth.ki', 'azimuth.kd')  # the order of GAIN_NAMES
+DEFAULT_GAINS = tuple(gains_from_parameter_file(config_dir() / 'controller.yaml'))
+NAN_ERRORS = (math.nan,) * 4
+GAIN_TERMS = {'kp': 'proportional', 'ki': 'integral', 'kd': 'derivative'}
+GAIN_LOOPS = {'velocity': 'loop 1, on the distance error e_d',
+              'azimuth': 'loop 2, on the heading error e_theta'}
+
+
+def gain_descriptor(parameter: str, value: float):
+    """Return the descriptor of one gain (``velocity.kp`` ...): a double >= 0, its own."""
+    loop, term = parameter.split('.')
+    return describe(parameter, float(value), f'{GAIN_TERMS[term]} gain of the {loop} PID '
+                    f'({GAIN_LOOPS[loop]}); finite', NON_NEGATIVE)
+
+
+class ControllerNode(Node):
+    """The velocity and azimuth PIDs of ``core.control.PidPair`` as a node."""
+
+    def __init__(self, scenario: Scenario | None = None, gains=DEFAULT_GAINS,
+                 name: str = 'controller', **kwargs) -> None:
+        super().__init__(name, **kwargs)
+        self.scenario_parameters = ScenarioParameters(self, scenario or Scenario(),
+                                                      CONTROLLER_SECTIONS)
+        for parameter, value in zip(GAIN_PARAMETERS, check_gains(list(gains))):
+            declare(self, parameter, value, gain_descriptor(parameter, value))
+        values = [self.get_parameter(p).value for p in GAIN_PARAMETERS]
+        for parameter, value in zip(GAIN_PARAMETERS, values):
+            problem = gain_error(parameter, value)
+            if problem:
+                raise UsageError(f'{name}: {problem}')
+        scenario = self.scenario_parameters.scenario
+        self.pair = PidPair(values, h=scenario.control_dt, controller=scenario.controller)
+        self._take_sampling(scenario)
+        warm_up = PidPair(values)  # compile the jitted calls now, not at the first sample
+        warm_up.errors(0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+        warm_up.step(0.0, 0.0)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.add_post_set_parameters_callback(self._on_parameters_set)
+
+        self.torque_publisher = self.create_publisher(
+            messages.Float64MultiArray, messages.TORQUE_TOPIC, messages.CONTROL_QOS)
+        self.error_publisher = self.create_publisher(
+            messages.Float64MultiArray, messages.ERROR_TOPIC, messages.STREAM_QOS)
+        self.create_subscription(messages.Odometry, messages.ODOM_TOPIC, self._on_odom,
+                                 messages.STREAM_QOS)
+        self.create_subscription(PoseStamped, messages.REFERENCE_TOPIC, self._on_reference,
+                                 messages.CONTROL_QOS)
+        self.create_service(Trigger, '~/reset', self._on_reset)
+        self.torque_writer = messages.LabelledArrayWriter(messages.TORQUE_LABELS)
+        self.error_writer = messages.LabelledArrayWriter(messages.ERROR_LABELS)
+        self.pose = None
+        self.reference = None
+        self.answered = None  # (stamp, torques, errors) of the last step answered
+
+    def _take_sampling(self, scenario: Scenario) -> None:
+        self.control_dt = scenario.control_dt
+        self.substeps = scenario.sampling.substeps
+        self.pair.h = scenario.control_dt
+        self.pair.configure(scenario.controller)
+
+    # --- parameters -------------------------------------------------------------------------
+
+    def _on_set_parameters(self, parameters) -> SetParametersResult:
+        for parameter in parameters:
+            if parameter.name in GAIN_PARAMETERS:
+                problem = gain_error(parameter.name, parameter.value)
+                if problem:
+                    return SetParametersResult(successful=False, reason=problem)
+        return self.scenario_parameters.check(parameters) or SetParametersResult(successful=True)
+
+    def _on_parameters_set(self, parameters) -> None:
+        for parameter in parameters:
+            if parameter.name in GAIN_PARAMETERS:
+                self.pair.gains[GAIN_PARAMETERS.index(parameter.name)] = float(parameter.value)
+        if self.scenario_parameters.commit(parameters):
+            self._take_sampling(self.scenario_parameters.scenario)
+
+    # --- callbacks --------------------------------------------------------------------------
+
+    def _on_reset(self, request, response):
+        self.pair.reset()
+        self.pose = self.reference = self.answered = None
+        response.success = True
+        response.message = 'controller reset'
+        return response
+
+    def _on_odom(self, msg) -> None:
+        self.pose = messages.read_pose(msg)
+        if self.reference is not None and self.reference[0] == self.pose[0]:
+            self._answer(resend=True)
+
+    def _on_reference(self, msg) -> None:
+        self.reference = messages.read_pose(msg)
+        if self.pose is not None and self.pose[0] == self.reference[0]:
+            self._answer(resend=False)
+
+    def _answer(self, resend: bool) -> None:
+        """
+        Answer the step both inputs are stamped with.
+
+        A step already answered is answered again only when its ``/odom`` comes again (the
+        simulator's retry), so that each retry gets one answer.
+        """
+        stamp = self.pose[0]
+        if self.answered is None or self.answered[0] != stamp:
+            self.answered = (stamp,) + self._control(stamp)
+        elif not resend:
+            return
+        _, torques, errors = self.answered
+        self.torque_publisher.publish(self.torque_writer.message(torques, stamp))
+        index = messages.step_index(stamp, self.control_dt)
+        if index is None or index % self.substeps == 0:
+            self.error_publisher.publish(self.error_writer.message(errors, stamp))
+
+    def _control(self, stamp: int) -> tuple[tuple, tuple]:
+        _, x, y, theta = self.pose
+        _, x_d, y_d, theta_d = self.reference
+        if not all(map(math.isfinite, (x, y, theta, x_d, y_d, theta_d))):
+            self.get_logger().warning(
+                f'non-finite input at t = {stamp * 1e-9:.4f} s (pose {x}, {y}, {theta}; '
+                f'reference {x_d}, {y_d}, {theta_d}): answering zero torque',
+                throttle_duration_sec=2.0)
+            return (0.0, 0.0), NAN_ERRORS
+        if stamp == 0:
+            self.pair.reset()
+        errors = self.pair.errors(x, y, theta, x_d, y_d, theta_d)
+        return self.pair.step(errors[3], errors[2]), errors

@@ -1,0 +1,818 @@
+# Copyright 2026 The diffdrive_pid Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The node graph as a library: the three nodes in one process, and a client that runs episodes.
+
+    with InProcessGraph(scenario) as graph:           # simulator + controller + trajectory
+        client = graph.client()                        # shares the graph's executor
+        record = client.run([158.51, 30.15, 3.4, 51.19, 196.89, 0.65])
+
+``EpisodeClient`` works on any running graph (the same process or others): it pushes its
+scenario to the three nodes' parameters, sets the gains through the controller's parameter
+service, resets the controller and then the simulator, collects the true pose
+(``/simulator/ground_truth``) and ``/reference`` at the sample times, the controller's ``e_d``
+(``/tracking_error``) and the applied torques (``/joint_states``) until the episode is
+complete or has diverged, and returns the ``evaluate --json`` object computed by
+``core.metrics.metrics_from_traces``. Everything runs on
+one executor driven by ``spin_once`` loops: pass the caller's executor to share one thread.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Callable, Sequence
+
+from diffdrive_pid.core.control import distance_error_mode, tracking_errors
+from diffdrive_pid.core.errors import RunFailure
+from diffdrive_pid.core.gains import gain_error
+from diffdrive_pid.core.metrics import metrics_from_traces, sample_diverged
+from diffdrive_pid.core.references import reference
+from diffdrive_pid.core.scenario import quote, Scenario
+from diffdrive_pid.ros import messages
+from diffdrive_pid.ros.controller import ControllerNode, DEFAULT_GAINS, GAIN_PARAMETERS
+from diffdrive_pid.ros.node_support import (CONTROLLER_SECTIONS, make_executor,
+                                            scenario_parameters, scenario_with_parameters,
+                                            SIMULATOR_SECTIONS, TRAJECTORY_SECTIONS)
+from diffdrive_pid.ros.simulator import SimulatorNode
+from diffdrive_pid.ros.trajectory import TrajectoryNode
+import numpy as np
+import rclpy
+from rclpy.logging import LoggingSeverity
+from rclpy.parameter import Parameter, parameter_value_to_python
+from rclpy.parameter_client import AsyncParameterClient
+from std_srvs.srv import Trigger
+
+NODE_SECTIONS = {'simulator': SIMULATOR_SECTIONS, 'controller': CONTROLLER_SECTIONS,
+                 'trajectory': TRAJECTORY_SECTIONS}
+NODE_NAMES = tuple(NODE_SECTIONS)
+# Where a graph has exactly one endpoint: (publisher | server, name, the node that owns it).
+# A second simulator (or controller, trajectory node) on the domain would mix two episodes.
+SINGLE_ENDPOINTS = (
+    ('publisher', messages.CLOCK_TOPIC, 'simulator'),
+    ('publisher', messages.ODOM_TOPIC, 'simulator'),
+    ('publisher', messages.GROUND_TRUTH_TOPIC, 'simulator'),
+    ('publisher', messages.JOINT_STATES_TOPIC, 'simulator'),
+    ('publisher', messages.EPISODE_END_TOPIC, 'simulator'),
+    ('server', messages.SIMULATOR_RESET, 'simulator'),
+    ('publisher', messages.TORQUE_TOPIC, 'controller'),
+    ('publisher', messages.ERROR_TOPIC, 'controller'),
+    ('server', messages.CONTROLLER_RESET, 'controller'),
+    ('publisher', messages.REFERENCE_TOPIC, 'trajectory'))
+MISSING_TOPICS = {'truth': '/simulator/ground_truth', 'reference': '/reference',
+                  'distance_error': '/tracking_error', 'torques': '/joint_states'}
+UNKNOWN_NAMESPACE, UNKNOWN_NODE = '_NODE_NAMESPACE_UNKNOWN_', '_NODE_NAME_UNKNOWN_'  # rmw's
+NAME_WAIT = 2.0  # how long a duplicate's owner may stay unnamed before it is shown so, s
+SPIN_PERIOD = 0.05  # longest single spin_once wait while polling, s
+# Wait for samples in flight this long after the end and after the last one [s]. Two graphs
+# of three processes each on 2 CPUs delivered samples more than 1 s late (bench_cluster.py
+# (d) lost 285-577 of them at 1 s, none at 10 s); a real loss is said this much later.
+END_GRACE = 5.0
+
+
+class GraphError(RunFailure):
+    """The node graph is missing a node or stopped answering (a one-line message)."""
+
+
+class EpisodeInterrupted(GraphError):
+    """The caller's stop request (e.g. SIGINT) ended the wait."""
+
+
+def namespace_options(namespace: str) -> dict:
+    """Return the node options that move a node, and its ``/clock``, under ``namespace``."""
+    if not namespace:
+        return {}
+    return {'namespace': namespace,
+            'cli_args': ['--ros-args', '-r', f'{messages.CLOCK_TOPIC}:={namespace}/clock']}
+
+
+class InProcessGraph:
+    """
+    The simulator, controller and trajectory nodes of one scenario in this process, lockstep.
+
+    Initialises rclpy if nobody has (and shuts it down on ``close``). ``executor`` (an
+    events executor, else single-threaded, see ``make_executor``) drives all nodes: add
+    others with ``add_node`` and spin with ``spin_once``; ``client()`` returns an
+    ``EpisodeClient`` on the same executor. ``quiet`` logs only the nodes' errors (the
+    per-episode divergence warnings are left to the caller). ``namespace`` (e.g.
+    ``/tuner_graph``) puts every name, ``/clock`` included, under it, so this graph cannot
+    talk to another one on the same ROS domain. ``plant`` ``mujoco`` starts
+    ``mujoco_simulator``'s node instead of ``simulator``'s. Use as a context manager.
+    """
+
+    def __init__(self, scenario: Scenario, gains: Sequence[float] = DEFAULT_GAINS,
+                 mode: str = 'lockstep', autostart: bool = False, executor=None,
+                 quiet: bool = False, namespace: str = '', plant: str = 'model') -> None:
+        self.scenario = scenario
+        self._owns_rclpy = not rclpy.ok()
+        if self._owns_rclpy:
+            rclpy.init()
+        self._extra_nodes = []
+        self.namespace = namespace.rstrip('/')
+        options = namespace_options(self.namespace)
+        simulator = SimulatorNode
+        if plant == 'mujoco':
+            from diffdrive_pid.ros.mujoco_simulator import MujocoSimulatorNode as simulator
+        self.simulator = simulator(scenario, mode=mode, autostart=autostart, **options)
+        self.controller = ControllerNode(scenario, gains=gains, **options)
+        self.trajectory = TrajectoryNode(scenario, **options)
+        self._owns_executor = executor is None
+        self.executor = executor if executor is not None else make_executor()
+        self._quiet = quiet
+        for node in self.nodes:
+            if quiet:  # for a caller that reports the episodes itself, e.g. the tuner
+                node.get_logger().set_level(LoggingSeverity.ERROR)
+            self.executor.add_node(node)
+
+    @property
+    def nodes(self) -> tuple:
+        """Return the graph's three nodes: ``(simulator, controller, trajectory)``."""
+        return self.simulator, self.controller, self.trajectory
+
+    def add_node(self, node) -> None:
+        """Let the graph's executor drive ``node`` too."""
+        if node not in self.executor.get_nodes():
+            self.executor.add_node(node)
+
+    def spin_once(self, timeout: float = 0.0) -> None:
+        """Process at most one round of ready work, waiting up to ``timeout`` seconds."""
+        self.executor.spin_once(timeout_sec=timeout)
+
+    def client(self, node=None, **kwargs) -> 'EpisodeClient':
+        """Return an ``EpisodeClient`` for this graph (on a new node unless one is given)."""
+        if node is None:
+            node = rclpy.create_node('episode_client', **namespace_options(self.namespace))
+            self._extra_nodes.append(node)
+        return EpisodeClient(node, self.scenario, executor=self.executor, **kwargs)
+
+    def close(self) -> None:
+        """Destroy the nodes (and the executor and rclpy if this graph created them)."""
+        for node in self._extra_nodes + list(self.nodes):
+            if self._quiet and node in self.nodes:
+                # levels belong to the logger's name, process-wide: give it back
+                node.get_logger().set_level(LoggingSeverity.UNSET)
+            try:
+                self.executor.remove_node(node)
+            except Exception:  # already removed or the executor is gone
+                pass
+            node.destroy_node()
+        self._extra_nodes = []
+        if self._owns_executor:
+            self.executor.shutdown()
+        if self._owns_rclpy and rclpy.ok():
+            rclpy.shutdown()
+
+    def __enter__(self) -> 'InProcessGraph':
+        """Return the graph."""
+        return self
+
+    def __exit__(self, *exc) -> None:
+        """Close the graph."""
+        self.close()
+
+
+class SampleCollection:
+    """
+    The samples of one episode as they arrive, by sample (or control step) index.
+
+    The true pose (``/simulator/ground_truth``) and the reference (``/reference``) at each
+    sample give the errors the metrics use; ``/tracking_error`` gives the controller's own
+    ``e_d`` (what it saw), and ``/joint_states`` the torques the plant applied at each control
+    step (see ``EpisodeClient``).
+    """
+
+    def __init__(self, scenario: Scenario) -> None:
+        self.scenario = scenario
+        self.dt = scenario.sampling.dt
+        self.control_dt = scenario.control_dt
+        self.substeps = scenario.sampling.substeps
+        self.t_end = scenario.trajectory.t_end
+        self.mode = distance_error_mode(scenario.distance_error)
+        self.n = scenario.n_steps + 1
+        self.n_applied = scenario.n_steps * self.substeps
+        self.truth = np.full((self.n, 3), np.nan)
+        self.reference = np.full((self.n, 3), np.nan)
+        self.distance_error = np.full(self.n, np.nan)
+        self.errors = np.full((self.n, 4), np.nan)  # from truth and reference, once both came
+        self.torques = np.full((max(self.n_applied, 1), 2), np.nan)
+        self.have = {name: np.zeros(size, dtype=bool) for name, size in (
+            ('truth', self.n), ('reference', self.n), ('distance_error', self.n),
+            ('torques', max(self.n_applied, 1)))}
+        self.open = dict.fromkeys(self.have, False)
+        self.received = 0
+        self.diverged_at: int | None = None
+        self.number: int | None = None
+        self.notes: dict[str, str] = {}  # topic: the first non-finite value received on it
+        self.filled = {'reference': 0, 'distance_error': 0}  # by fill_late (real time)
+
+    def _index(self, kind: str, stamp: int) -> int | None:
+        # Messages of the previous episode still in flight come before this one's t = 0.
+        self.open[kind] = self.open[kind] or stamp == 0
+        if not self.open[kind]:
+            return None
+        if kind == 'torques':
+            index = messages.step_index(stamp, self.control_dt)
+            size = self.n_applied
+        else:
+            index = messages.step_index(stamp, self.dt)
+            size = self.n
+        if index is None or index >= size:
+            return None
+        self.received += not self.have[kind][index]
+        self.have[kind][index] = True
+        return index
+
+    def _note(self, topic: str, stamp: int, values: Sequence[float]) -> None:
+        """Remember the first non-finite ``values`` received on ``topic`` (why it diverged)."""
+        if topic not in self.notes and not all(map(np.isfinite, values)):
+            shown = ', '.join(repr(float(v)) for v in values)
+            self.notes[topic] = f'received non-finite {topic} [{shown}] at t = ' \
+                                f'{stamp * 1e-9:.4f} s'
+
+    def add_truth(self, stamp: int, x: float, y: float, theta: float) -> None:
+        """Take the true pose of a sample (``/simulator/ground_truth``)."""
+        index = self._index('truth', stamp)
+        if index is not None:
+            self.truth[index] = x, y, theta
+            self._check(index)
+
+    def add_reference(self, stamp: int, x: float, y: float, theta: float) -> None:
+        """Take the desired pose of a sample (``/reference``)."""
+        index = self._index('reference', stamp)
+        if index is not None:
+            self._note('/reference', stamp, (x, y, theta))
+            self.reference[index] = x, y, theta
+            self._check(index)
+
+    def add_distance_error(self, stamp: int, distance_error: float,
+                           values: Sequence[float] = ()) -> None:
+        """Take the controller's ``e_d`` of a sample (of ``values``, its ``/tracking_error``)."""
+        index = self._index('distance_error', stamp)
+        if index is not None:
+            self._note('/tracking_error', stamp, tuple(values) or (distance_error,))
+            self.distance_error[index] = distance_error
+
+    def add_torques(self, stamp: int, tau_right: float, tau_left: float) -> None:
+        """Take the torques applied over a control step (``/joint_states`` efforts)."""
+        index = self._index('torques', stamp)
+        if index is not None:
+            self._note('/joint_states efforts', stamp, (tau_right, tau_left))
+            self.torques[index] = tau_right, tau_left
+
+    def _check(self, index: int) -> None:
+        """Once a sample has its true pose and its reference: its errors, and divergence."""
+        if self.have['truth'][index] and self.have['reference'][index]:
+            self.errors[index] = tracking_errors(*self.truth[index], *self.reference[index],
+                                                 self.mode)
+            error_x, error_y, error_theta, _ = self.errors[index]
+            if sample_diverged(error_x, error_y, error_theta) and \
+                    (self.diverged_at is None or index < self.diverged_at):
+                self.diverged_at = index
+
+    def needed(self, end: dict | None) -> dict[str, int]:
+        """
+        Return how many leading entries of each kind the metrics need.
+
+        Everything; up to and including the first diverged sample ``k`` (its ``e_d`` and the
+        torques from its step on are not used); or, when the simulator ended the episode on a
+        non-finite pose at sample ``k``, the ``k`` samples before it (sample ``k`` is NaN) and
+        the torques it applied.
+        """
+        if self.diverged_at is not None:
+            k = self.diverged_at
+            return {'truth': k + 1, 'reference': k + 1, 'distance_error': k,
+                    'torques': k * self.substeps}
+        if end is not None and end['reason'] == 'diverged':
+            k = min(int(end['sample']), self.n - 1)
+            applied = min(k * self.substeps, int(end.get('steps', 0)))
+            return {'truth': k, 'reference': k, 'distance_error': k, 'torques': applied}
+        return {'truth': self.n, 'reference': self.n, 'distance_error': self.n,
+                'torques': self.n_applied}
+
+    def complete(self, end: dict | None) -> bool:
+        """Return True when every sample the metrics need has arrived."""
+        if self.diverged_at is None and (end is None or end['reason'] != 'diverged'):
+            return self.received == 3 * self.n + self.n_applied  # without array scans
+        return self.missing(end) == 0
+
+    def missing(self, end: dict | None) -> int:
+        """Count the samples the metrics still wait for."""
+        return int(sum(count - self.have[kind][:count].sum()
+                       for kind, count in self.needed(end).items()))
+
+    def fill_late(self, end: dict | None) -> bool:
+        """
+        Real time ran late: fill what a late graph skipped, if that is all that is missing.
+
+        When the plant held stale torques (``end['stale_torques'] > 0``), the controller may
+        have skipped a step (a newer ``/odom`` came before the ``/reference`` it waited for):
+        its ``e_d`` of such a sample is held from the sample before, as its torque was, and a
+        ``/reference`` that did not come is the core's table (what the trajectory node sends).
+        The true poses and the applied torques must all be there. Each kind fills at most
+        ``stale_torques`` samples; returns True when the episode can be scored.
+        """
+        stale = 0 if end is None else int(end.get('stale_torques', 0))
+        needed = self.needed(end)
+        absent = {kind: np.flatnonzero(~self.have[kind][:count])
+                  for kind, count in needed.items()}
+        if not stale or absent['truth'].size or absent['torques'].size or \
+                max(absent['reference'].size, absent['distance_error'].size) > stale:
+            return False
+        if absent['reference'].size:
+            table = reference(self.scenario.trajectory, self.scenario.control_times())
+            for index in absent['reference']:
+                step = index * self.substeps
+                yaw = messages.quaternion_to_yaw(*messages.yaw_to_quaternion(table.theta[step]))
+                self.reference[index] = table.x[step], table.y[step], yaw
+                self.have['reference'][index] = True
+                self._check(index)
+        for index in absent['distance_error']:
+            self.distance_error[index] = self.distance_error[index - 1] if index else 0.0
+            self.have['distance_error'][index] = True
+        self.filled = {kind: int(absent[kind].size) for kind in ('reference', 'distance_error')}
+        self.received += sum(self.filled.values())
+        return self.missing(end) == 0
+
+    def missing_detail(self, end: dict | None) -> str:
+        """Say which samples are missing: per kind, how many and the first one."""
+        parts = []
+        for kind, count in self.needed(end).items():
+            absent = np.flatnonzero(~self.have[kind][:count])
+            if absent.size:
+                topic = MISSING_TOPICS[kind]
+                unit = 'control step' if kind == 'torques' else 'sample'
+                parts.append(f'{absent.size} on {topic} (first: {unit} {absent[0]})')
+        return ', '.join(parts)
+
+    def last_time(self) -> float:
+        """Return the time of the last sample received (0 if none)."""
+        have = np.flatnonzero(self.have['truth'])
+        return float(have[-1]) * self.dt if have.size else 0.0
+
+    def record(self, end: dict | None) -> tuple[dict, dict]:
+        """Return the metrics object and the traces of the samples used."""
+        needed = self.needed(end)
+        m = needed['truth']
+        errors = self.errors[:m].copy()
+        theta = self.truth[:m, 2].copy()
+        if self.diverged_at is None and end is not None and end['reason'] == 'diverged':
+            m += 1  # sample k: the simulator's non-finite pose
+            errors = np.vstack([errors, np.full((1, 4), np.nan)])
+            theta = np.append(theta, np.nan)
+        distance_error = self.distance_error[:m]
+        torques = self.torques[:needed['torques']]
+        scenario = self.scenario
+        record = metrics_from_traces(errors[:, 0], errors[:, 1], errors[:, 2], theta, self.dt,
+                                     self.t_end, distance_error, torques,
+                                     scenario.saturation_limit, scenario.cost.effort_weight,
+                                     scenario.cost.smoothness_weight)
+        traces = {'t': np.arange(m) * self.dt, 'e_x': errors[:, 0], 'e_y': errors[:, 1],
+                  'e_theta': errors[:, 2], 'e_d': distance_error.copy(), 'theta': theta,
+                  'tau_right': torques[:, 0].copy(), 'tau_left': torques[:, 1].copy()}
+        return record, traces
+
+
+def late_note(end: dict, filled: dict) -> str:
+    """Say how late a real-time episode ran and what its scoring had to fill in."""
+    late = end.get('max_late_s')
+    text = (f'real time ran late: {end["stale_torques"]} of {end["steps"]} steps held a '
+            'stale torque' + (f', at worst {late * 1e3:.1f} ms behind' if late else ''))
+    if filled['distance_error']:
+        text += (f'; {filled["distance_error"]} /tracking_error samples the controller '
+                 'skipped were held from the sample before')
+    if filled['reference']:
+        text += f'; {filled["reference"]} /reference samples taken from the core\'s table'
+    return text
+
+
+class EpisodeClient:
+    """
+    Run lockstep (or real-time) episodes on a running node graph from ``node``.
+
+    ``scenario`` is pushed to the nodes' parameters by ``wait_for_graph`` (``None``: adopt the
+    running simulator's and controller's). ``executor`` drives ``node`` (and, in one process,
+    the graph): the caller's, or a new one when ``None``. ``timeout`` bounds one episode in
+    wall seconds; ``stall_timeout`` is how long an episode or a service call may go without
+    progress before the graph is declared broken. Failures raise ``GraphError``; ``stop`` (an
+    object with ``requested`` and ``reason``, e.g. ``diffdrive_pid.tuning.stop.StopSignals``)
+    ends any wait with ``EpisodeInterrupted`` once it is requested.
+    """
+
+    def __init__(self, node, scenario: Scenario | None = None, executor=None,
+                 timeout: float = 60.0, stall_timeout: float = 5.0, stop=None) -> None:
+        self.node = node
+        self.stop = stop
+        self.scenario = scenario
+        self.timeout = float(timeout)
+        self.stall_timeout = float(stall_timeout)
+        self._owns_executor = executor is None
+        self.executor = make_executor(context=node.context) if executor is None else executor
+        if node not in self.executor.get_nodes():
+            self.executor.add_node(node)
+        self._subscriptions = [
+            node.create_subscription(messages.Float64MultiArray, messages.ERROR_TOPIC,
+                                     self._on_error, messages.STREAM_QOS),
+            node.create_subscription(messages.Odometry, messages.ODOM_TOPIC, self._on_odom,
+                                     messages.STREAM_QOS),
+            node.create_subscription(messages.String, messages.EPISODE_END_TOPIC, self._on_end,
+                                     messages.CONTROL_QOS),
+            node.create_subscription(messages.Odometry, messages.GROUND_TRUTH_TOPIC,
+                                     self._on_truth, messages.STREAM_QOS),
+            node.create_subscription(messages.PoseStamped, messages.REFERENCE_TOPIC,
+                                     self._on_reference, messages.STREAM_QOS),
+            node.create_subscription(messages.JointState, messages.JOINT_STATES_TOPIC,
+                                     self._on_joint_states, messages.STREAM_QOS)]
+        self._resets = {'simulator': node.create_client(Trigger, messages.SIMULATOR_RESET),
+                        'controller': node.create_client(Trigger, messages.CONTROLLER_RESET)}
+        before = set(node.clients)
+        self._parameters = {name: AsyncParameterClient(node, name) for name in NODE_NAMES}
+        self._parameter_service_clients = [c for c in node.clients if c not in before]
+        self._collection: SampleCollection | None = None
+        self._ends: dict[int, dict] = {}
+        self._odom_at = 0.0
+        self._started = 0.0
+        self._ready = False
+        self.ignored_ends = 0  # malformed /simulator/episode_end messages ignored
+        self.original_gains: list[float] | None = None  # the controller's, before our first
+        self.last_traces: dict | None = None
+        self.last_episode: dict | None = None
+
+    # --- subscriptions ----------------------------------------------------------------------
+
+    def _on_error(self, msg) -> None:
+        if self._collection is None:
+            return
+        try:
+            stamp, values = messages.read_labelled_array(msg, messages.ERROR_LABELS)
+        except messages.MessageError:
+            return
+        if stamp is not None:
+            self._collection.add_distance_error(stamp, values[3], values)
+
+    def _on_odom(self, msg) -> None:
+        self._odom_at = time.monotonic()
+
+    def _on_truth(self, msg) -> None:
+        if self._collection is not None:
+            self._collection.add_truth(*messages.read_pose(msg))
+
+    def _on_reference(self, msg) -> None:
+        if self._collection is not None:
+            self._collection.add_reference(*messages.read_pose(msg))
+
+    def _on_joint_states(self, msg) -> None:
+        if self._collection is None:
+            return
+        try:
+            self._collection.add_torques(*messages.read_wheel_efforts(msg))
+        except messages.MessageError:
+            return
+
+    def _on_end(self, msg) -> None:
+        try:
+            end = messages.read_episode_end(msg)
+        except messages.MessageError as error:  # untrusted input: say so, keep going
+            self.ignored_ends += 1
+            self.node.get_logger().warning(f'ignoring /simulator/episode_end: {error}',
+                                           throttle_duration_sec=2.0)
+            return
+        self._ends[end['episode']] = end
+
+    # --- waiting ----------------------------------------------------------------------------
+
+    def _spin_until(self, done: Callable[[], bool], timeout: float) -> bool:
+        """Spin the executor until ``done()`` or ``timeout`` seconds; returns ``done()``."""
+        deadline = time.monotonic() + timeout
+        while not done():
+            if self.stop is not None and self.stop.requested:
+                raise EpisodeInterrupted(self.stop.reason or 'interrupted')
+            remaining = deadline - time.monotonic()
+            if remaining <= 0:
+                return done()
+            self.executor.spin_once(timeout_sec=min(SPIN_PERIOD, remaining))
+        return True
+
+    def _result(self, future, what: str):
+        if not self._spin_until(future.done, self.stall_timeout):
+            raise GraphError(f'{what}: no answer within {self.stall_timeout:g} s '
+                             f'({self._presence()})')
+        if future.exception() is not None:
+            raise GraphError(f'{what}: {future.exception()}')
+        return future.result()
+
+    def _full(self, name: str) -> str:
+        """Return the full name of graph node ``name`` in the client's namespace."""
+        return f'{self.node.get_namespace().rstrip("/")}/{name}'
+
+    def _presence(self) -> str:
+        names = {f'{namespace.rstrip("/")}/{name}'
+                 for name, namespace in self.node.get_node_names_and_namespaces()}
+        missing = [self._full(name) for name in NODE_NAMES if self._full(name) not in names]
+        return f'missing node{"s" if len(missing) > 1 else ""}: {", ".join(missing)}' \
+            if missing else 'all three nodes are in the graph'
+
+    def duplicates(self) -> str:
+        """
+        Return what has more than one publisher or server where one is expected ('' if none).
+
+        Names the nodes behind each (``SINGLE_ENDPOINTS``), e.g. ``2 publishers of /odom
+        (/simulator, /simulator)``.
+        """
+        node = self.node
+        found = []
+        for kind, name, _ in SINGLE_ENDPOINTS:
+            if kind == 'publisher':
+                resolved = node.resolve_topic_name(name)
+                count = node.count_publishers(resolved)
+            else:
+                resolved = node.resolve_service_name(name)
+                count = node.count_services(resolved)
+            if count > 1:
+                found.append(f'{count} {kind}s of {resolved} '
+                             f'({", ".join(self._owners(kind, resolved))})')
+        return '; '.join(found)
+
+    def _owners(self, kind: str, resolved: str) -> list[str]:
+        """Return the full names of the nodes with a publisher or server of ``resolved``."""
+        node = self.node
+        if kind == 'publisher':
+            pairs = [(info.node_namespace, info.node_name)
+                     for info in node.get_publishers_info_by_topic(resolved)]
+        else:
+            pairs = [(namespace, name) for name, namespace in
+                     node.get_node_names_and_namespaces()
+                     if any(service == resolved for service, _ in
+                            node.get_service_names_and_types_by_node(name, namespace))]
+        return sorted(f'{namespace.rstrip("/")}/{name}' for namespace, name in pairs)
+
+    def _refuse_duplicates(self, when: str) -> None:
+        duplicates = self.duplicates()
+        if UNKNOWN_NODE in duplicates:  # its endpoints came before its name: give it a moment
+            deadline = time.monotonic() + NAME_WAIT
+            while UNKNOWN_NODE in duplicates and time.monotonic() < deadline:
+                self.executor.spin_once(timeout_sec=SPIN_PERIOD)
+                duplicates = self.duplicates()
+            duplicates = duplicates.replace(f'{UNKNOWN_NAMESPACE}/{UNKNOWN_NODE}',
+                                            '<a node not yet named>')
+        if duplicates:
+            raise GraphError(f'{when}: more than one graph answers here: {duplicates}; stop '
+                             'the extra nodes, or give each graph its own namespace or '
+                             'ROS_DOMAIN_ID')
+
+    def wait_for_graph(self, timeout: float = 10.0) -> Scenario:
+        """
+        Wait for the three nodes, then push the scenario to them; returns the scenario.
+
+        Raises ``GraphError`` naming what is missing after ``timeout`` seconds.
+        """
+        topic, service = self.node.resolve_topic_name, self.node.resolve_service_name
+        subscriptions = self._subscriptions
+        needs = [
+            ('simulator', f'service {service(messages.SIMULATOR_RESET)}',
+             self._resets['simulator'].service_is_ready),
+            ('simulator', f'topic {topic(messages.ODOM_TOPIC)}',
+             lambda: subscriptions[1].get_publisher_count() > 0),
+            ('controller', f'service {service(messages.CONTROLLER_RESET)}',
+             self._resets['controller'].service_is_ready),
+            ('controller', f'topic {topic(messages.ERROR_TOPIC)}',
+             lambda: subscriptions[0].get_publisher_count() > 0),
+            ('simulator', f'topic {topic(messages.GROUND_TRUTH_TOPIC)}',
+             lambda: subscriptions[3].get_publisher_count() > 0),
+            ('simulator', f'topic {topic(messages.JOINT_STATES_TOPIC)}',
+             lambda: subscriptions[5].get_publisher_count() > 0),
+            ('trajectory', f'topic {topic(messages.REFERENCE_TOPIC)}',
+             lambda: subscriptions[4].get_publisher_count() > 0),
+        ] + [(name, f'parameter services of {self._full(name)}', client.services_are_ready)
+             for name, client in self._parameters.items()]
+        self._spin_until(lambda: all(ready() for _, _, ready in needs), timeout)
+        missing = [(name, what) for name, what, ready in needs if not ready()]
+        if missing:
+            nodes = list(dict.fromkeys(name for name, _ in missing))
+            node_word = 'node' if len(nodes) == 1 else 'nodes'
+            start = nodes[0] if len(nodes) == 1 else '<node>'
+            namespace = self.node.get_namespace().rstrip('/')
+            where = f' --ros-args -r __ns:={namespace}' if namespace else ''
+            raise GraphError(f'no {", ".join(map(self._full, nodes))} {node_word} found within '
+                             f'{timeout:g} s (missing {", ".join(what for _, what in missing)});'
+                             f' start {"it" if len(nodes) == 1 else "them"} with `ros2 run '
+                             f'diffdrive_pid {start}{where}` or `python -m diffdrive_pid '
+                             f'{start}{where}`')
+        self._refuse_duplicates('refusing the graph')
+        self.configure()
+        self._ready = True
+        return self.scenario
+
+    def configure(self, scenario: Scenario | None = None) -> Scenario:
+        """
+        Push ``scenario`` (default: the client's) to the three nodes; returns it.
+
+        With no scenario at all, adopt the running simulator's and controller's. Later
+        episodes use it; nodes apply it at once (the simulator at its next reset).
+        """
+        if scenario is not None:
+            self.scenario = scenario
+        if self.scenario is None:
+            values = self._get_parameters('simulator', SIMULATOR_SECTIONS)
+            values.update(self._get_parameters('controller', ('controller',)))
+            try:
+                self.scenario = scenario_with_parameters(Scenario(), values)
+            except Exception as error:
+                raise GraphError(f'the running graph has an unusable scenario: {error}') from None
+        for name, sections in NODE_SECTIONS.items():
+            parameters = [Parameter(key, value=value) for key, value in
+                          scenario_parameters(self.scenario, sections).items()]
+            result = self._result(self._parameters[name].set_parameters_atomically(parameters),
+                                  f'setting the scenario of {self._full(name)}')
+            if not result.result.successful:
+                raise GraphError(f'{self._full(name)} rejected the scenario: '
+                                 f'{result.result.reason}')
+        return self.scenario
+
+    def _get_parameters(self, name: str, sections: Sequence[str]) -> dict:
+        names = list(scenario_parameters(Scenario(), sections))
+        result = self._result(self._parameters[name].get_parameters(names),
+                              f'reading the scenario of {self._full(name)}')
+        return {key: parameter_value_to_python(value) for key, value in zip(names, result.values)}
+
+    # --- episodes ---------------------------------------------------------------------------
+
+    def controller_gains(self) -> list[float]:
+        """Return the controller's six gains as it has them now."""
+        result = self._result(self._parameters['controller'].get_parameters(
+            list(GAIN_PARAMETERS)), f'reading the gains of {self._full("controller")}')
+        return [float(parameter_value_to_python(value)) for value in result.values]
+
+    def restore_gains(self, gains: Sequence[float] | None = None) -> list[float] | None:
+        """
+        Give the controller back the gains it had before this client's first episode.
+
+        With ``gains`` (e.g. a tuner's best), set those instead. Runs even after a stop
+        request (it is the clean-up); returns what was set (``None``: nothing to put back).
+        """
+        target = self.original_gains if gains is None else [float(g) for g in gains]
+        if target is None:
+            return None
+        stop, self.stop = self.stop, None
+        try:
+            self.set_gains(target)
+        finally:
+            self.stop = stop
+        return target
+
+    def set_gains(self, gains: Sequence[float]) -> None:
+        """Set the controller's six gains ``[kp1, ki1, kd1, kp2, ki2, kd2]``."""
+        if self.original_gains is None:  # what restore_gains puts back
+            self.original_gains = self.controller_gains()
+        gains = [float(g) for g in gains]
+        if len(gains) != len(GAIN_PARAMETERS):
+            raise ValueError(f'expected 6 gains, got {len(gains)}')
+        for name, value in zip(GAIN_PARAMETERS, gains):
+            problem = gain_error(name, value)
+            if problem:
+                raise ValueError(problem)
+        parameters = [Parameter(name, value=value) for name, value in zip(GAIN_PARAMETERS, gains)]
+        result = self._result(self._parameters['controller'].set_parameters_atomically(
+            parameters), f'setting the gains of {self._full("controller")}')
+        if not result.result.successful:
+            raise GraphError(f'{self._full("controller")} rejected the gains: '
+                             f'{result.result.reason}')
+
+    def _reset(self, name: str) -> str:
+        response = self._result(self._resets[name].call_async(Trigger.Request()),
+                                f'{self._full(name)}/reset')
+        if not response.success:
+            raise GraphError(f'{self._full(name)}/reset failed: {response.message}')
+        return response.message
+
+    def run(self, gains: Sequence[float], traces: bool = False) -> dict:
+        """
+        Run one episode with ``gains``; returns the ``evaluate --json`` object.
+
+        With ``traces`` the object also holds ``'traces'``: arrays ``t, e_x, e_y, e_theta,
+        e_d, theta`` of the samples used (``last_traces`` always holds them). The client stops
+        at the first diverged sample without waiting for the episode's end.
+        """
+        self.start(gains)
+        return self.finish(traces)
+
+    def start(self, gains: Sequence[float]) -> None:
+        """
+        Set ``gains`` and start an episode; ``finish`` collects it.
+
+        Between the two the executor may drive other work (other graphs' episodes).
+        """
+        if not self._ready:
+            self.wait_for_graph()
+        self._started = time.monotonic()
+        self.set_gains(gains)
+        self._reset('controller')
+        collection = SampleCollection(self.scenario)
+        self._collection = collection
+        self._ends.clear()
+        try:
+            message = self._reset('simulator')
+            try:
+                collection.number = int(message.split()[1])
+            except (IndexError, ValueError):
+                raise GraphError(f'{self._full("simulator")}/reset answered {quote(message)}, '
+                                 'expected '
+                                 '"episode <n> started"') from None
+        except BaseException:
+            self._collection = None
+            raise
+
+    def finish(self, traces: bool = False) -> dict:
+        """Spin until the started episode can be scored; returns its record (as ``run``)."""
+        collection = self._collection
+        if collection is None:
+            raise GraphError('no episode was started')
+        try:
+            end = self._collect(collection, self._started)
+        finally:
+            self._collection = None
+        # a second simulator or controller that joined during the episode may have mixed in
+        self._refuse_duplicates(f'episode {collection.number} not scored')
+        record, self.last_traces = collection.record(end)
+        notes = list(collection.notes.values())
+        if end is not None and end.get('cause'):
+            notes.append(f'the simulator ended it: {end["cause"]}')
+        if end is not None and end.get('stale_torques'):
+            notes.append(late_note(end, collection.filled))
+        self.last_episode = {'episode': collection.number, 'end': end,
+                             'wall_time': time.monotonic() - self._started, 'notes': notes}
+        if traces:
+            record['traces'] = self.last_traces
+        return record
+
+    def _collect(self, collection: SampleCollection, started: float) -> dict | None:
+        """Spin until the metrics can be computed; returns the episode end (or ``None``)."""
+        progress_at, received, ended_at = time.monotonic(), -1, None
+        while True:
+            end = self._ends.get(collection.number)
+            if end is not None and end['reason'] == 'interrupted':
+                raise GraphError(f'episode {collection.number} was interrupted by another '
+                                 f'{self._full("simulator")}/reset')
+            if collection.complete(end):
+                return end
+            now = time.monotonic()
+            if collection.received != received:
+                progress_at, received = now, collection.received
+            if end is not None:
+                ended_at = ended_at or now
+                # samples still arriving after the end are in flight (a loaded machine): wait
+                # while they come, give up END_GRACE after the end and the last of them
+                quiet = now - max(ended_at, progress_at) > END_GRACE
+                if quiet and collection.fill_late(end):
+                    return end
+                if quiet:
+                    raise GraphError(f'episode {collection.number} ended ({end["reason"]}) with '
+                                     f'{collection.missing(end)} samples lost: '
+                                     f'{collection.missing_detail(end)}')
+            if now - started > self.timeout:
+                raise GraphError(f'episode {collection.number} took longer than '
+                                 f'{self.timeout:g} s (at t = {collection.last_time():.2f} s)')
+            if now - progress_at > self.stall_timeout:
+                raise GraphError(f'episode {collection.number}: no new sample for '
+                                 f'{self.stall_timeout:g} s at t = {collection.last_time():.2f}'
+                                 f' s of {collection.t_end:g} s: {self._diagnosis(now)}')
+            self.executor.spin_once(timeout_sec=SPIN_PERIOD)
+
+    def _diagnosis(self, now: float) -> str:
+        presence = self._presence()
+        if not presence.startswith('all'):
+            return presence
+        if now - self._odom_at < 1.0:
+            return 'the simulator re-publishes its step but the controller or the trajectory ' \
+                   'node does not answer'
+        return 'the simulator stopped publishing /odom (stopped or killed?)'
+
+    def close(self) -> None:
+        """Drop the client's subscriptions and reset clients (and its own executor)."""
+        for subscription in self._subscriptions:
+            self.node.destroy_subscription(subscription)
+        for client in self._resets.values():
+            self.node.destroy_client(client)
+        for client in self._parameter_service_clients:
+            self.node.destroy_client(client)
+        self._parameter_service_clients = []
+        self._subscriptions = []
+        self._resets = {}
+        self._parameters = {}
+        if self._owns_executor:
+            self.executor.remove_node(self.node)
+            self.executor.shutdown()
+
+
+__all__ = ['ControllerNode', 'EpisodeClient', 'GraphError', 'InProcessGraph', 'make_executor',
+           'NODE_NAMES', 'SimulatorNode', 'TrajectoryNode']

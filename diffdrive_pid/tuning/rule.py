@@ -1,0 +1,142 @@
+# Copyright 2026 The diffdrive_pid Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+A no-search starting point: the six gains from the linearised loops, by a rule.
+
+Each loop is the plant ``b / (s (s + a))`` of ``core.margins.loop_plants`` (linearised about
+the reference's operating point, cross-coupling neglected). A PID closes it into the
+characteristic polynomial ``s^3 + (a + b kd) s^2 + b kp s + b ki``; the rule places its three
+poles at ``-w`` (a critically damped triple pole, bandwidth ``w``)::
+
+    kp = 3 w^2 / b,   ki = w^3 / b,   kd = (3 w - a) / b   (kd = 0 if 3 w < a)
+
+and picks, per loop, the largest ``w`` on a geometric grid for which the loop *as deployed*
+(the core's discrete PID at the control period, the derivative filter and the sensing delay,
+``core.margins.single_loop_margins`` with python-control) is stable with at least
+``min_phase_margin`` degrees of phase margin and ``min_delay_margin`` seconds of delay margin
+on every given scenario, and every gain lies within ``[lower, upper]``. The continuous
+placement is only the family of gains; the margins of the sampled loop decide how fast.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+from typing import Sequence
+
+from diffdrive_pid.core.errors import UsageError
+from diffdrive_pid.tuning.margins import loop_arguments, loop_plants, LOOPS, single_loop_margins
+import numpy as np
+
+RULE_PHASE_MARGIN = 45.0  # degrees: the classic target for a well-damped loop
+BANDWIDTH_POINTS = 400  # geometric grid of w from BANDWIDTH_LOW to the Nyquist frequency
+BANDWIDTH_LOW = 0.1  # rad/s
+
+
+@dataclass(frozen=True)
+class RuleGains:
+    """The rule's gains and, per loop, the bandwidth chosen and its worst margins."""
+
+    gains: tuple[float, ...]
+    bandwidth_rad_s: dict[str, float]
+    phase_margin_deg: dict[str, float]
+    delay_margin_s: dict[str, float]
+
+
+def placement_gains(b: float, a: float, bandwidth: float) -> tuple[float, float, float]:
+    """Return ``(kp, ki, kd)`` placing the PID loop's three poles at ``-bandwidth``."""
+    w = float(bandwidth)
+    return 3.0 * w * w / b, w ** 3 / b, max(0.0, (3.0 * w - a) / b)
+
+
+def _loop_margins(scenarios, index: int, pid: tuple[float, float, float]
+                  ) -> tuple[float, float]:
+    """Return the worst ``(phase margin, delay margin)`` of loop ``index`` over ``scenarios``."""
+    gains = [0.0] * 6
+    gains[3 * index:3 * index + 3] = pid
+    phase, delay = math.inf, math.inf
+    for scenario in scenarios:
+        arguments = loop_arguments(scenario, gains)[index][1]
+        margins = single_loop_margins(*arguments)
+        if not margins['stable']:
+            return -math.inf, 0.0
+        phase = min(phase, margins['phase_margin_deg'])
+        delay = min(delay, margins['delay_margin_s'])
+    return phase, delay
+
+
+def rule_gains(scenarios: Sequence, lower: float = 0.0, upper: float = 200.0,
+               min_phase_margin: float = RULE_PHASE_MARGIN,
+               min_delay_margin: float = 0.0) -> RuleGains:
+    """
+    Return the rule's six gains for ``scenarios`` (one scenario, or a set's nominal ones).
+
+    The plants are the first scenario's; the margins must hold on all of them. Raises
+    ``UsageError`` when no bandwidth on the grid meets the margins within the bounds.
+    """
+    scenarios = list(scenarios)
+    if not scenarios:
+        raise ValueError('rule_gains needs at least one scenario')
+    plants = loop_plants(scenarios[0])
+    nyquist = math.pi / float(scenarios[0].control_dt)
+    grid = np.geomspace(BANDWIDTH_LOW, nyquist, BANDWIDTH_POINTS)
+    gains: list[float] = []
+    bandwidths, phases, delays = {}, {}, {}
+    for index, name in enumerate(LOOPS):
+        b, a = plants[name]
+        chosen = None
+        for bandwidth in grid[::-1]:  # the fastest first
+            pid = placement_gains(b, a, bandwidth)
+            if min(pid) < lower or max(pid) > upper:
+                continue
+            phase, delay = _loop_margins(scenarios, index, pid)
+            if phase >= min_phase_margin and delay >= min_delay_margin:
+                chosen = (float(bandwidth), pid, phase, delay)
+                break
+        if chosen is None:
+            raise UsageError(f'the rule finds no bandwidth for the {name} loop with a phase '
+                             f'margin of {min_phase_margin:g} deg and a delay margin of '
+                             f'{min_delay_margin:g} s within the bounds [{lower:g}, {upper:g}]')
+        bandwidths[name], pid, phases[name], delays[name] = chosen
+        gains.extend(float(g) for g in pid)
+    return RuleGains(tuple(gains), bandwidths, phases, delays)
+
+
+def set_rule_gains(scenario_set, lower: float | None = None,
+                   upper: float | None = None) -> RuleGains:
+    """
+    Return the rule's gains for a ``ScenarioSet``: its nominal paths, bounds and margins.
+
+    The bounds are ``lower``/``upper`` if given, else the set's (else ``[0, 200]``); the phase
+    margin is the larger of ``RULE_PHASE_MARGIN`` and the set's ``min_phase_margin``, the
+    delay margin the set's ``min_delay_margin``.
+    """
+    set_lower, set_upper = scenario_set.bounds or (0.0, 200.0)
+    constraints = scenario_set.constraints
+    return rule_gains(scenario_set.nominal, set_lower if lower is None else lower,
+                      set_upper if upper is None else upper,
+                      max(RULE_PHASE_MARGIN, float(constraints.get('min_phase_margin', 0.0))),
+                      float(constraints.get('min_delay_margin', 0.0)))
+
+
+def rule_line(rule: RuleGains) -> str:
+    """Return one line naming each loop's bandwidth and margins."""
+    return '; '.join(f'{name}: w {rule.bandwidth_rad_s[name]:.3g} rad/s, phase '
+                     f'{rule.phase_margin_deg[name]:.1f} deg, delay '
+                     f'{rule.delay_margin_s[name] * 1e3:.1f} ms' for name in LOOPS)
+
+
+__all__ = ['placement_gains', 'RULE_PHASE_MARGIN', 'rule_gains', 'rule_line', 'RuleGains',
+           'set_rule_gains']
