@@ -34,7 +34,11 @@ setup(
         (f'share/{package_name}/config/scenario_sets', glob('config/scenario_sets/*.yaml')),
         (f'share/{package_name}/launch_scripts', glob('launch_scripts/*.py')),
     ],
-    install_requires=['setuptools', 'numpy', 'numba', 'pyyaml', 'mcap', 'matplotlib', 'scipy'],
+    # what the executables import; rclpy and the message packages come from ROS 2 (package.xml)
+    # or the PyPI wheels (requirements.txt), which pip cannot name portably
+    install_requires=['setuptools', 'numpy', 'numba', 'llvmlite', 'pyyaml', 'mcap', 'matplotlib',
+                      'scipy', 'control', 'cma', 'pymoo'],
+    extras_require={'mujoco': ['mujoco'], 'ray': ['ray'], 'all': ['mujoco', 'ray']},
     zip_safe=True,
     maintainer='diffdrive_pid maintainers',
     maintainer_email='maintainers@diffdrive-pid.invalid',

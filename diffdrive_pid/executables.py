@@ -52,8 +52,15 @@ def run(name: str) -> int:
     # with the signal lost (seen in CI); nothing has been written before the takeover.
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
     signal.signal(signal.SIGINT, signal.SIG_DFL)
+    from diffdrive_pid.core.errors import EXIT_USAGE, UsageError  # after the signals
+
     module, function = EXECUTABLES[name].split(':')
-    return int(getattr(importlib.import_module(module), function)() or 0)
+    try:
+        main = getattr(importlib.import_module(module), function)
+    except UsageError as error:  # an optional part it needs is missing (core.extras)
+        print(f'diffdrive_pid {name}: error: {error}', file=sys.stderr)
+        return EXIT_USAGE
+    return int(main() or 0)
 
 
 def launch() -> int:

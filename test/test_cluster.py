@@ -16,13 +16,14 @@
 
 import json
 import os
+from pathlib import Path
 import signal
 import subprocess
 import sys
 
 from diffdrive_pid.core.scenario_set import load_scenario_set
 from diffdrive_pid.physics import episode_runner
-from diffdrive_pid.tuning.cluster import FAULT_ENV, RayCluster, RayEvaluator
+from diffdrive_pid.tuning.cluster import RayCluster, RayEvaluator
 from diffdrive_pid.tuning.robust import RobustProblem
 import numpy as np
 import pytest
@@ -33,6 +34,16 @@ def cluster():
     cluster = RayCluster(num_cpus=2)
     yield cluster
     cluster.close()
+
+
+FAULT_ENV = 'DIFFDRIVE_PID_TEST_RAY_FAULT'  # read by fault_injection/sitecustomize.py
+
+
+def with_faults(fault: str) -> dict:
+    """Return the environment additions that make Ray tasks die (``fault_injection``)."""
+    folder = str(Path(__file__).resolve().parent / 'fault_injection')
+    path = os.pathsep.join(filter(None, [folder, os.environ.get('PYTHONPATH')]))
+    return {FAULT_ENV: fault, 'PYTHONPATH': path}
 
 
 def tune(tmp_path, name, *argv, env=None):
@@ -92,7 +103,7 @@ def test_mujoco_set_tuning_on_ray_equals_it_without_and_survives_a_dead_worker(t
     _, alone = tune(tmp_path, 'alone', *argv)
     marker = tmp_path / 'worker_died'
     result, on_ray = tune(tmp_path, 'ray', *argv, '--cluster', 'ray',
-                          env={FAULT_ENV: str(marker)})
+                          env=with_faults(str(marker)))
     assert result.returncode == 0, result.stderr
     assert marker.exists()  # one worker was killed mid-task, and Ray ran the task again
     assert on_ray['best_gains'] == alone['best_gains']
@@ -101,7 +112,7 @@ def test_mujoco_set_tuning_on_ray_equals_it_without_and_survives_a_dead_worker(t
 
 def test_a_task_that_keeps_dying_stops_the_run_with_one_line_and_its_outputs(tmp_path):
     result, summary = tune(tmp_path, 'ray', '--algo', 'random', '--evaluations', '4',
-                           '--cluster', 'ray', env={FAULT_ENV: 'always'})
+                           '--cluster', 'ray', env=with_faults('always'))
     assert result.returncode == 1
     lines = [line for line in result.stderr.splitlines() if line.strip()]
     assert lines[-1].startswith('diffdrive_pid tuner: error:') and 'Ray task failed' in \

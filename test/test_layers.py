@@ -37,8 +37,8 @@ ALLOWED = {
     'ros': {'core', 'physics', 'tuning', 'experiments', 'ros'},
     'cli': {'core', 'physics', 'tuning', 'experiments', 'ros', 'cli'},
     # the package's top: the executables' table and ``python -m``; they import cli by name
-    # only (strings in EXECUTABLES), so they are held to the package's own modules here
-    'top': {'top'},
+    # only (strings in EXECUTABLES), and the core's errors
+    'top': {'top', 'core'},
 }
 ROS_ONLY = ('rclpy', 'rosidl_runtime_py', 'rosgraph_msgs', 'std_msgs', 'std_srvs',
             'nav_msgs', 'geometry_msgs', 'sensor_msgs', 'builtin_interfaces', 'rcl_interfaces')

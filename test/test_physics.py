@@ -126,6 +126,16 @@ def test_runaway_gains_diverge_on_mujoco_without_a_reset(capfd):
     assert 'Nan, Inf' not in capfd.readouterr().err  # the episode says it, not MuJoCo
 
 
+def test_mujoco_writes_no_log_into_the_working_directory(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    scenario = load_scenario()
+    plant = MujocoPlant(MujocoModel(scenario))
+    plant.reset(tuple(float(v) for v in scenario.initial_state_vector()))
+    for _ in range(3):
+        plant.step(math.nan, 1e30)  # MuJoCo warns: NaN or huge values in CTRL
+    assert list(tmp_path.iterdir()) == []
+
+
 @pytest.mark.parametrize('sections, message', [
     ({'plant': {'timestep': 0.003}}, 'must divide the control step'),
     ({'plant': {'mjcf': '/nonexistent/robot.xml'}}, 'no such file'),

@@ -26,6 +26,7 @@ import os
 
 from diffdrive_pid.core.episode import EpisodeRunner
 from diffdrive_pid.core.errors import UsageError
+from diffdrive_pid.core.extras import import_extra
 from diffdrive_pid.core.scenario import quote, Scenario
 
 PLANTS = ('model', 'mujoco')
@@ -35,6 +36,8 @@ def check_plant(name: str) -> str:
     """Return ``name`` if it is a plant (``model`` or ``mujoco``), else raise ``UsageError``."""
     if name not in PLANTS:
         raise UsageError(f'unknown plant {quote(name)} (known: {", ".join(PLANTS)})')
+    if name == 'mujoco':
+        import_extra('mujoco')  # missing: one line before any output is made
     return name
 
 

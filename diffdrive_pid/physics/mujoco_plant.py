@@ -32,10 +32,12 @@ import sys
 import threading
 
 from diffdrive_pid.core.errors import UsageError
+from diffdrive_pid.core.extras import import_extra
 from diffdrive_pid.core.plant import PlantEpisodeRunner, State
 from diffdrive_pid.core.scenario import quote, Scenario
 from diffdrive_pid.physics.mjcf import robot_mjcf
-import mujoco
+
+mujoco = import_extra('mujoco')
 
 STEP_TOLERANCE = 1e-9  # relative: how exactly plant.timestep must divide the control step
 _stepping = threading.local()  # set while this thread is inside MujocoPlant.step
@@ -46,6 +48,9 @@ _handler_installed = False
 def _install_warning_handler() -> None:
     """
     Keep MuJoCo's warnings while stepping off stderr; print the others (model loading).
+
+    MuJoCo's default handler also appends every warning to ``MUJOCO_LOG.TXT`` in the
+    working directory, the user's; with this one nothing is written there.
 
     Stepping warnings (an unstable step, a near-singular inertia, a non-convex line search)
     come from candidates whose torques run away; the episode reports them as diverged. The
@@ -78,6 +83,7 @@ class MujocoModel:
     """The compiled MJCF of a scenario, its chassis joint and wheel motors (read-only)."""
 
     def __init__(self, scenario: Scenario) -> None:
+        _install_warning_handler()  # before compiling: MuJoCo's own would write MUJOCO_LOG.TXT
         settings = scenario.plant
         self.robot = scenario.robot
         self.steps = steps_per_control_step(scenario)
@@ -113,7 +119,6 @@ class MujocoModel:
                              'needs a free joint (its first joint)')
         self.chassis_qpos = int(model.jnt_qposadr[joint])
         self.chassis_dof = int(model.jnt_dofadr[joint])
-        _install_warning_handler()
 
     def body_speeds(self, omega_right: float, omega_left: float) -> tuple[float, float]:
         """Return eq 4's ``(v, theta_dot)`` of the wheel speeds (``robot.R``, ``robot.L``)."""

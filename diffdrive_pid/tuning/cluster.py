@@ -40,6 +40,7 @@ import uuid
 
 from diffdrive_pid.core.episode import EpisodeBatch
 from diffdrive_pid.core.errors import UsageError
+from diffdrive_pid.core.extras import import_extra
 from diffdrive_pid.core.scenario import quote, Scenario
 from diffdrive_pid.tuning.optimizers import StopOptimization
 import numpy as np
@@ -50,7 +51,6 @@ CONNECT_TIMEOUT = 5.0  # s to reach --ray-address before saying nobody answers
 WAIT_SLICE = 0.2  # s between stop checks while waiting for tasks
 # Test hook: 'always' kills every task's worker; a file path kills the first task's worker
 # only (the task creates the file), so Ray's retry can be seen to succeed.
-FAULT_ENV = 'DIFFDRIVE_PID_RAY_FAULT'
 _WORKER_RUNNERS: dict[tuple, Any] = {}  # in each worker: (evaluator id, index) -> runner
 
 
@@ -69,6 +69,8 @@ def check_cluster(name: str, address: str = '') -> str:
         raise UsageError(f'unknown cluster {quote(name)} (known: {", ".join(CLUSTERS)})')
     if address and name != 'ray':
         raise UsageError('--ray-address needs --cluster ray')
+    if name == 'ray':
+        import_extra('ray')  # missing: one line before any output is made
     return name
 
 
@@ -77,7 +79,7 @@ class RayCluster:
 
     def __init__(self, address: str = '', num_cpus: int | None = None,
                  max_retries: int = DEFAULT_RETRIES) -> None:
-        import ray
+        ray = import_extra('ray')
         self.ray = ray
         self.max_retries = int(max_retries)
         self.address = address
@@ -245,7 +247,6 @@ def _run_chunk(key: str, scenarios: list, index: int, plant: str, gains: np.ndar
     Returns scenario ``index``'s metrics, or (``index`` -1) the cost matrix of the vectorised
     kernel over every scenario.
     """
-    _maybe_fail()
     runner = _WORKER_RUNNERS.get((key, index))
     if runner is None:
         if index < 0:
@@ -269,18 +270,6 @@ def node_id() -> str:
         return ray.get_runtime_context().get_node_id() if ray.is_initialized() else ''
     except (ImportError, AttributeError, RuntimeError):
         return ''
-
-
-def _maybe_fail() -> None:
-    fault = os.environ.get(FAULT_ENV)
-    if not fault:
-        return
-    if fault != 'always':
-        if os.path.exists(fault):
-            return
-        with open(fault, 'w') as stream:
-            stream.write(f'{os.getpid()}\n')
-    os._exit(1)
 
 
 def _check_reachable(address: str, timeout: float = CONNECT_TIMEOUT) -> None:
