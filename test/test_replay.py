@@ -163,6 +163,38 @@ def test_replay_plot_into_an_unwritable_folder_fails_first(graph_run, tmp_path):
     assert len(lines) == 1 and 'is not writable' in lines[0], result.stderr
 
 
+@pytest.mark.parametrize('joint_states_first', [False, True])
+def test_samples_are_taken_by_stamp_not_by_arrival(tmp_path, joint_states_first):
+    """Each /joint_states of step k received before /odom k (as on a recorder --all file)."""
+    scenario = load_scenario()
+    traces, record = core_traces(STABLE)
+    odometry, pose = messages.OdometryWriter(), messages.PoseWriter()
+    joints = messages.JointStateWriter()
+    path = tmp_path / 'early.mcap'
+    log_time = 1_700_000_000_000_000_000
+    with McapWriter(path) as writer:
+        writer.add_metadata(RUN_METADATA, run_metadata(scenario))
+        for k in range(traces['t'].size):
+            stamp = messages.stamp_ns(k, scenario.sampling.dt)
+            sample = [('/clock', messages.clock_message(stamp)),
+                      ('/odom', odometry.message(stamp, traces['x'][k], traces['y'][k],
+                                                 traces['theta'][k], 0.0, 0.0)),
+                      ('/reference', pose.message(stamp, traces['x_d'][k], traces['y_d'][k],
+                                                  traces['theta_d'][k]))]
+            if k < traces['t'].size - 1:  # the torques applied over step k, k -> k + 1
+                effort = ('/joint_states', joints.message(
+                    stamp, 0.0, 0.0, traces['tau_right'][k], traces['tau_left'][k]))
+                sample = [effort] + sample if joint_states_first else sample + [effort]
+            for topic, message in sample:
+                log_time += 1000
+                writer.write(topic, message, log_time)
+    result = replay(path, '--json')
+    assert result.returncode == 0, result.stderr
+    ours = json.loads(result.stdout)
+    for key in ('peak_torque', 'rms_torque', 'torque_total_variation', 'saturated_fraction'):
+        assert ours[key] == pytest.approx(record[key], rel=1e-9), key
+
+
 def test_replay_without_metadata_uses_the_stamps(tmp_path):
     path = write_core_episodes(tmp_path / 'plain.mcap', [OTHER, STABLE], metadata=False)
     result = replay(path, '--json')

@@ -47,7 +47,7 @@ import json
 from pathlib import Path
 import sys
 import time
-from typing import Any, Sequence
+from typing import Any, Callable, Sequence
 
 from diffdrive_pid.core.control import distance_error_mode, tracking_errors
 from diffdrive_pid.core.errors import EXIT_INTERRUPTED, RunFailure, UsageError
@@ -358,21 +358,19 @@ def episode_torques(reader: McapReader, episode: RecordedEpisode,
     """
     Return ``(t, tau_right, tau_left)`` of the episode from ``/wheel_torques``.
 
-    Messages received during the episode count; each is placed at its ``t_ns:`` layout stamp,
-    or, without one, at the stamp of the latest ``/odom`` received before it. Elements are
+    The episode's messages (``_episode_messages``: by their ``t_ns:`` layout stamps, else
+    received during it) count; each is placed at its stamp, or, without one, at the stamp of
+    the latest ``/odom`` received before it. Elements are
     found by their labels ``tau_right``, ``tau_left``, else taken as ``data[0]``, ``data[1]``.
     """
     odom = extractor.odom
     indices = extractor.odom_episodes[episode.index - 1]
     log_times = odom.log_time[indices]
     stamps = odom.stamp[indices]
-    end = episode.next_log_time
     t, right, left = [], [], []
-    for item in reader.messages([topic]):
-        if item.log_time < log_times[0] or (end is not None and item.log_time >= end):
-            continue
+    for item, stamp in _episode_messages(reader, episode, extractor, topic, _layout_stamp):
         data = list(getattr(item.message, 'data', []))
-        labels, stamp = _labelled(item.message)
+        labels, _ = _labelled(item.message)
         if 'tau_right' in labels and 'tau_left' in labels and len(data) >= len(labels):
             values = data[labels.index('tau_right')], data[labels.index('tau_left')]
         elif len(data) >= 2:
@@ -390,14 +388,46 @@ def episode_torques(reader: McapReader, episode: RecordedEpisode,
 
 
 def _episode_messages(reader: McapReader, episode: RecordedEpisode,
-                      extractor: EpisodeExtractor, topic: str):
-    """Yield the messages of ``topic`` received during ``episode`` (by log time)."""
+                      extractor: EpisodeExtractor, topic: str,
+                      stamp_of: Callable[[Any], int | None]):
+    """
+    Yield ``(item, stamp)`` for the messages of ``topic`` that belong to ``episode``.
+
+    By stamp, not by arrival: the topic's stamped messages split into runs where the stamp
+    goes back (a reset), as ``/odom``'s do, and the run whose median receive time falls in the
+    episode's window (its first ``/odom`` received, to the next episode's) is the episode's,
+    so a sample that arrived before the episode's first ``/odom`` still counts. Messages
+    without a stamp (``stamp_of`` gives None) are taken by receive time, stamp None.
+    """
     indices = extractor.odom_episodes[episode.index - 1]
     first = extractor.odom.log_time[indices[0]]
     end = episode.next_log_time
+
+    def inside(log_time: float) -> bool:
+        return first <= log_time and (end is None or log_time < end)
+
+    stamped = []
     for item in reader.messages([topic]):
-        if first <= item.log_time and (end is None or item.log_time < end):
-            yield item
+        stamp = stamp_of(item)
+        if stamp is not None:
+            stamped.append((item, stamp))
+        elif inside(item.log_time):
+            yield item, None
+    for run in split_episodes(np.array([stamp for _, stamp in stamped], dtype=np.int64)):
+        if inside(float(np.median([stamped[i][0].log_time for i in run]))):
+            for i in run:
+                yield stamped[i]
+
+
+def _layout_stamp(item: Any) -> int | None:
+    return _labelled(item.message)[1]
+
+
+def _effort_stamp(item: Any) -> int | None:
+    try:
+        return read_wheel_efforts(item.message)[0]
+    except MessageError:
+        return None
 
 
 def _on_grid(stamps: Sequence[int], values: Sequence, period: float,
@@ -426,7 +456,8 @@ def applied_torques(reader: McapReader, episode: RecordedEpisode, extractor: Epi
         return np.zeros((0, 2))
     if reader.message_counts.get(JOINT_STATES_TOPIC):
         stamps, values = [], []
-        for item in _episode_messages(reader, episode, extractor, JOINT_STATES_TOPIC):
+        for item, _ in _episode_messages(reader, episode, extractor, JOINT_STATES_TOPIC,
+                                         _effort_stamp):
             try:
                 stamp, right, left = read_wheel_efforts(item.message)
             except MessageError:
@@ -449,7 +480,7 @@ def controller_distance_errors(reader: McapReader, episode: RecordedEpisode,
     if not reader.message_counts.get(ERROR_TOPIC):
         return None
     stamps, values = [], []
-    for item in _episode_messages(reader, episode, extractor, ERROR_TOPIC):
+    for item, _ in _episode_messages(reader, episode, extractor, ERROR_TOPIC, _layout_stamp):
         labels, stamp = _labelled(item.message)
         data = list(getattr(item.message, 'data', []))
         if stamp is None or 'ed' not in labels or len(data) < len(labels):
