@@ -209,8 +209,7 @@ def test_nan_torques_end_the_episode_saying_what_was_received(ros):
 
 
 def test_the_graph_tuner_keeps_the_notes_of_its_episodes_for_the_summary(ros):
-    from diffdrive_pid.cli.tuner import graph_notes
-    from diffdrive_pid.ros.graph_problem import GraphProblem
+    from diffdrive_pid.ros.graph_problem import GraphBackend, GraphProblem
     node = rclpy.create_node('test_notes_tuner')
     problem = GraphProblem(node, SHORT, inprocess=True)
     try:
@@ -223,7 +222,7 @@ def test_the_graph_tuner_keeps_the_notes_of_its_episodes_for_the_summary(ros):
         controller._on_parameters_set = keep_nan
         controller._post_set_parameters_callbacks = [keep_nan]
         costs = problem.evaluate(np.array([GAINS['tuned'], GAINS['modest']]))
-        notes = graph_notes(problem)
+        notes = GraphBackend(problem, problem).summary()['graph_notes']
     finally:
         problem.close()
         node.destroy_node()

@@ -71,6 +71,7 @@ from diffdrive_pid.core.scenario import load_scenario, MAX_SEED, quote
 from diffdrive_pid.core.scenario_set import (holdout_line, holdout_summary, load_scenario_set,
                                              parse_aggregate)
 from diffdrive_pid.physics import check_plant, episode_runner, runner_factory
+from diffdrive_pid.tuning.backends import Backend
 from diffdrive_pid.tuning.cluster import add_cluster_arguments, check_cluster
 from diffdrive_pid.tuning.optimizers import ALGORITHMS, StopOptimization
 from diffdrive_pid.tuning.robust import CONSTRAINED_COST
@@ -313,41 +314,60 @@ def tune(argv: list[str]) -> int:
                 rclpy.shutdown()
 
 
-def build_problem(options: dict[str, Any], scenario, settings, node, stop: StopSignals,
-                  scenario_set=None):
-    """Return the problem of the chosen backend: one scenario, or a set (``RobustProblem``)."""
-    from diffdrive_pid.tuning.robust import fast_runner, MarginConstraints, RobustProblem
+def build_backend(options: dict[str, Any], scenario, settings, node, stop: StopSignals,
+                  scenario_set=None) -> Backend:
+    """Return the chosen backend over its problem: one scenario, or a set (``RobustProblem``)."""
+    from diffdrive_pid.tuning.robust import MarginConstraints
     constraints = MarginConstraints(**required_margins(options, scenario_set))
-    scenarios = scenario_set.training if scenario_set is not None else [scenario]
-    plant = options['plant']
+    single = scenario_set is None and not constraints.active
+    if options['backend'] == 'graph':
+        from diffdrive_pid.ros.graph_problem import GraphBackend, GraphProblem
+        namespaces, count = graph_list(options)
+        graph = GraphProblem(node, scenario, settings.lower, settings.upper, stop=stop,
+                             inprocess=options['graph'] == 'inprocess', plant=options['plant'],
+                             namespaces=namespaces, count=count)
+        problem = graph if single else robust_problem(
+            options, scenario, settings, scenario_set, constraints, graph.views(
+                scenario_set.training if scenario_set is not None else [scenario]))
+        return GraphBackend(problem, graph)
     remote = None
     if options['cluster'] == 'ray':
         from diffdrive_pid.tuning.cluster import RayCluster, RayEvaluator
-        vectorised = plant == 'model' and fast_runner(scenarios) is not None
-        remote = RayEvaluator(RayCluster(options['ray_address']), scenarios, plant,
+        from diffdrive_pid.tuning.robust import fast_runner
+        scenarios = scenario_set.training if scenario_set is not None else [scenario]
+        vectorised = options['plant'] == 'model' and fast_runner(scenarios) is not None
+        remote = RayEvaluator(RayCluster(options['ray_address']), scenarios, options['plant'],
                               vectorised=vectorised, stop=stop)
-        if scenario_set is None and not constraints.active:
-            from diffdrive_pid.tuning.problem import TrackingProblem
-            return TrackingProblem(scenario, settings.lower, settings.upper, remote.runner(0))
-    if options['backend'] == 'model':
-        from diffdrive_pid.tuning.problem import TrackingProblem
-        problems = [TrackingProblem(s, settings.lower, settings.upper, episode_runner(s, plant))
-                    for s in scenarios]
-    else:
-        from diffdrive_pid.ros.graph_problem import GraphProblem
-        namespaces, count = graph_list(options)
-        graph = GraphProblem(node, scenario, settings.lower, settings.upper, stop=stop,
-                             inprocess=options['graph'] == 'inprocess', plant=plant,
-                             namespaces=namespaces, count=count)
-        if scenario_set is None and not constraints.active:
-            return graph
-        problems = graph.views(scenarios)
-    if scenario_set is None and not constraints.active:
+    return Backend(model_problem(options, scenario, settings, scenario_set, constraints, remote),
+                   cluster=remote)
+
+
+def model_problem(options: dict[str, Any], scenario, settings, scenario_set, constraints,
+                  remote):
+    """Return the in-process (or Ray) problem: one scenario's, or a set's robust one."""
+    from diffdrive_pid.tuning.problem import TrackingProblem
+    plant = options['plant']
+    single = scenario_set is None and not constraints.active
+    if single and remote is not None:
+        return TrackingProblem(scenario, settings.lower, settings.upper, remote.runner(0))
+    scenarios = scenario_set.training if scenario_set is not None else [scenario]
+    problems = [TrackingProblem(s, settings.lower, settings.upper, episode_runner(s, plant))
+                for s in scenarios]
+    if single:
         return problems[0]
+    return robust_problem(options, scenario, settings, scenario_set, constraints, problems,
+                          remote)
+
+
+def robust_problem(options: dict[str, Any], scenario, settings, scenario_set, constraints,
+                   problems, remote=None):
+    """Return the ``RobustProblem`` over per-scenario ``problems`` (a set, or margins)."""
+    from diffdrive_pid.tuning.robust import fast_runner, RobustProblem
     labels = scenario_set.training_labels if scenario_set is not None else [
         scenario.trajectory.shape]
     nominal = scenario_set.nominal if scenario_set is not None else [scenario]
-    local = options['backend'] == 'model' and plant == 'model' and remote is None
+    scenarios = scenario_set.training if scenario_set is not None else [scenario]
+    local = options['backend'] == 'model' and options['plant'] == 'model' and remote is None
     fast = fast_runner(scenarios) if local else None
     return RobustProblem(problems, labels, options['aggregate'], settings.lower, settings.upper,
                          constraints, nominal, fast, remote)
@@ -383,27 +403,6 @@ def _ros_name(token: str) -> bool:
     """Tell whether ``token`` is a valid ROS name token (a letter or _, then word chars)."""
     return bool(token) and (token[0].isalpha() or token[0] == '_') and all(
         c.isalnum() or c == '_' for c in token) and token.isascii()
-
-
-def graph_notes(problem) -> dict | None:
-    """Return what the graph's episodes received beyond the metrics (non-finite values)."""
-    from diffdrive_pid.ros.graph_problem import graph_problem_of
-    graph = graph_problem_of(problem)
-    if graph is None or not graph.notes:
-        return None
-    return {'episodes': graph.noted_episodes, 'notes': list(graph.notes)}
-
-
-def cluster_evaluator(problem):
-    """Return the problem's ``cluster.RayEvaluator``, or ``None``."""
-    runner = getattr(problem, 'runner', None)
-    return getattr(problem, 'remote', None) or getattr(runner, 'evaluator', None)
-
-
-def cluster_summary(problem) -> dict | None:
-    """Return the Ray evaluator's summary (CPUs, tasks, address) if the problem used one."""
-    remote = cluster_evaluator(problem)
-    return remote.summary() if remote is not None else None
 
 
 def required_margins(options: dict[str, Any], scenario_set=None) -> dict[str, float]:
@@ -478,12 +477,14 @@ def run_tuning(node, options: dict[str, Any], algorithm: str, settings, scenario
                stop: StopSignals, quiet: bool, scenario_set=None) -> int:
     """Search, write the results, report; ``stop`` is set by SIGINT or SIGTERM."""
     try:
-        problem = build_problem(options, scenario, settings, node, stop, scenario_set)
+        backend = build_backend(options, scenario, settings, node, stop, scenario_set)
     except StopOptimization as stopped:  # a signal before the graph was up: no result at all
         print(f'tuner: {stopped.message} before the search started: nothing written',
               file=sys.stderr, flush=True)
         return stop.exit_status
+    problem = backend.problem
     recording = None
+    result = None
     try:
         run = TuningRun(algorithm, settings, options['seed'], problem, stop)
         if options['record']:
@@ -510,10 +511,10 @@ def run_tuning(node, options: dict[str, Any], algorithm: str, settings, scenario
                 on += f', {options["cluster"]} cluster'
             print(f'tuning {what} with {algorithm} ({options["backend"]} '
                   f'backend{on}), seed {options["seed"]}, {length}', flush=True)
-            run.progress.append(ProgressPrinter(total, len(getattr(problem, 'problems', [0])),
-                                                budget))
+            scenarios = len(scenario_set.training) if scenario_set is not None else 1
+            run.progress.append(ProgressPrinter(total, scenarios, budget))
         result = run.run()
-        metrics = final_metrics(problem, result, recording, scenario, options['plant'])
+        metrics = final_metrics(backend, result, recording, scenario, options['plant'])
         mcap_file = None
         if recording is not None:  # finished first: summary.json names it only if it is whole
             try:
@@ -523,31 +524,25 @@ def run_tuning(node, options: dict[str, Any], algorithm: str, settings, scenario
             except RunFailure as error:
                 print(f'tuner: warning: {error}', file=sys.stderr, flush=True)
                 recording = None
-        extra = {'plant': options['plant'], 'cluster': cluster_summary(problem),
+        extra = {'plant': options['plant'],
                  'gains_file': 'gains.yaml' if result_has_gains(result) else None,
-                 'mcap_file': mcap_file,
-                 'graph_samples_per_second': getattr(problem, 'steps_per_second', None),
-                 'graph_notes': graph_notes(problem)}
+                 'mcap_file': mcap_file, **backend.summary()}
         if result_has_gains(result) and result.status != 'failed':
-            extra.update(robust_results(problem, result.best_x, scenario, scenario_set,
+            extra.update(robust_results(backend, result.best_x, scenario, scenario_set,
                                         options))
         data = summary(run, result, scenario, options['backend'], metrics, extra)
         write_results(output, result.best_x, data, scenario.to_dict()['controller'])
     finally:
+        finished = result is not None and result_has_gains(result)
         if recording is not None:  # after a failure: finish it, a write error only warns
             try:
-                recording.close(result.best_x if 'result' in locals() and result_has_gains(
-                    result) else None, result.status if 'result' in locals() else 'failed')
+                recording.close(result.best_x if finished else None,
+                                result.status if result is not None else 'failed')
             except RunFailure as error:
                 print(f'tuner: warning: {error}', file=sys.stderr, flush=True)
-        if options['set_best'] and 'result' in locals() and result_has_gains(result):
-            from diffdrive_pid.ros.graph_problem import graph_problem_of
-            graph = graph_problem_of(problem)
-            if graph is not None:
-                graph.final_gains = list(result.best_x)
-        close = getattr(problem, 'close', None)
-        if close is not None:
-            close()
+        if options['set_best'] and finished:
+            backend.put_back(result.best_x)
+        backend.close()
     report(output, result, metrics, quiet, recording)
     notes = data.get('graph_notes')
     if notes:
@@ -565,7 +560,8 @@ def run_tuning(node, options: dict[str, Any], algorithm: str, settings, scenario
     return 0
 
 
-def robust_results(problem, gains, scenario, scenario_set, options: dict[str, Any]) -> dict:
+def robust_results(backend: Backend, gains, scenario, scenario_set,
+                   options: dict[str, Any]) -> dict:
     """
     Return the summary's robust-tuning keys for the best ``gains``.
 
@@ -582,8 +578,9 @@ def robust_results(problem, gains, scenario, scenario_set, options: dict[str, An
         'constraints': required_margins(options, scenario_set)}
     if scenario_set is None:
         return out
+    problem = backend.problem
     training = problem.scenario_records(gains)
-    remote = cluster_evaluator(problem)
+    remote = backend.cluster
     if remote is not None and scenario_set.holdout:
         from diffdrive_pid.tuning.cluster import RayEvaluator
         holdout = RayEvaluator(remote.cluster, scenario_set.holdout, options['plant']).records(
@@ -623,7 +620,8 @@ def result_has_gains(result) -> bool:
     return bool(np.all(np.isfinite(result.best_x)))
 
 
-def final_metrics(problem, result, recording, scenario, plant: str = 'model') -> dict | None:
+def final_metrics(backend: Backend, result, recording, scenario,
+                  plant: str = 'model') -> dict | None:
     """
     Return the best gains' metrics from the problem's own backend (or ``None``).
 
@@ -634,13 +632,12 @@ def final_metrics(problem, result, recording, scenario, plant: str = 'model') ->
     if not result_has_gains(result) or result.status == 'failed':
         return None
     try:
-        metrics = problem.metrics(result.best_x)
+        metrics = backend.problem.metrics(result.best_x)
         if recording is not None and result.status != 'interrupted':
-            graph = getattr(problem, 'graph', None)
-            client = getattr(problem, 'client', None)
-            if client is not None:
-                namespace = graph.namespace if graph is not None else ''
-                recording.episode(client, problem.executor, result.best_x, namespace)
+            own = backend.episode_client()
+            if own is not None:
+                client, executor, namespace = own
+                recording.episode(client, executor, result.best_x, namespace)
             else:
                 from diffdrive_pid.ros.graph import InProcessGraph
                 from diffdrive_pid.ros.graph_problem import INPROCESS_NAMESPACE

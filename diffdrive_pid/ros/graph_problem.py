@@ -36,6 +36,7 @@ from diffdrive_pid.core.scenario import Scenario
 from diffdrive_pid.ros.graph import (EpisodeClient, EpisodeInterrupted, GraphError, InProcessGraph,
                                      namespace_options)
 from diffdrive_pid.ros.node_support import make_executor
+from diffdrive_pid.tuning.backends import Backend
 from diffdrive_pid.tuning.optimizers import StopOptimization
 import numpy as np
 import rclpy
@@ -250,14 +251,35 @@ class GraphScenarioView:
         self.graph.close()
 
 
-def graph_problem_of(problem) -> GraphProblem | None:
-    """Return the ``GraphProblem`` behind a problem (itself, or a set's shared one), or None."""
-    if isinstance(problem, GraphProblem):
-        return problem
-    for part in getattr(problem, 'problems', ()):
-        if isinstance(part, GraphScenarioView):
-            return part.graph
-    return None
+class GraphBackend(Backend):
+    """The node-graph backend: candidates scored by episodes on one or several graphs."""
+
+    name = 'graph'
+
+    def __init__(self, problem, graph: GraphProblem) -> None:
+        super().__init__(problem, resources=[graph])
+        self.graph = graph
+
+    def summary(self) -> dict:
+        """Return the graph's lockstep rate (one scenario) and its episodes' notes."""
+        out = super().summary()
+        if self.problem is self.graph:
+            out['graph_samples_per_second'] = self.graph.steps_per_second
+        if self.graph.notes:
+            out['graph_notes'] = {'episodes': self.graph.noted_episodes,
+                                  'notes': list(self.graph.notes)}
+        return out
+
+    def episode_client(self):
+        """Return the graph's own client (one scenario; a set records on a graph of its own)."""
+        if self.problem is not self.graph:
+            return None
+        graph = self.graph.graph
+        return self.graph.client, self.graph.executor, graph.namespace if graph else ''
+
+    def put_back(self, gains) -> None:
+        """Leave ``gains`` on the running graphs' controllers when the backend closes."""
+        self.graph.final_gains = list(gains)
 
 
-__all__ = ['graph_problem_of', 'GraphProblem', 'GraphScenarioView']
+__all__ = ['GraphBackend', 'GraphProblem', 'GraphScenarioView']
