@@ -81,7 +81,7 @@ def episode(argv: list[str]) -> int:
     from rclpy.executors import ExternalShutdownException
     from rclpy.signals import SignalHandlerOptions
     # From here to the exit a signal only sets a flag (start-up included): no traceback
-    with StopSignals() as stop:
+    with StopSignals(final=True) as stop:
         from diffdrive_pid.ros.node_support import namespace_clock_remap
         rclpy.init(args=['episode'] + namespace_clock_remap(ros),
                    signal_handler_options=SignalHandlerOptions.NO)

@@ -42,7 +42,7 @@ def run_node(build: Callable[[argparse.Namespace, Scenario], Any],
     def body() -> int:
         args = parser.parse_args(ours)
         scenario = load_scenario(args.preset, args.config, args.trajectory)
-        with StopSignals() as stop:  # start-up included: a signal only sets the flag
+        with StopSignals(final=True) as stop:  # start-up included: a signal only sets the flag
             rclpy.init(args=['node'] + namespace_clock_remap(ros),
                        signal_handler_options=SignalHandlerOptions.NO)
             node = None

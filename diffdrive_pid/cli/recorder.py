@@ -68,7 +68,7 @@ def parse_args(argv: Sequence[str]) -> Any:
 
 def record(args: Any, ros_args: list[str]) -> int:
     """Record until stopped; return the exit status."""
-    with StopSignals() as stop:
+    with StopSignals(final=True) as stop:
         rclpy.init(args=['recorder'] + ros_args,
                    signal_handler_options=SignalHandlerOptions.NO)
         try:

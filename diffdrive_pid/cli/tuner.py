@@ -294,7 +294,7 @@ def tune(argv: list[str]) -> int:
     check_options(parameter_defaults(args))
     # From here to the exit a signal only sets a flag: during start-up it stops the run before
     # any work, after the results are written it changes neither them nor the exit status.
-    with StopSignals() as stop:
+    with StopSignals(final=True) as stop:
         import rclpy
         from rclpy.signals import SignalHandlerOptions
         from diffdrive_pid.ros.node_support import namespace_clock_remap

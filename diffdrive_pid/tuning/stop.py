@@ -31,10 +31,19 @@ from diffdrive_pid.tuning.optimizers import StopOptimization
 
 
 class StopSignals:
-    """While active, SIGINT and SIGTERM set ``requested`` (and ``signal``, ``reason``)."""
+    """
+    While active, SIGINT and SIGTERM set ``requested`` (and ``signal``, ``reason``).
 
-    def __init__(self, signals: Sequence[int] = (signal.SIGINT, signal.SIGTERM)) -> None:
+    ``final``: an executable's outermost use, around everything up to its exit. At the exit
+    the signals are then ignored instead of restored, so one that lands after the results
+    are written (while the interpreter shuts down) changes neither them nor the exit status;
+    restored, the kernel's default action would end the process by the signal.
+    """
+
+    def __init__(self, signals: Sequence[int] = (signal.SIGINT, signal.SIGTERM),
+                 final: bool = False) -> None:
         self.signals = tuple(signals)
+        self.final = final
         self.requested = False
         self.signal: int | None = None
         self.reason: str | None = None
@@ -69,5 +78,5 @@ class StopSignals:
     def __exit__(self, *exc_info: Any) -> None:
         """Restore the previous handlers."""
         for number, previous in self._previous.items():
-            signal.signal(number, previous)
+            signal.signal(number, signal.SIG_IGN if self.final else previous)
         self._previous.clear()
