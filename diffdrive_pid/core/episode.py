@@ -48,57 +48,53 @@ RUNNING, DIVERGED, FINISHED = range(3)  # what ``score_sample`` says of the epis
 
 
 @njit(cache=True, error_model='numpy')
-def controller_step(gains, memory, settings, x, y, theta, sensing, seen_x, seen_y, seen_theta,
-                    x_d, y_d, theta_d, mode, h, tau_max):
+def controller_step(gains, x, y, theta, omega_right, omega_left, j, ref_x, ref_y, ref_theta,
+                    mode, sensing, history, slot, noise, memory, h, settings, tau_max):
     """
-    One control step of the closed loop: what the controller and the plant's limit do.
+    One control step ``j`` of the closed loop: what the controller and the plant's limit do.
 
-    The true errors (eqs 10, 11) of the pose ``x, y, theta``; with ``sensing``, the errors of
-    the pose the controller sees (``seen_*``: ``core.sensing``'s delay line plus the noise),
-    else those; the PID pair with the mixing and the controller's clamp (``pid_pair_step``,
-    ``memory`` updated); the plant's torque limit ``tau_max``. Returns ``(e_x, e_y, e_theta,
-    e_d seen, tau_R, tau_L)``. The batch kernel and the loop over any plant both call this
-    (with scalars and the three small arrays only: array arguments cost reference counting
-    on every call, measured at 1.6x the kernel's time).
+    The true errors (eqs 10, 11); with ``sensing``, the pose the controller sees (the delay
+    line ``history``/``slot`` of ``core.sensing``, plus ``noise[j]``) and its errors; the PID
+    pair with the mixing and the controller's clamp (``pid_pair_step``, ``memory`` updated);
+    the plant's torque limit ``tau_max``. Returns ``(e_x, e_y, e_theta, e_d seen, tau_R,
+    tau_L, next slot)``. The batch kernel and the loop over any plant both call this.
     """
     error_x, error_y, error_theta, distance_error = tracking_errors(
-        x, y, theta, x_d, y_d, theta_d, mode)
+        x, y, theta, ref_x[j], ref_y[j], ref_theta[j], mode)
     seen_theta_error, seen_distance_error = error_theta, distance_error
     if sensing:
+        source, slot = delay_line_push(history, slot, j, x, y, theta, omega_right, omega_left)
         _, _, seen_theta_error, seen_distance_error = tracking_errors(
-            seen_x, seen_y, seen_theta, x_d, y_d, theta_d, mode)
+            history[source, 0] + noise[j, 0], history[source, 1] + noise[j, 1],
+            history[source, 2] + noise[j, 2], ref_x[j], ref_y[j], ref_theta[j], mode)
     tau_right, tau_left, _, _ = pid_pair_step(gains, seen_distance_error, seen_theta_error,
                                               memory, h, settings)
     return (error_x, error_y, error_theta, seen_distance_error,
-            limit_torque(tau_right, tau_max), limit_torque(tau_left, tau_max))
+            limit_torque(tau_right, tau_max), limit_torque(tau_left, tau_max), slot)
 
 
 @njit(cache=True, error_model='numpy')
-def record_sample(row, x, y, theta, x_d, y_d, theta_d, error_x, error_y, error_theta,
-                  distance_error, tau_right, tau_left):
-    """Write one sample's trace ``row`` (``TRACE_KEYS`` but ``t``)."""
-    row[0] = x
-    row[1] = y
-    row[2] = theta
-    row[3] = x_d
-    row[4] = y_d
-    row[5] = theta_d
-    row[6] = error_x
-    row[7] = error_y
-    row[8] = error_theta
-    row[9] = distance_error
-    row[10] = tau_right
-    row[11] = tau_left
-
-
-@njit(cache=True, error_model='numpy')
-def score_sample(sums, k, n_steps, theta, error_x, error_y, error_theta, distance_error):
+def score_sample(sums, k, n_steps, x, y, theta, x_d, y_d, theta_d, error_x, error_y,
+                 error_theta, distance_error, tau_right, tau_left, record, row):
     """
-    Sample ``k``: the divergence check and the metric sums.
+    Sample ``k``: its trace ``row`` (if ``record``), the divergence check, the metric sums.
 
     Returns ``DIVERGED`` (the episode ends at ``k``), ``FINISHED`` (``k`` was the last
     sample) or ``RUNNING``.
     """
+    if record:
+        row[0] = x
+        row[1] = y
+        row[2] = theta
+        row[3] = x_d
+        row[4] = y_d
+        row[5] = theta_d
+        row[6] = error_x
+        row[7] = error_y
+        row[8] = error_theta
+        row[9] = distance_error
+        row[10] = tau_right
+        row[11] = tau_left
     if sample_diverged(error_x, error_y, error_theta):
         return DIVERGED
     accumulate_sample(sums, error_x, error_y, error_theta, theta)
@@ -122,24 +118,15 @@ def _episode(i, gains, ref_x, ref_y, ref_theta, initial, p, h, substeps, mode, n
     for k in range(n_steps + 1):
         for s in range(substeps):
             j = k * substeps + s
-            seen_x, seen_y, seen_theta = x, y, theta
-            if sensing:
-                source, slot = delay_line_push(history, slot, j, x, y, theta, omega_right,
-                                               omega_left)
-                seen_x = history[source, 0] + noise[j, 0]
-                seen_y = history[source, 1] + noise[j, 1]
-                seen_theta = history[source, 2] + noise[j, 2]
-            (error_x, error_y, error_theta, distance_error, tau_right,
-             tau_left) = controller_step(gains_i, memory, settings, x, y, theta, sensing,
-                                         seen_x, seen_y, seen_theta, ref_x[j], ref_y[j],
-                                         ref_theta[j], mode, h, tau_max)
+            (error_x, error_y, error_theta, distance_error, tau_right, tau_left,
+             slot) = controller_step(gains_i, x, y, theta, omega_right, omega_left, j, ref_x,
+                                     ref_y, ref_theta, mode, sensing, history, slot, noise,
+                                     memory, h, settings, tau_max)
             if s == 0:
-                if record:
-                    record_sample(traces[i, k], x, y, theta, ref_x[j], ref_y[j], ref_theta[j],
-                                  error_x, error_y, error_theta, distance_error, tau_right,
-                                  tau_left)
-                status = score_sample(sums_i, k, n_steps, theta, error_x, error_y,
-                                      error_theta, distance_error)
+                status = score_sample(sums_i, k, n_steps, x, y, theta, ref_x[j], ref_y[j],
+                                      ref_theta[j], error_x, error_y, error_theta,
+                                      distance_error, tau_right, tau_left, record,
+                                      traces[i, k] if record else traces[0, 0])
                 if status == DIVERGED:
                     diverged_index[i] = k
                 if status != RUNNING:

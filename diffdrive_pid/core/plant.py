@@ -31,12 +31,11 @@ from typing import Callable, Protocol
 
 from diffdrive_pid.core.control import distance_error_mode, GAIN_NAMES, MEMORY_SIZE
 from diffdrive_pid.core.episode import (_RECORDED, controller_step, DIVERGED, episode_batch,
-                                        EpisodeBatch, FINISHED, record_sample, score_sample)
+                                        EpisodeBatch, FINISHED, score_sample)
 from diffdrive_pid.core.metrics import accumulate_torques, SUM_SIZE
 from diffdrive_pid.core.model import rk4_step
 from diffdrive_pid.core.references import reference
 from diffdrive_pid.core.scenario import Scenario
-from diffdrive_pid.core.sensing import delay_line_push
 import numpy as np
 
 State = tuple[float, float, float, float, float]
@@ -105,9 +104,8 @@ class PlantEpisodeRunner:
         """
         Run one episode of ``gains`` on ``plant``: the batch kernel's loop, step for step.
 
-        The kernel's own jitted pieces in the kernel's order (the delay line, then
-        ``core.episode.controller_step``; at each sample ``record_sample`` and
-        ``score_sample``); only the plant's step differs. Returns
+        Each control step is ``core.episode.controller_step`` and each sample
+        ``score_sample``, the kernel's own functions; only the plant's step differs. Returns
         the metric sums and the diverged sample (-1: none); fills ``traces``
         (``N + 1, len(TRACE_KEYS) - 1``) if given.
         """
@@ -121,7 +119,7 @@ class PlantEpisodeRunner:
         slot = 0
         ref_x, ref_y, ref_theta, settings = self.ref_x, self.ref_y, self.ref_theta, self.settings
         record = traces is not None
-        noise = self.noise
+        spare_row = np.empty(_RECORDED)
         memory = np.zeros(MEMORY_SIZE)
         sums = np.zeros(SUM_SIZE)
         state = plant.reset(self.initial)
@@ -129,24 +127,15 @@ class PlantEpisodeRunner:
             for s in range(substeps):
                 j = k * substeps + s
                 x, y, theta, omega_right, omega_left = state
-                seen_x, seen_y, seen_theta = x, y, theta
-                if sensing:
-                    source, slot = delay_line_push(history, slot, j, x, y, theta, omega_right,
-                                                   omega_left)
-                    seen_x = history[source, 0] + noise[j, 0]
-                    seen_y = history[source, 1] + noise[j, 1]
-                    seen_theta = history[source, 2] + noise[j, 2]
-                (error_x, error_y, error_theta, distance_error, tau_right,
-                 tau_left) = controller_step(gains, memory, settings, x, y, theta, sensing,
-                                             seen_x, seen_y, seen_theta, ref_x[j], ref_y[j],
-                                             ref_theta[j], mode, h, tau_max)
+                (error_x, error_y, error_theta, distance_error, tau_right, tau_left,
+                 slot) = controller_step(gains, x, y, theta, omega_right, omega_left, j, ref_x,
+                                         ref_y, ref_theta, mode, sensing, history, slot,
+                                         self.noise, memory, h, settings, tau_max)
                 if s == 0:
-                    if record:
-                        record_sample(traces[k], x, y, theta, ref_x[j], ref_y[j],
-                                      ref_theta[j], error_x, error_y, error_theta,
-                                      distance_error, tau_right, tau_left)
-                    status = score_sample(sums, k, n_steps, theta, error_x, error_y,
-                                          error_theta, distance_error)
+                    status = score_sample(sums, k, n_steps, x, y, theta, ref_x[j], ref_y[j],
+                                          ref_theta[j], error_x, error_y, error_theta,
+                                          distance_error, tau_right, tau_left, record,
+                                          traces[k] if record else spare_row)
                     if status == DIVERGED:
                         return sums, k
                     if status == FINISHED:
