@@ -34,7 +34,6 @@ from diffdrive_pid.core.metrics import (accumulate_distance_error, accumulate_sa
 from diffdrive_pid.core.model import limit_torque, rk4_step
 from diffdrive_pid.core.references import reference
 from diffdrive_pid.core.scenario import Scenario
-from diffdrive_pid.core.sensing import delay_line_push
 from numba import njit, prange
 import numpy as np
 
@@ -44,71 +43,13 @@ _RECORDED = len(TRACE_KEYS) - 1  # every trace but t is written by the kernel
 PARALLEL_THRESHOLD = 64  # batches at least this large use the threaded kernel
 
 
-RUNNING, DIVERGED, FINISHED = range(3)  # what ``score_sample`` says of the episode
-
-
-@njit(cache=True, error_model='numpy')
-def controller_step(gains, x, y, theta, omega_right, omega_left, j, ref_x, ref_y, ref_theta,
-                    mode, sensing, history, slot, noise, memory, h, settings, tau_max):
-    """
-    One control step ``j`` of the closed loop: what the controller and the plant's limit do.
-
-    The true errors (eqs 10, 11); with ``sensing``, the pose the controller sees (the delay
-    line ``history``/``slot`` of ``core.sensing``, plus ``noise[j]``) and its errors; the PID
-    pair with the mixing and the controller's clamp (``pid_pair_step``, ``memory`` updated);
-    the plant's torque limit ``tau_max``. Returns ``(e_x, e_y, e_theta, e_d seen, tau_R,
-    tau_L, next slot)``. The batch kernel and the loop over any plant both call this.
-    """
-    error_x, error_y, error_theta, distance_error = tracking_errors(
-        x, y, theta, ref_x[j], ref_y[j], ref_theta[j], mode)
-    seen_theta_error, seen_distance_error = error_theta, distance_error
-    if sensing:
-        source, slot = delay_line_push(history, slot, j, x, y, theta, omega_right, omega_left)
-        _, _, seen_theta_error, seen_distance_error = tracking_errors(
-            history[source, 0] + noise[j, 0], history[source, 1] + noise[j, 1],
-            history[source, 2] + noise[j, 2], ref_x[j], ref_y[j], ref_theta[j], mode)
-    tau_right, tau_left, _, _ = pid_pair_step(gains, seen_distance_error, seen_theta_error,
-                                              memory, h, settings)
-    return (error_x, error_y, error_theta, seen_distance_error,
-            limit_torque(tau_right, tau_max), limit_torque(tau_left, tau_max), slot)
-
-
-@njit(cache=True, error_model='numpy')
-def score_sample(sums, k, n_steps, x, y, theta, x_d, y_d, theta_d, error_x, error_y,
-                 error_theta, distance_error, tau_right, tau_left, record, row):
-    """
-    Sample ``k``: its trace ``row`` (if ``record``), the divergence check, the metric sums.
-
-    Returns ``DIVERGED`` (the episode ends at ``k``), ``FINISHED`` (``k`` was the last
-    sample) or ``RUNNING``.
-    """
-    if record:
-        row[0] = x
-        row[1] = y
-        row[2] = theta
-        row[3] = x_d
-        row[4] = y_d
-        row[5] = theta_d
-        row[6] = error_x
-        row[7] = error_y
-        row[8] = error_theta
-        row[9] = distance_error
-        row[10] = tau_right
-        row[11] = tau_left
-    if sample_diverged(error_x, error_y, error_theta):
-        return DIVERGED
-    accumulate_sample(sums, error_x, error_y, error_theta, theta)
-    accumulate_distance_error(sums, distance_error)
-    return FINISHED if k == n_steps else RUNNING
-
-
 @njit(cache=True, error_model='numpy')
 def _episode(i, gains, ref_x, ref_y, ref_theta, initial, p, h, substeps, mode, n_steps,
              settings, tau_max, saturation_limit, noise, delay, sensing, record, traces, sums,
              diverged_index):
     """Run episode ``i`` of the batch: write its sums, diverged index and (if asked) traces."""
     memory = np.zeros(MEMORY_SIZE)
-    history = np.empty((delay + 1, 5))  # the true states of the last delay + 1 steps
+    history = np.empty((delay + 1, 3))  # the true poses of the last delay + 1 steps
     slot = 0
     gains_i = gains[i]
     sums_i = sums[i]
@@ -118,18 +59,43 @@ def _episode(i, gains, ref_x, ref_y, ref_theta, initial, p, h, substeps, mode, n
     for k in range(n_steps + 1):
         for s in range(substeps):
             j = k * substeps + s
-            (error_x, error_y, error_theta, distance_error, tau_right, tau_left,
-             slot) = controller_step(gains_i, x, y, theta, omega_right, omega_left, j, ref_x,
-                                     ref_y, ref_theta, mode, sensing, history, slot, noise,
-                                     memory, h, settings, tau_max)
+            error_x, error_y, error_theta, distance_error = tracking_errors(
+                x, y, theta, ref_x[j], ref_y[j], ref_theta[j], mode)
+            seen_theta_error, seen_distance_error = error_theta, distance_error
+            if sensing:
+                history[slot, 0] = x  # slot = j % (delay + 1); the oldest, j - delay, is next
+                history[slot, 1] = y
+                history[slot, 2] = theta
+                slot = slot + 1 if slot < delay else 0
+                source = slot if j >= delay else 0
+                _, _, seen_theta_error, seen_distance_error = tracking_errors(
+                    history[source, 0] + noise[j, 0], history[source, 1] + noise[j, 1],
+                    history[source, 2] + noise[j, 2], ref_x[j], ref_y[j], ref_theta[j], mode)
+            tau_right, tau_left, _, _ = pid_pair_step(gains_i, seen_distance_error,
+                                                      seen_theta_error, memory, h, settings)
+            tau_right = limit_torque(tau_right, tau_max)
+            tau_left = limit_torque(tau_left, tau_max)
             if s == 0:
-                status = score_sample(sums_i, k, n_steps, x, y, theta, ref_x[j], ref_y[j],
-                                      ref_theta[j], error_x, error_y, error_theta,
-                                      distance_error, tau_right, tau_left, record,
-                                      traces[i, k] if record else traces[0, 0])
-                if status == DIVERGED:
+                if record:
+                    row = traces[i, k]
+                    row[0] = x
+                    row[1] = y
+                    row[2] = theta
+                    row[3] = ref_x[j]
+                    row[4] = ref_y[j]
+                    row[5] = ref_theta[j]
+                    row[6] = error_x
+                    row[7] = error_y
+                    row[8] = error_theta
+                    row[9] = seen_distance_error
+                    row[10] = tau_right
+                    row[11] = tau_left
+                if sample_diverged(error_x, error_y, error_theta):
                     diverged_index[i] = k
-                if status != RUNNING:
+                    return
+                accumulate_sample(sums_i, error_x, error_y, error_theta, theta)
+                accumulate_distance_error(sums_i, seen_distance_error)
+                if k == n_steps:
                     return
             accumulate_torques(sums_i, tau_right, tau_left, saturation_limit)
             x, y, theta, omega_right, omega_left = rk4_step(

@@ -19,9 +19,9 @@ A plant has ``reset(state) -> state`` and ``step(tau_right, tau_left) -> state``
 step ``h`` with the torques held; ``state = (x, y, theta, omega_R, omega_L)``, ``theta``
 continuous). ``ModelPlant`` is the core's RK4 model (what the ``simulator`` node steps);
 ``diffdrive_pid.physics.MujocoPlant`` is MuJoCo. ``PlantEpisodeRunner`` runs the episode of
-``core.episode`` in Python over such a plant with the kernel's own jitted control step and
-sample scoring (``controller_step``, ``score_sample``), so a plant the batch kernel cannot
-call is scored the same way; over ``ModelPlant`` it gives the kernel's numbers (tested).
+``core.episode`` in Python over such a plant with the same jitted pieces (errors, sensing
+rule, PID pair, limits, metrics), so a plant the batch kernel cannot call is scored the same
+way; over ``ModelPlant`` it gives the kernel's numbers (tested to 1e-12).
 """
 
 from __future__ import annotations
@@ -29,13 +29,15 @@ from __future__ import annotations
 from concurrent.futures import ThreadPoolExecutor
 from typing import Callable, Protocol
 
-from diffdrive_pid.core.control import distance_error_mode, GAIN_NAMES, MEMORY_SIZE
-from diffdrive_pid.core.episode import (_RECORDED, controller_step, DIVERGED, episode_batch,
-                                        EpisodeBatch, FINISHED, score_sample)
-from diffdrive_pid.core.metrics import accumulate_torques, SUM_SIZE
-from diffdrive_pid.core.model import rk4_step
+from diffdrive_pid.core.control import (distance_error_mode, GAIN_NAMES, MEMORY_SIZE,
+                                        pid_pair_step, tracking_errors)
+from diffdrive_pid.core.episode import _RECORDED, episode_batch, EpisodeBatch
+from diffdrive_pid.core.metrics import (accumulate_distance_error, accumulate_sample,
+                                        accumulate_torques, sample_diverged, SUM_SIZE)
+from diffdrive_pid.core.model import limit_torque, rk4_step
 from diffdrive_pid.core.references import reference
 from diffdrive_pid.core.scenario import Scenario
+from diffdrive_pid.core.sensing import PoseSensor
 import numpy as np
 
 State = tuple[float, float, float, float, float]
@@ -89,7 +91,6 @@ class PlantEpisodeRunner:
         self.initial = tuple(float(v) for v in scenario.initial_state_vector())
         self.mode = distance_error_mode(scenario.distance_error)
         self.settings = scenario.controller.packed()
-        self.noise = np.ascontiguousarray(scenario.sensing_noise())
         self.make_plant = make_plant
         self.threads = max(1, int(threads))
         self._plants = [make_plant(scenario)]
@@ -102,11 +103,9 @@ class PlantEpisodeRunner:
     def episode(self, gains, plant: Plant, traces: np.ndarray | None = None
                 ) -> tuple[np.ndarray, int]:
         """
-        Run one episode of ``gains`` on ``plant``: the batch kernel's loop, step for step.
+        Run one episode of ``gains`` on ``plant``: ``core.episode._episode`` step for step.
 
-        Each control step is ``core.episode.controller_step`` and each sample
-        ``score_sample``, the kernel's own functions; only the plant's step differs. Returns
-        the metric sums and the diverged sample (-1: none); fills ``traces``
+        Returns the metric sums and the diverged sample (-1: none); fills ``traces``
         (``N + 1, len(TRACE_KEYS) - 1``) if given.
         """
         scenario = self.scenario
@@ -114,31 +113,36 @@ class PlantEpisodeRunner:
         h, substeps, n_steps, mode = (scenario.control_dt, scenario.sampling.substeps,
                                       scenario.n_steps, self.mode)
         tau_max, saturation_limit = scenario.robot.tau_max, scenario.saturation_limit
-        sensing = scenario.sensing.active
-        history = np.zeros((scenario.delay_steps + 1, 5))
-        slot = 0
+        sensor = PoseSensor(scenario) if scenario.sensing.active else None
         ref_x, ref_y, ref_theta, settings = self.ref_x, self.ref_y, self.ref_theta, self.settings
-        record = traces is not None
-        spare_row = np.empty(_RECORDED)
         memory = np.zeros(MEMORY_SIZE)
         sums = np.zeros(SUM_SIZE)
         state = plant.reset(self.initial)
         for k in range(n_steps + 1):
             for s in range(substeps):
                 j = k * substeps + s
-                x, y, theta, omega_right, omega_left = state
-                (error_x, error_y, error_theta, distance_error, tau_right, tau_left,
-                 slot) = controller_step(gains, x, y, theta, omega_right, omega_left, j, ref_x,
-                                         ref_y, ref_theta, mode, sensing, history, slot,
-                                         self.noise, memory, h, settings, tau_max)
+                x, y, theta = state[0], state[1], state[2]
+                error_x, error_y, error_theta, distance_error = tracking_errors(
+                    x, y, theta, ref_x[j], ref_y[j], ref_theta[j], mode)
+                seen_theta_error, seen_distance_error = error_theta, distance_error
+                if sensor is not None:
+                    seen = sensor.measure(j, state)
+                    _, _, seen_theta_error, seen_distance_error = tracking_errors(
+                        seen[0], seen[1], seen[2], ref_x[j], ref_y[j], ref_theta[j], mode)
+                tau_right, tau_left, _, _ = pid_pair_step(
+                    gains, seen_distance_error, seen_theta_error, memory, h, settings)
+                tau_right = limit_torque(tau_right, tau_max)
+                tau_left = limit_torque(tau_left, tau_max)
                 if s == 0:
-                    status = score_sample(sums, k, n_steps, x, y, theta, ref_x[j], ref_y[j],
-                                          ref_theta[j], error_x, error_y, error_theta,
-                                          distance_error, tau_right, tau_left, record,
-                                          traces[k] if record else spare_row)
-                    if status == DIVERGED:
+                    if traces is not None:
+                        traces[k] = (x, y, theta, ref_x[j], ref_y[j], ref_theta[j], error_x,
+                                     error_y, error_theta, seen_distance_error, tau_right,
+                                     tau_left)
+                    if sample_diverged(error_x, error_y, error_theta):
                         return sums, k
-                    if status == FINISHED:
+                    accumulate_sample(sums, error_x, error_y, error_theta, theta)
+                    accumulate_distance_error(sums, seen_distance_error)
+                    if k == n_steps:
                         return sums, -1
                 accumulate_torques(sums, tau_right, tau_left, saturation_limit)
                 state = plant.step(tau_right, tau_left)
