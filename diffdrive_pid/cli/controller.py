@@ -14,22 +14,15 @@
 
 """``controller``: the ``ros.controller`` node as an executable."""
 
-import argparse
-
 from diffdrive_pid.cli.common import ArgumentParser
-from diffdrive_pid.cli.evaluate import add_scenario_arguments
-from diffdrive_pid.cli.node_runner import run_node
+from diffdrive_pid.cli.node_runner import node_parser, run_node
 from diffdrive_pid.ros import controller as node_module
 from diffdrive_pid.ros.controller import ControllerNode, DEFAULT_GAINS
 
 
 def build_parser() -> ArgumentParser:
     """Return the command-line parser of ``controller``."""
-    doc = node_module.__doc__
-    parser = ArgumentParser(prog='controller', description=doc.split('\n\n')[0].strip(),
-                            formatter_class=argparse.RawDescriptionHelpFormatter,
-                            epilog=doc.split('\n\n', 2)[2])
-    add_scenario_arguments(parser)
+    parser = node_parser('controller', node_module)
     parser.add_argument('--gains', nargs=6, metavar='K', type=float,
                         help='initial gains kp1 ki1 kd1 kp2 ki2 kd2 (default: '
                              f'{" ".join(f"{g:g}" for g in DEFAULT_GAINS)}); a gains file '

@@ -14,19 +14,15 @@
 
 """``mujoco_simulator``: the ``ros.mujoco_simulator`` node as an executable."""
 
-from diffdrive_pid.cli.node_runner import run_node
-from diffdrive_pid.cli.simulator import build_parser as simulator_parser
+from diffdrive_pid.cli.node_runner import node_parser, run_node
+from diffdrive_pid.cli.simulator import add_simulator_arguments
 from diffdrive_pid.ros import mujoco_simulator as node_module
 from diffdrive_pid.ros.mujoco_simulator import MujocoSimulatorNode
 
 
 def build_parser():
     """Return the command-line parser of ``mujoco_simulator``."""
-    parser = simulator_parser()
-    parser.prog = 'mujoco_simulator'
-    parser.description = node_module.__doc__.split('\n\n')[0].strip()
-    parser.epilog = node_module.__doc__.split('\n\n', 2)[2]
-    return parser
+    return add_simulator_arguments(node_parser('mujoco_simulator', node_module))
 
 
 def main(argv: list[str] | None = None) -> int:

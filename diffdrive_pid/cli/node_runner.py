@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from types import ModuleType
 from typing import Any, Callable, Sequence
 
 from diffdrive_pid.cli.common import ArgumentParser, ros_args_split, run_main
@@ -27,6 +28,17 @@ from diffdrive_pid.ros.node_support import (make_executor, namespace_clock_remap
 from diffdrive_pid.tuning.stop import StopSignals
 import rclpy
 from rclpy.signals import SignalHandlerOptions
+
+
+def node_parser(prog: str, module: ModuleType) -> ArgumentParser:
+    """Return a node executable's parser: the node module's docstring, the scenario options."""
+    from diffdrive_pid.cli.evaluate import add_scenario_arguments
+    doc = module.__doc__
+    parser = ArgumentParser(prog=prog, description=doc.split('\n\n')[0].strip(),
+                            formatter_class=argparse.RawDescriptionHelpFormatter,
+                            epilog=doc.split('\n\n', 2)[2])
+    add_scenario_arguments(parser)
+    return parser
 
 
 def run_node(build: Callable[[argparse.Namespace, Scenario], Any],

@@ -14,22 +14,19 @@
 
 """``simulator``: the ``ros.simulator`` node as an executable."""
 
-import argparse
-
 from diffdrive_pid.cli.common import ArgumentParser
-from diffdrive_pid.cli.evaluate import add_scenario_arguments
-from diffdrive_pid.cli.node_runner import run_node
+from diffdrive_pid.cli.node_runner import node_parser, run_node
 from diffdrive_pid.ros import simulator as node_module
 from diffdrive_pid.ros.simulator import MODES, SimulatorNode
 
 
 def build_parser() -> ArgumentParser:
     """Return the command-line parser of ``simulator``."""
-    doc = node_module.__doc__
-    parser = ArgumentParser(prog='simulator', description=doc.split('\n\n')[0].strip(),
-                            formatter_class=argparse.RawDescriptionHelpFormatter,
-                            epilog=doc.split('\n\n', 2)[2])
-    add_scenario_arguments(parser)
+    return add_simulator_arguments(node_parser('simulator', node_module))
+
+
+def add_simulator_arguments(parser: ArgumentParser) -> ArgumentParser:
+    """Add ``simulator``'s own options (``--mode``, ``--no-autostart``); return ``parser``."""
     parser.add_argument('--mode', default='lockstep', choices=MODES,
                         help='lockstep (sim time, default) or realtime (100 Hz wall timer)')
     parser.add_argument('--no-autostart', action='store_true',

@@ -14,22 +14,15 @@
 
 """``trajectory``: the ``ros.trajectory`` node as an executable."""
 
-import argparse
-
 from diffdrive_pid.cli.common import ArgumentParser
-from diffdrive_pid.cli.evaluate import add_scenario_arguments
-from diffdrive_pid.cli.node_runner import run_node
+from diffdrive_pid.cli.node_runner import node_parser, run_node
 from diffdrive_pid.ros import trajectory as node_module
 from diffdrive_pid.ros.trajectory import TrajectoryNode
 
 
 def build_parser() -> ArgumentParser:
     """Return the command-line parser of ``trajectory``."""
-    doc = node_module.__doc__
-    parser = ArgumentParser(prog='trajectory', description=doc.split('\n\n')[0].strip(),
-                            formatter_class=argparse.RawDescriptionHelpFormatter,
-                            epilog=doc.split('\n\n', 2)[2])
-    add_scenario_arguments(parser)
+    parser = node_parser('trajectory', node_module)
     return parser
 
 
