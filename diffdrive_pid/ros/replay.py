@@ -33,8 +33,9 @@ LAST complete episode is used: every sample from 0 to ``t_end`` (or up to the di
 each with its ``/reference``; an incomplete last episode (a killed run) falls back to the
 previous complete one, with a warning.
 
-``--republish`` plays the messages back on their topics (QoS as recorded; reliable, keep
-last 1000 where the file has none) like ``ros2 bag play``: if the file has ``/clock``, on the
+``--republish`` plays the messages back on their topics (QoS as recorded, a volatile history
+at least 1000 deep, ``player_qos``; reliable, keep last 1000 where the file has none) like
+``ros2 bag play``: if the file has ``/clock``, on the
 sim-time line (stamped messages at their stamp, the others at the latest stamp before them;
 episodes follow one another), else on the log-time line with a ``/clock`` published from it;
 ``--rate`` scales the speed.
