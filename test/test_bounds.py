@@ -22,9 +22,9 @@ import time
 from diffdrive_pid.core.errors import UsageError
 from diffdrive_pid.core.scenario import (load_scenario, load_yaml_text, MAX_YAML_NODES, merge,
                                          read_yaml, scenario_from_dict)
+from diffdrive_pid.records.recorded_samples import run_scenario
 from diffdrive_pid.ros.mcap_ros2 import McapReader, McapWriter, parse_qos_profiles
 from diffdrive_pid.ros.recorder import RUN_METADATA
-from diffdrive_pid.ros.replay import run_scenario
 import pytest
 
 

@@ -232,8 +232,8 @@ def test_the_graph_tuner_keeps_the_notes_of_its_episodes_for_the_summary(ros):
 
 
 def test_nan_tracking_errors_are_named(ros):
-    from diffdrive_pid.ros.graph import SampleCollection
-    collection = SampleCollection(SHORT)
+    from diffdrive_pid.records.episode_samples import EpisodeSamples
+    collection = EpisodeSamples(SHORT)
     collection.add_distance_error(0, float('nan'), (0.0, 0.0, float('nan'), float('nan')))
     collection.add_distance_error(10_000_000, float('nan'), (float('nan'),) * 4)
     assert collection.notes == {
@@ -397,8 +397,8 @@ def test_one_simulator_logs_both_kinds_of_divergence(ros):
 
 
 def filled_collection(skip_error: int | None = None, skip_reference: int | None = None):
-    from diffdrive_pid.ros.graph import SampleCollection
-    collection = SampleCollection(SHORT)
+    from diffdrive_pid.records.episode_samples import EpisodeSamples
+    collection = EpisodeSamples(SHORT)
     for k in range(collection.n):
         stamp = messages.stamp_ns(k, collection.dt)
         collection.add_truth(stamp, 0.0, 0.0, 0.0)
@@ -418,7 +418,7 @@ def end_of(collection, stale: int) -> dict:
 
 
 def test_a_late_real_time_episode_is_scored_with_what_it_skipped_held():
-    from diffdrive_pid.ros.graph import late_note
+    from diffdrive_pid.records.episode_samples import late_note
     collection = filled_collection(skip_error=7, skip_reference=9)
     assert not collection.complete(end_of(collection, 0))
     assert not collection.fill_late(end_of(collection, 0))  # lockstep: a loss is a loss

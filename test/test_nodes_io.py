@@ -319,9 +319,9 @@ def test_wait_for_graph_names_the_missing_nodes(ros):
 
 
 def test_collection_skips_the_previous_episode_and_takes_the_simulators_divergence():
-    from diffdrive_pid.ros.graph import SampleCollection
+    from diffdrive_pid.records.episode_samples import EpisodeSamples
     scenario = load_scenario()
-    collection = SampleCollection(scenario)
+    collection = EpisodeSamples(scenario)
     dt = scenario.sampling.dt
 
     def sample(k, error_x, theta=0.0):

@@ -12,21 +12,29 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""``replay FILE.mcap``: the metrics, figures or messages of a recording (``ros.replay``)."""
+"""
+``replay FILE.mcap``: the metrics, figures or messages of a recording (``records.replay``).
+
+Everything but ``--republish`` runs without rclpy: ``ros.replay`` is imported only for it.
+"""
 
 from __future__ import annotations
 
 import json
 import math
+from pathlib import Path
 import sys
 from typing import Any, Sequence
 
 from diffdrive_pid.cli.common import ArgumentParser, ros_args_split, run_main
 from diffdrive_pid.core.errors import RunFailure
+from diffdrive_pid.core.metrics import DIVERGED_COST
 from diffdrive_pid.core.report_format import format_metrics_table
-from diffdrive_pid.ros import replay as replay_module
-from diffdrive_pid.ros.mcap_ros2 import McapReader
-from diffdrive_pid.ros.replay import EpisodeExtractor, replay_record, republish, write_plots
+from diffdrive_pid.records import replay as replay_module
+from diffdrive_pid.records.reader import RecordReader
+from diffdrive_pid.records.recorded_samples import read_samples
+from diffdrive_pid.records.replay import (EpisodeExtractor, progress_curve, PROGRESS_TOPIC,
+                                          RecordedEpisode, replay_record)
 from diffdrive_pid.tuning.runs import prepare_output_dir
 from diffdrive_pid.tuning.stop import StopSignals
 
@@ -61,16 +69,22 @@ def replay(argv: Sequence[str], ros_args: Sequence[str]) -> int:
     args = parse_args(argv)
     if args.plot:
         prepare_output_dir(args.plot)  # an unwritable folder fails before any output
-    reader = McapReader(args.file)
-    if reader.warning:
-        warn(reader.warning)
+    reader = RecordReader(args.file)
     status = 0
     if args.republish:
+        from diffdrive_pid.ros.replay import republish
+        if not reader.known:
+            reader.scan()  # a file without its end: its channels are known after one pass
+        if reader.warning:
+            warn(reader.warning)
         with StopSignals() as stop:
             status = republish(reader, args.rate, args.wait_for_subscribers, stop, ros_args)
         if status or not (args.json or args.plot):
             return status
-    extractor = EpisodeExtractor(reader)
+    recording = read_samples(reader)  # the one pass over the file
+    if reader.warning and not args.republish:
+        warn(reader.warning)
+    extractor = EpisodeExtractor(recording)
     episode = extractor.last_complete()
     for message in extractor.warnings:
         warn(message)
@@ -84,13 +98,46 @@ def replay(argv: Sequence[str], ros_args: Sequence[str]) -> int:
         print(format_metrics_table(episode.metrics, title))
     if args.plot:
         try:
-            written = write_plots(reader, extractor, episode, args.plot)
+            written = write_plots(extractor, episode, args.plot)
         except OSError as error:  # e.g. a full disk: each figure is whole or absent
             raise RunFailure(f'cannot write the figures to {args.plot}: '
                              f'{error.strerror or error}') from None
         for path in written:
             print(f'replay: wrote {path}', file=sys.stderr)
     return status
+
+
+def write_plots(extractor: EpisodeExtractor, episode: RecordedEpisode,
+                directory: str | Path) -> list[Path]:
+    """Write the path, error, torque and (if recorded) convergence PNGs into ``directory``."""
+    from diffdrive_pid.experiments import plots  # matplotlib: only when figures are asked for
+    directory = Path(directory)
+    traces = episode.traces
+    label = f'episode {episode.index}'
+    path = extractor.recording.path_points
+    reference = ((path[:, 0], path[:, 1]) if path is not None
+                 else (traces['x_d'], traces['y_d']))
+    written = [plots.path_figure(directory / 'path.png', reference,
+                                 {'robot': (traces['x'], traces['y'])},
+                                 title=f'Path and reference ({label})')]
+    for key, symbol, unit, name in (('e_x', 'e_x', 'm', 'error_x.png'),
+                                    ('e_y', 'e_y', 'm', 'error_y.png'),
+                                    ('e_theta', r'e_\theta', 'rad', 'error_theta.png')):
+        written.append(plots.error_figure(directory / name, {label: (traces['t'], traces[key])},
+                                          ylabel=f'${symbol}$ [{unit}]',
+                                          title=f'${symbol}$ against time ({label})'))
+    if episode.torques is not None and episode.torques[0].size:
+        t, right, left = episode.torques
+        written.append(plots.torque_figure(directory / 'wheel_torques.png', t, right, left,
+                                           title=f'Wheel torques ({label})'))
+    if extractor.recording.count(PROGRESS_TOPIC):
+        curve = progress_curve(extractor.recording)
+        if curve['evaluations'].size:
+            written.append(plots.convergence_figure(
+                directory / 'convergence.png',
+                {'best so far': (curve['evaluations'], curve['best_cost'])},
+                cap=DIVERGED_COST, title='Tuner convergence'))
+    return written
 
 
 def main() -> int:

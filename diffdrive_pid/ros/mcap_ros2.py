@@ -34,10 +34,8 @@ reads such a file with a warning saying how much it recovered.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
 import functools
 import importlib
-import io
 import json
 import os
 from pathlib import Path
@@ -46,26 +44,22 @@ import struct
 import sys
 import threading
 import time
-from typing import Any, Iterator, Mapping, Sequence
+from typing import Any, Mapping, Sequence
 
 from diffdrive_pid import __version__
 from diffdrive_pid.core.errors import RunFailure, UsageError
+from diffdrive_pid.records.names import STAMP_PREFIX
+from diffdrive_pid.records.reader import (AttachmentInfo, ChannelInfo,  # noqa: F401
+                                          MESSAGE_ENCODING, PROFILE, RecordedMessage,
+                                          RecordError, RecordReader)
 import mcap
-from mcap.data_stream import ReadDataStream
-from mcap.exceptions import McapError
-from mcap.opcode import Opcode
-from mcap.records import Attachment, Channel, Chunk, Footer, Header, Message, Metadata, Schema
-from mcap.stream_reader import breakup_chunk
 from mcap.writer import CompressionType, Writer
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProfile,
                        ReliabilityPolicy)
 from rclpy.serialization import deserialize_message, serialize_message
 
-PROFILE = 'ros2'
 SCHEMA_ENCODING = 'ros2msg'
-MESSAGE_ENCODING = 'cdr'
 LIBRARY = f'diffdrive_pid/{__version__} (mcap-python/{mcap.__version__})'
-MAGIC = b'\x89MCAP0\r\n'
 DEFAULT_CHUNK_SIZE = 256 * 1024
 DEFAULT_FLUSH_PERIOD = 1.0
 DEFINITION_DELIMITER = '=' * 80 + '\n'
@@ -75,12 +69,7 @@ INFINITE_NS = 2 ** 63 - 1
 _FIELD_TYPE = re.compile(r'(?:^|\n)\s*([a-zA-Z0-9_/]+)(?:\[[^\]]*\])?\s+')
 _PRIMITIVES = frozenset(('bool', 'byte', 'char', 'float32', 'float64', 'int8', 'uint8', 'int16',
                          'uint16', 'int32', 'uint32', 'int64', 'uint64', 'string', 'wstring'))
-_RECORD_HEADER = struct.Struct('<BQ')
-STAMP_LABEL_PREFIX = b't_ns:'
-
-
-class RecordError(UsageError):
-    """A file that is not a readable ROS 2 MCAP record; the message is one line."""
+STAMP_LABEL_PREFIX = STAMP_PREFIX.encode()
 
 
 class RecordWriteError(RunFailure):
@@ -592,16 +581,8 @@ class McapWriter:
 
 # --- reading ---------------------------------------------------------------------------------
 
-@dataclass(frozen=True)
-class ChannelInfo:
-    """A channel of the file: topic, type and the rosbag2 metadata."""
-
-    channel_id: int
-    topic: str
-    type_name: str
-    message_encoding: str
-    schema_encoding: str
-    metadata: dict[str, str] = field(default_factory=dict)
+class RosChannelInfo(ChannelInfo):
+    """A channel of the file, with its offered QoS as rclpy profiles."""
 
     @property
     def qos_profiles(self) -> list[QoSProfile]:
@@ -609,239 +590,27 @@ class ChannelInfo:
         return parse_qos_profiles(self.metadata.get('offered_qos_profiles', ''))
 
 
-@dataclass
-class RecordedMessage:
-    """One message read back: where, when, the CDR bytes and (if asked) the ROS message."""
-
-    topic: str
-    type_name: str
-    log_time: int
-    publish_time: int
-    sequence: int
-    data: bytes
-    message: Any = None
-
-
-@dataclass(frozen=True)
-class AttachmentInfo:
-    """An attachment read back."""
-
-    name: str
-    media_type: str
-    log_time: int
-    create_time: int
-    data: bytes
-
-
-def _parse(opcode: int, body: bytes) -> Any:
-    stream = ReadDataStream(io.BytesIO(body))
-    readers = {Opcode.HEADER: Header.read, Opcode.FOOTER: Footer.read,
-               Opcode.SCHEMA: Schema.read, Opcode.CHANNEL: Channel.read,
-               Opcode.CHUNK: Chunk.read, Opcode.METADATA: Metadata.read,
-               Opcode.ATTACHMENT: Attachment.read}
-    if opcode == Opcode.MESSAGE:
-        return Message.read(stream, len(body))
-    reader = readers.get(opcode)
-    record = reader(stream) if reader is not None else None
-    if stream.count > len(body):
-        raise ValueError('record longer than its length field')
-    return record
-
-
-class McapReader:
+class McapReader(RecordReader):
     """
-    Read a ROS 2 MCAP file, including one truncated by a killed writer.
+    ``records.reader.RecordReader`` with rclpy messages; opening reads the whole file once.
 
-    Opening scans the file once: a file that is not MCAP, has another profile or is corrupt
-    raises :class:`RecordError`; a file without its end (no footer) is read up to its last
-    complete record, and :attr:`warning` says how much was recovered.
+    Opening checks every record and chunk CRC (a corrupt file raises :class:`RecordError`); a
+    file without its end (no footer) is read up to its last complete record, and
+    :attr:`warning` says how much was recovered.
     """
+
+    channel_class = RosChannelInfo
 
     def __init__(self, path: str | os.PathLike) -> None:
-        self.path = Path(path)
-        self.profile = ''
-        self.library = ''
-        self.schemas: dict[int, Any] = {}
-        self.channels: dict[int, ChannelInfo] = {}
-        self.metadata: dict[str, dict[str, str]] = {}
-        self.attachments: list[AttachmentInfo] = []
-        self.message_counts: dict[str, int] = {}
-        self.chunk_count = 0
-        self.message_count = 0
-        self.complete = False
-        self.valid_size = 0
-        self.file_size = 0
-        self.warning: str | None = None
-        for _ in self._records(collect=True):
-            pass
-        if not self.complete:
-            lost = self.file_size - self.valid_size
-            tail = (f'the last {lost} bytes are an unfinished record, skipped' if lost
-                    else 'the file ends after a complete record')
-            self.warning = (f'{self.path}: truncated file (no MCAP summary and footer; was the '
-                            f'writer killed?): recovered {self.message_count} messages in '
-                            f'{self.chunk_count} complete chunks, {self.valid_size} of '
-                            f'{self.file_size} bytes ({tail})')
+        super().__init__(path, scan=True)
+        self._classes: dict[int, type] = {}
 
-    @property
-    def truncated(self) -> bool:
-        """Return True if the file lacks its summary and footer."""
-        return not self.complete
-
-    @property
-    def topics(self) -> dict[str, str]:
-        """Map each topic to its message type."""
-        return {channel.topic: channel.type_name for channel in self.channels.values()}
-
-    def require_topics(self, topics: Sequence[str]) -> None:
-        """Raise :class:`RecordError` naming the ``topics`` that have no message in the file."""
-        missing = [topic for topic in topics if not self.message_counts.get(topic)]
-        if missing:
-            present = ', '.join(sorted(t for t, n in self.message_counts.items() if n)) or 'none'
-            raise RecordError(f'{self.path}: no messages on {", ".join(missing)} '
-                              f'(topics with messages: {present})')
-
-    def _fail(self, reason: str) -> RecordError:
-        return RecordError(f'{self.path}: {reason}')
-
-    def _read_all(self) -> bytes:
-        try:
-            return self.path.read_bytes()
-        except FileNotFoundError:
-            raise self._fail('no such file') from None
-        except IsADirectoryError:
-            raise self._fail('is a directory, not an MCAP file') from None
-        except OSError as error:
-            raise self._fail(f'cannot read: {error.strerror}') from None
-
-    def _top_level(self, content: bytes) -> Iterator[tuple[int, int, Any]]:
-        """Yield ``(offset, opcode, record)`` of each complete, parsable top-level record."""
-        size = len(content)
-        if size == 0:
-            raise self._fail('empty file, not an MCAP file')
-        if content[:len(MAGIC)] != MAGIC:
-            raise self._fail('not an MCAP file (bad magic bytes)')
-        offset = len(MAGIC)
-        self.valid_size = offset
-        while offset + _RECORD_HEADER.size <= size:
-            opcode, length = _RECORD_HEADER.unpack_from(content, offset)
-            end = offset + _RECORD_HEADER.size + length
-            if end > size or opcode == 0:
-                break
-            try:
-                record = _parse(opcode, content[offset + _RECORD_HEADER.size:end])
-            except (McapError, ValueError, struct.error, UnicodeDecodeError):
-                if self._ends_with_footer(content):
-                    raise self._fail(f'corrupt record (opcode {opcode:#04x}) at byte '
-                                     f'{offset}') from None
-                break
-            yield offset, opcode, record
-            offset = end
-            self.valid_size = offset
-            if opcode == Opcode.FOOTER:
-                if content[offset:offset + len(MAGIC)] != MAGIC:
-                    raise self._fail('corrupt file end (no magic bytes after the footer)')
-                self.valid_size = offset + len(MAGIC)
-                self.complete = True
-                return
-        if self._ends_with_footer(content):
-            raise self._fail(f'corrupt record at byte {offset} (the file has an MCAP end)')
-
-    @staticmethod
-    def _ends_with_footer(content: bytes) -> bool:
-        return content.endswith(MAGIC) and len(content) >= 2 * len(MAGIC) + 29
-
-    def _records(self, collect: bool) -> Iterator[tuple[Any, bool]]:
-        """Yield ``(schema | channel | message record, in_chunk)`` in file order."""
-        content = self._read_all()
-        self.file_size = len(content)
-        first = True
-        for offset, opcode, record in self._top_level(content):
-            if first:
-                if opcode != Opcode.HEADER:
-                    raise self._fail('not an MCAP file (no header record)')
-                if record.profile != PROFILE:
-                    raise self._fail(f'MCAP profile is {record.profile!r}, not {PROFILE!r} '
-                                     '(not a ROS 2 record)')
-                self.profile, self.library = record.profile, record.library
-                first = False
-                continue
-            if opcode == Opcode.CHUNK:
-                try:
-                    inner = breakup_chunk(record, validate_crc=True)
-                except Exception as error:  # noqa: B902 (zstd, CRC and framing errors)
-                    if self._ends_with_footer(content):
-                        raise self._fail(f'corrupt chunk at byte {offset}: {error}') from None
-                    self.valid_size = offset
-                    return
-                if collect:
-                    self.chunk_count += 1
-                for item in inner:
-                    yield self._note(item, collect), True
-            elif opcode in (Opcode.SCHEMA, Opcode.CHANNEL, Opcode.MESSAGE):
-                yield self._note(record, collect), False
-            elif collect and opcode == Opcode.METADATA:
-                self.metadata[record.name] = dict(record.metadata)
-            elif collect and opcode == Opcode.ATTACHMENT:
-                self.attachments.append(AttachmentInfo(record.name, record.media_type,
-                                                       record.log_time, record.create_time,
-                                                       bytes(record.data)))
-        if first:
-            raise self._fail('not an MCAP file (no header record)')
-
-    def _note(self, record: Any, collect: bool) -> Any:
-        if not collect:
-            return record
-        if isinstance(record, Schema):
-            self.schemas[record.id] = record
-        elif isinstance(record, Channel):
-            schema = self.schemas.get(record.schema_id)
-            self.channels[record.id] = ChannelInfo(
-                channel_id=record.id, topic=record.topic,
-                type_name=schema.name if schema is not None else '',
-                message_encoding=record.message_encoding,
-                schema_encoding=schema.encoding if schema is not None else '',
-                metadata=dict(record.metadata))
-            self.message_counts.setdefault(record.topic, 0)
-        elif isinstance(record, Message):
-            channel = self.channels.get(record.channel_id)
-            if channel is None:
-                raise self._fail(f'message on unknown channel {record.channel_id}')
-            self.message_counts[channel.topic] += 1
-            self.message_count += 1
-        return record
-
-    def messages(self, topics: Sequence[str] | None = None,
-                 deserialize: bool = True) -> Iterator[RecordedMessage]:
-        """Yield each message of ``topics`` (default: all) in file order, deserialised if asked."""
-        wanted = None if topics is None else set(topics)
-        classes: dict[int, type] = {}
-        count = 0
-        for record, _ in self._records(collect=False):
-            if not isinstance(record, Message):
-                continue
-            if count >= self.message_count:
-                break
-            count += 1
-            channel = self.channels[record.channel_id]
-            if wanted is not None and channel.topic not in wanted:
-                continue
-            message = None
-            if deserialize:
-                message = self._deserialize(channel, record.data, classes)
-            yield RecordedMessage(channel.topic, channel.type_name, record.log_time,
-                                  record.publish_time, record.sequence, bytes(record.data),
-                                  message)
-
-    def _deserialize(self, channel: ChannelInfo, data: bytes, classes: dict[int, type]) -> Any:
-        if channel.message_encoding != MESSAGE_ENCODING:
-            raise self._fail(f'{channel.topic}: message encoding {channel.message_encoding!r}, '
-                             f'not {MESSAGE_ENCODING!r}')
-        cls = classes.get(channel.channel_id)
+    def decode(self, channel: ChannelInfo, data: bytes) -> Any:
+        """Return the rclpy message ``data`` of ``channel`` hold."""
+        self._check_decodable(channel)
+        cls = self._classes.get(channel.channel_id)
         if cls is None:
-            if not channel.type_name:
-                raise self._fail(f'{channel.topic}: no schema, cannot decode its messages')
-            cls = classes[channel.channel_id] = message_class(channel.type_name)
+            cls = self._classes[channel.channel_id] = message_class(channel.type_name)
         try:
             return deserialize_message(bytes(data), cls)
         except Exception as error:  # noqa: B902 (rclpy raises plain exceptions)

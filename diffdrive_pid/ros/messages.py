@@ -40,6 +40,12 @@ from typing import Sequence
 from builtin_interfaces.msg import Time
 from diffdrive_pid.core.control import ERROR_LABELS  # noqa: F401 (the /tracking_error layout)
 from diffdrive_pid.core.scenario import quote
+from diffdrive_pid.records.decode import (MessageError, read_pose,  # noqa: F401
+                                          read_wheel_efforts)
+from diffdrive_pid.records.names import (SERVICES, STAMP_PREFIX, TOPICS,  # noqa: F401
+                                         TORQUE_LABELS, WHEEL_JOINTS)
+from diffdrive_pid.records.stamps import (quaternion_to_yaw, stamp_ns,  # noqa: F401
+                                          step_index, yaw_to_quaternion)
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry, Path
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -47,25 +53,23 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension, String
 
-# Topic and service names (relative names resolve in the node's namespace; /clock is global).
-CLOCK_TOPIC = '/clock'
-ODOM_TOPIC = 'odom'
-TORQUE_TOPIC = 'wheel_torques'
-REFERENCE_TOPIC = 'reference'
-PATH_TOPIC = 'reference_path'
-ERROR_TOPIC = 'tracking_error'
-EPISODE_END_TOPIC = 'simulator/episode_end'
-GROUND_TRUTH_TOPIC = 'simulator/ground_truth'
-JOINT_STATES_TOPIC = 'joint_states'
-PROGRESS_TOPIC = '/tuner/progress'
-SIMULATOR_RESET = 'simulator/reset'
-CONTROLLER_RESET = 'controller/reset'
+# Topic and service names, from the one table (``records.names``): relative names resolve in
+# the node's namespace; /clock and /tuner/progress are global.
+CLOCK_TOPIC = TOPICS['clock']
+ODOM_TOPIC = TOPICS['odom']
+TORQUE_TOPIC = TOPICS['wheel_torques']
+REFERENCE_TOPIC = TOPICS['reference']
+PATH_TOPIC = TOPICS['reference_path']
+ERROR_TOPIC = TOPICS['tracking_error']
+EPISODE_END_TOPIC = TOPICS['episode_end']
+GROUND_TRUTH_TOPIC = TOPICS['ground_truth']
+JOINT_STATES_TOPIC = TOPICS['joint_states']
+PROGRESS_TOPIC = TOPICS['progress']
+SIMULATOR_RESET = SERVICES['simulator_reset']
+CONTROLLER_RESET = SERVICES['controller_reset']
 
 ODOM_FRAME = 'odom'
 BASE_FRAME = 'base_link'
-TORQUE_LABELS = ('tau_right', 'tau_left')
-WHEEL_JOINTS = ('right_wheel_joint', 'left_wheel_joint')
-STAMP_PREFIX = 't_ns:'
 END_REASONS = ('completed', 'diverged', 'interrupted')
 
 # Lockstep traffic: reliable; /odom and /tracking_error deep enough that a collector in
@@ -79,21 +83,6 @@ LATCHED_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
-class MessageError(ValueError):
-    """A message that does not follow the graph's conventions."""
-
-
-def stamp_ns(index: int, period: float) -> int:
-    """Return the stamp of step ``index`` of ``period`` seconds: ``round(index period 1e9)``."""
-    return int(round(index * period * 1e9))
-
-
-def step_index(stamp: int, period: float) -> int | None:
-    """Return ``j`` if ``stamp == stamp_ns(j, period)``, else ``None`` (off the grid)."""
-    index = int(round(stamp / (period * 1e9)))
-    return index if index >= 0 and stamp_ns(index, period) == stamp else None
-
-
 def time_from_ns(stamp: int) -> Time:
     """Return a ``builtin_interfaces/Time`` for integer nanoseconds."""
     seconds, nanoseconds = divmod(int(stamp), 1_000_000_000)
@@ -103,19 +92,6 @@ def time_from_ns(stamp: int) -> Time:
 def ns_from_time(time: Time) -> int:
     """Return the integer nanoseconds of a ``builtin_interfaces/Time``."""
     return time.sec * 1_000_000_000 + time.nanosec
-
-
-def yaw_to_quaternion(yaw: float) -> tuple[float, float, float, float]:
-    """Return the quaternion ``(x, y, z, w)`` of a rotation by ``yaw`` about z."""
-    half = 0.5 * yaw
-    if math.isinf(half):  # a diverged state: NaN, as math.sin(nan) gives, not a ValueError
-        return 0.0, 0.0, math.nan, math.nan
-    return 0.0, 0.0, math.sin(half), math.cos(half)
-
-
-def quaternion_to_yaw(x: float, y: float, z: float, w: float) -> float:
-    """Return the yaw in (-pi, pi] of a quaternion (roll and pitch ignored)."""
-    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
 
 
 def clock_message(stamp: int) -> Clock:
@@ -145,14 +121,6 @@ class OdometryWriter:
         return msg
 
 
-def read_pose(msg: Odometry | PoseStamped) -> tuple[int, float, float, float]:
-    """Return ``(stamp_ns, x, y, yaw)`` of an ``Odometry`` or a ``PoseStamped``."""
-    pose = msg.pose.pose if isinstance(msg, Odometry) else msg.pose
-    q = pose.orientation
-    return (ns_from_time(msg.header.stamp), pose.position.x, pose.position.y,
-            quaternion_to_yaw(q.x, q.y, q.z, q.w))
-
-
 class JointStateWriter:
     """Fill one reused ``sensor_msgs/JointState`` of the two wheels: speeds and applied torques."""
 
@@ -168,17 +136,6 @@ class JointStateWriter:
         msg.velocity = [float(omega_right), float(omega_left)]
         msg.effort = [float(tau_right), float(tau_left)]
         return msg
-
-
-def read_wheel_efforts(msg: JointState) -> tuple[int, float, float]:
-    """Return ``(stamp_ns, tau_right, tau_left)`` of a wheel ``JointState``, or raise."""
-    names = list(msg.name)
-    try:
-        right, left = names.index(WHEEL_JOINTS[0]), names.index(WHEEL_JOINTS[1])
-        return ns_from_time(msg.header.stamp), float(msg.effort[right]), float(msg.effort[left])
-    except (ValueError, IndexError):
-        raise MessageError(f'expected the efforts of {", ".join(WHEEL_JOINTS)}, got names '
-                           f'{names[:4]!r} and {len(msg.effort)} efforts') from None
 
 
 class PoseWriter:

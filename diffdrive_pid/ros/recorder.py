@@ -39,16 +39,13 @@ import time
 from typing import Any, Mapping, Sequence
 
 from diffdrive_pid.core.errors import RunFailure
+from diffdrive_pid.records.names import RUN_METADATA, RUN_TOPICS  # noqa: F401
 from diffdrive_pid.ros.mcap_ros2 import (DEFAULT_CHUNK_SIZE, DEFAULT_FLUSH_PERIOD, McapWriter,
                                          message_class, RecordError, type_name_of)
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
-RUN_METADATA = 'diffdrive_pid.run'
-RUN_TOPICS = ('/clock', '/odom', '/reference', '/reference_path', '/wheel_torques',
-              '/tracking_error', '/simulator/ground_truth',
-              '/joint_states')  # what a run records of the node graph
 DEFAULT_DEPTH = 1000
 DISCOVERY_PERIOD = 0.1
 

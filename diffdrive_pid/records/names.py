@@ -1,0 +1,60 @@
+# Copyright 2026 The diffdrive_pid Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The node graph's names, once: topics and services as the nodes use them, and as recorded.
+
+A node uses the relative names (they resolve in its namespace; ``/clock`` and
+``/tuner/progress`` are global); a recording holds every topic under its absolute name in the
+root namespace (:func:`recorded_name`), whatever namespace the graph ran in.
+"""
+
+from __future__ import annotations
+
+# The table: what -> the name a node publishes or subscribes it under.
+TOPICS = {
+    'clock': '/clock',
+    'odom': 'odom',
+    'wheel_torques': 'wheel_torques',
+    'reference': 'reference',
+    'reference_path': 'reference_path',
+    'tracking_error': 'tracking_error',
+    'episode_end': 'simulator/episode_end',
+    'ground_truth': 'simulator/ground_truth',
+    'joint_states': 'joint_states',
+    'progress': '/tuner/progress',
+}
+SERVICES = {
+    'simulator_reset': 'simulator/reset',
+    'controller_reset': 'controller/reset',
+}
+
+
+def recorded_name(name: str) -> str:
+    """Return the absolute name a recording holds the topic ``name`` under."""
+    return name if name.startswith('/') else f'/{name}'
+
+
+# Every topic as a recording holds it, e.g. RECORDED['odom'] == '/odom'.
+RECORDED = {key: recorded_name(name) for key, name in TOPICS.items()}
+# What a run records of the node graph.
+RUN_TOPICS = tuple(RECORDED[key] for key in (
+    'clock', 'odom', 'reference', 'reference_path', 'wheel_torques', 'tracking_error',
+    'ground_truth', 'joint_states'))
+# The MCAP metadata record of a run's parameters (see ``ros.recorder``).
+RUN_METADATA = 'diffdrive_pid.run'
+
+TORQUE_LABELS = ('tau_right', 'tau_left')
+WHEEL_JOINTS = ('right_wheel_joint', 'left_wheel_joint')
+STAMP_PREFIX = 't_ns:'  # the layout label of a labelled array's stamp (``ros.messages``)
