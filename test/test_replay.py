@@ -133,6 +133,40 @@ def test_replay_json_equals_the_graph_and_the_core(graph_run):
     assert_metrics_equal(ours, core_traces(STABLE)[1])  # the core's episode
 
 
+ROS_MODULES = ('rclpy', 'rosidl_runtime_py', 'rpyutils', 'builtin_interfaces', 'std_msgs',
+               'std_srvs', 'nav_msgs', 'geometry_msgs', 'sensor_msgs', 'rosgraph_msgs',
+               'rcl_interfaces')
+# python -c: every ROS module fails to import (None in sys.modules), then python -m diffdrive_pid
+WITHOUT_ROS = f"""
+import sys
+for name in {ROS_MODULES!r}:
+    sys.modules[name] = None
+from diffdrive_pid.__main__ import main
+status = main()
+loaded = sorted(m for m, v in sys.modules.items() if v is not None and m.split('.')[0] in
+                {ROS_MODULES!r})
+assert not loaded, loaded
+sys.exit(status)
+"""
+
+
+def test_replay_needs_no_ros(graph_run, tmp_path):
+    path, records = graph_run
+    result = subprocess.run([sys.executable, '-c', WITHOUT_ROS, 'replay', str(path), '--json',
+                             '--plot', str(tmp_path / 'figures')],
+                            capture_output=True, text=True, timeout=120, env=os.environ.copy())
+    assert result.returncode == 0, result.stderr
+    ours = json.loads(result.stdout)
+    assert ours == json.loads(replay(path, '--json').stdout)
+    assert_metrics_equal(ours, records[1], rel=1e-12)
+    assert len(list((tmp_path / 'figures').glob('*.png'))) == 6
+    blocked = subprocess.run([sys.executable, '-c', WITHOUT_ROS, 'replay', str(path),
+                              '--republish'], capture_output=True, text=True, timeout=120,
+                             env=os.environ.copy())
+    assert blocked.returncode == 2 and blocked.stdout == ''  # the guard works: rclpy is absent
+    assert blocked.stderr.count('\n') == 1 and '--republish needs ROS 2 (rclpy)' in blocked.stderr
+
+
 def test_replay_table_has_the_paper_rows(graph_run):
     result = replay(graph_run[0])
     assert result.returncode == 0, result.stderr

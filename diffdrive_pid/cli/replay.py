@@ -24,10 +24,10 @@ import json
 import math
 from pathlib import Path
 import sys
-from typing import Any, Sequence
+from typing import Any, Callable, Sequence
 
 from diffdrive_pid.cli.common import ArgumentParser, ros_args_split, run_main
-from diffdrive_pid.core.errors import RunFailure
+from diffdrive_pid.core.errors import RunFailure, UsageError
 from diffdrive_pid.core.metrics import DIVERGED_COST
 from diffdrive_pid.core.report_format import format_metrics_table
 from diffdrive_pid.records import replay as replay_module
@@ -64,6 +64,15 @@ def warn(message: str) -> None:
     print(f'replay: warning: {message}', file=sys.stderr)
 
 
+def ros_republish() -> Callable[..., int]:
+    """Return ``ros.replay.republish``; a one-line ``UsageError`` when rclpy is missing."""
+    try:
+        from diffdrive_pid.ros.replay import republish
+    except ImportError as error:
+        raise UsageError(f'--republish needs ROS 2 (rclpy): {error}') from None
+    return republish
+
+
 def replay(argv: Sequence[str], ros_args: Sequence[str]) -> int:
     """Run ``replay``; returns the exit status."""
     args = parse_args(argv)
@@ -72,7 +81,7 @@ def replay(argv: Sequence[str], ros_args: Sequence[str]) -> int:
     reader = RecordReader(args.file)
     status = 0
     if args.republish:
-        from diffdrive_pid.ros.replay import republish
+        republish = ros_republish()
         if not reader.known:
             reader.scan()  # a file without its end: its channels are known after one pass
         if reader.warning:

@@ -24,8 +24,9 @@ scenario to the three nodes' parameters, sets the gains through the controller's
 service, resets the controller and then the simulator, collects the true pose
 (``/simulator/ground_truth``) and ``/reference`` at the sample times, the controller's ``e_d``
 (``/tracking_error``) and the applied torques (``/joint_states``) until the episode is
-complete or has diverged, and returns the ``evaluate --json`` object computed by
-``core.metrics.metrics_from_traces``. Everything runs on
+complete or has diverged, and returns the ``evaluate --json`` object: the samples are placed
+by stamp and scored by ``records.episode_samples.EpisodeSamples``, the assembler ``replay``
+uses too (``core.metrics.metrics_from_traces``). Everything runs on
 one executor driven by ``spin_once`` loops: pass the caller's executor to share one thread.
 """
 

@@ -13,7 +13,7 @@
 # limitations under the License.
 
 """
-ROS 2 MCAP files: a writer that ``ros2 bag``, Foxglove and ``rosbags`` read, and a reader.
+ROS 2 MCAP files: a writer that ``ros2 bag``, Foxglove and ``rosbags`` read; rclpy reading.
 
 The file, as rosbag2's MCAP storage writes it: profile ``ros2``; one schema per message type,
 named ``pkg/msg/Type``, encoding ``ros2msg``, holding the full definition (the type's ``.msg``
@@ -28,8 +28,9 @@ node graph's convention), or the log time if it has none.
 
 Crash safety: the writer hands every finished chunk to the operating system at once (no user
 space buffer) and finishes a chunk at least every ``flush_period`` seconds, so a writer killed
-by SIGKILL leaves a file that is readable up to its last finished chunk; :class:`McapReader`
-reads such a file with a warning saying how much it recovered.
+by SIGKILL leaves a file that is readable up to its last finished chunk; the reader
+(``records.reader.RecordReader``, here :class:`McapReader` with rclpy messages) reads such a
+file with a warning saying how much it recovered.
 """
 
 from __future__ import annotations
