@@ -163,7 +163,7 @@ class EpisodeExtractor:
                 best, best_key = latest, key
         return best
 
-    def samples(self) -> EpisodeSamples:
+    def assembler(self) -> EpisodeSamples:
         """Return an empty assembler with the file's timing (stamps within 1 us of the grid)."""
         if self.scenario is not None:
             return EpisodeSamples(self.scenario, tolerance_ns=GRID_TOLERANCE_NS,
@@ -181,7 +181,7 @@ class EpisodeExtractor:
         steps = np.rint(stamps / self.dt_ns).astype(np.int64)
         on_grid = np.abs(stamps - steps * self.dt_ns) <= GRID_TOLERANCE_NS
         stamps = stamps[on_grid]  # drop control substeps between samples
-        samples = self.samples()
+        samples = self.assembler()
         for stamp in stamps:
             samples.add_truth(int(stamp), *self.odom.pose[odom[int(stamp)]])
             if int(stamp) in reference:
@@ -233,12 +233,14 @@ class EpisodeExtractor:
         torques = samples.values('torques', samples.needed(None)['torques'])
         if samples.needed(None)['torques'] == 0:
             torques = np.zeros((0, 2))
-        self._add_distance_errors(episode, samples)
-        distance_error = samples.values('distance_error', n)
-        if distance_error is None:  # the last, diverged sample may have no answer
-            distance_error = samples.values('distance_error', n - 1)
-            if distance_error is not None:
-                distance_error = np.append(distance_error, np.nan)
+        distance_error = None
+        if self.recording.count(ERROR_TOPIC):
+            self._add_distance_errors(episode, samples)
+            distance_error = samples.values('distance_error', n)
+            if distance_error is None:  # the last, diverged sample may have no answer
+                distance_error = samples.values('distance_error', n - 1)
+                if distance_error is not None:
+                    distance_error = np.append(distance_error, np.nan)
         if distance_error is None:
             distance_error = traces['e_d']
         errors = np.column_stack([traces['e_x'], traces['e_y'], traces['e_theta']])
