@@ -50,9 +50,8 @@ from typing import Any, Mapping, Sequence
 from diffdrive_pid import __version__
 from diffdrive_pid.core.errors import RunFailure, UsageError
 from diffdrive_pid.records.names import STAMP_PREFIX
-from diffdrive_pid.records.reader import (AttachmentInfo, ChannelInfo,  # noqa: F401
-                                          MESSAGE_ENCODING, PROFILE, RecordedMessage,
-                                          RecordError, RecordReader)
+from diffdrive_pid.records.reader import (ChannelInfo, MESSAGE_ENCODING, PROFILE,
+                                          RecordedMessage, RecordError, RecordReader)
 import mcap
 from mcap.writer import CompressionType, Writer
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProfile,
