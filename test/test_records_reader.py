@@ -17,7 +17,7 @@
 import io
 
 from diffdrive_pid.records import names
-from diffdrive_pid.records.reader import RecordReader
+from diffdrive_pid.records.reader import RecordError, RecordReader
 from diffdrive_pid.records.replay import replay_metrics
 from diffdrive_pid.ros import messages
 from diffdrive_pid.ros.mcap_ros2 import McapReader
@@ -104,3 +104,19 @@ def test_the_names_are_one_table():
     assert {names.recorded_name(getattr(messages, f'{kind}_TOPIC')) for kind in (
         'CLOCK', 'ODOM', 'REFERENCE', 'PATH', 'TORQUE', 'ERROR', 'GROUND_TRUTH',
         'JOINT_STATES')} == set(RUN_TOPICS)
+
+
+def test_a_corrupt_chunk_of_a_whole_file_is_one_line_when_read(two_episodes, tmp_path):
+    content = bytearray(two_episodes.read_bytes())
+    with open(two_episodes, 'rb') as stream:
+        chunk = make_reader(stream).get_summary().chunk_indexes[3]
+    position = chunk.chunk_start_offset + chunk.chunk_length - 100
+    content[position:position + 8] = bytes(8)
+    corrupt = tmp_path / 'corrupt.mcap'
+    corrupt.write_bytes(bytes(content))
+    reader = RecordReader(corrupt)  # opens from the summary
+    with pytest.raises(RecordError) as error:
+        for _ in reader.messages():
+            pass
+    assert 'corrupt chunk' in str(error.value) and str(corrupt) in str(error.value)
+    assert '\n' not in str(error.value)
