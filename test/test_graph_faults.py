@@ -364,8 +364,9 @@ def test_a_namespaced_process_graph_has_its_own_clock_and_names_itself(tmp_path)
         core = EpisodeRunner(load_scenario()).run([GAINS['tuned']]).record(0)
         assert 'more than one graph' not in result.stderr
         assert json.loads(result.stdout)['mse'] == pytest.approx(core['mse'], rel=1e-9)
-        # the root graph has only its simulator: named by its full names, in the root
-        result = subprocess.run(episode[:-2] + ['--wait', '3'], env=os.environ.copy(),
+        # the root graph has only its simulator: named by its full names, in the root (the
+        # wait is long enough to discover that simulator on a loaded machine)
+        result = subprocess.run(episode[:-2] + ['--wait', '10'], env=os.environ.copy(),
                                 capture_output=True, text=True, timeout=60)
         assert result.returncode == 2
         assert 'no /controller, /trajectory nodes found' in result.stderr, result.stderr

@@ -59,14 +59,34 @@ def test_separate_processes_give_the_core_metrics_with_every_switch_on(client, s
     assert not core['diverged'] and 0 < core['peak_torque'] <= 0.25
 
 
-def test_the_nodes_stop_cleanly_on_sigint(client, node_processes):
-    assert all(p.poll() is None for p in node_processes.values())
-    stop(node_processes.values(), signal.SIGINT)
+def test_the_nodes_stop_cleanly_on_sigint():
+    """
+    Three processes of their own (a namespace apart from the module's graph), so the test repeats.
+
+    Started by hand, the simulator runs episode 1 by itself; a client's diverging episode
+    follows; then SIGINT stops all three with exit 0 and no traceback.
+    """
+    namespace = ('--ros-args', '-r', '__ns:=/sigint')
+    processes = {name: start_node(name, *namespace)
+                 for name in ('simulator', 'controller', 'trajectory')}
+    try:
+        rclpy.init()
+        node = rclpy.create_node('test_sigint_client', namespace='/sigint')
+        client = EpisodeClient(node, load_scenario(), stall_timeout=10.0)
+        try:
+            client.wait_for_graph(timeout=30.0)
+            assert client.run(GAINS['ga'])['diverged']  # non-finite at 0.09 s
+        finally:
+            client.close()
+            node.destroy_node()
+            rclpy.shutdown()
+        assert all(p.poll() is None for p in processes.values())
+    finally:
+        stop(processes.values(), signal.SIGINT)
     outputs = {}
-    for name, process in node_processes.items():
+    for name, process in processes.items():
         outputs[name] = output(process)
         assert process.returncode == 0, (name, outputs[name])
         assert 'Traceback' not in outputs[name], (name, outputs[name])
-    # Started by hand, the simulator ran episode 1 by itself; the client's resets followed.
     assert 'starting episode 1' in outputs['simulator']
     assert 'diverged: non-finite state' in outputs['simulator']
