@@ -89,7 +89,6 @@ from diffdrive_pid.core.errors import UsageError
 from diffdrive_pid.core.scenario import (config_dir, merge, numeric, presets, quote, read_yaml,
                                          Scenario, scenario_from_dict)
 import numpy as np
-from scipy.stats import qmc
 
 SET_KEYS = ('name', 'base', 'scenarios', 'sample', 'holdout', 'bounds', 'constraints')
 BOUNDS_KEYS = ('lower', 'upper')
@@ -383,6 +382,7 @@ class Sampler:
 
     def draw(self, size: int, seed: int, where: str) -> list[tuple[dict, str, str]]:
         """Return ``size * len(paths)`` (overrides, label, where) triples, point by point."""
+        from scipy.stats import qmc  # on first use: scipy.stats takes 0.5-1 s to import
         unit = qmc.LatinHypercube(len(self.specs), seed=seed).random(size)
         out = []
         for point, row in enumerate(unit):

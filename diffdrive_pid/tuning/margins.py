@@ -58,12 +58,14 @@ from __future__ import annotations
 
 from functools import lru_cache
 import math
-from typing import Any, Mapping
+from typing import Any, Mapping, TYPE_CHECKING
 import warnings
 
-import control
 from diffdrive_pid.core.references import reference
 import numpy as np
+
+if TYPE_CHECKING:
+    import control
 
 LOOPS = ('velocity', 'azimuth')
 # A closed-loop pole counts as stable when its modulus is below 1 - STABILITY_TOLERANCE.
@@ -74,6 +76,12 @@ STABILITY_TOLERANCE = 1e-9
 # that low only gives a lower gain margin of about 0 anyway. Gain crossovers are all kept.
 PHASE_CROSSOVER_FLOOR = 1e-3
 GAIN_COUNT = 6
+
+
+def _control():
+    """Return python-control, imported on first use (it imports matplotlib.pyplot: 0.6 s)."""
+    import control
+    return control
 
 
 @lru_cache(maxsize=256)
@@ -99,6 +107,7 @@ def loop_plants(scenario) -> dict[str, tuple[float, float]]:
 @lru_cache(maxsize=64)
 def _plant_polynomials(b: float, a: float, h: float) -> tuple[np.ndarray, np.ndarray]:
     """ZOH discretisation of ``b / (s (s + a))`` at ``h``: ``(num, den)`` in ``z``."""
+    control = _control()
     sampled = control.sample_system(control.tf([b], [1.0, a, 0.0]), h, method='zoh')
     return (np.array(sampled.num[0][0], dtype=float), np.array(sampled.den[0][0], dtype=float))
 
@@ -147,7 +156,7 @@ def pid_loop(b: float, a: float, kp: float, ki: float, kd: float, h: float, tf: 
     ``delay`` is in steps of ``h``; ``tf`` is the derivative filter time constant (s).
     """
     num, den = pid_loop_polynomials(b, a, kp, ki, kd, h, tf, delay)
-    return control.tf(num, den, h)
+    return _control().tf(num, den, h)
 
 
 def closed_loop_poles(loop: control.TransferFunction) -> np.ndarray:
@@ -167,14 +176,14 @@ def crossover_margins(loop: control.TransferFunction) -> tuple[np.ndarray, ...]:
     selection and formulas after them; another python-control falls back to the whole call.
     A test holds the two to the same numbers.
     """
-    margins = control.margins
+    margins = _control().margins
     try:
         zargs = margins._poly_z_invz(loop)
         z_phase, w_phase = margins._poly_z_real_crossing(*zargs, epsw=0.0)
         z_gain, w_gain = margins._poly_z_mag1_crossing(*zargs, epsw=0.0)
     except AttributeError:  # not python-control 0.10: its public function, whole
-        gms, pms, _, w_phase, w_gain, _ = control.stability_margins(loop, returnall=True,
-                                                                    method='poly')
+        gms, pms, _, w_phase, w_gain, _ = _control().stability_margins(
+            loop, returnall=True, method='poly')
         return (np.asarray(gms, dtype=float), np.asarray(pms, dtype=float),
                 np.asarray(w_phase, dtype=float), np.asarray(w_gain, dtype=float))
     phase_response = loop(z_phase)
@@ -308,7 +317,7 @@ def single_loop_margins(b: float, a: float, kp: float, ki: float, kd: float, h: 
     Callers must not change the returned dict (``loop_margins`` copies it).
     """
     num, den = pid_loop_polynomials(b, a, kp, ki, kd, h, tf=tf, delay=delay)
-    record = margins_of(control.tf(num, den, h), characteristic=np.polyadd(den, num))
+    record = margins_of(_control().tf(num, den, h), characteristic=np.polyadd(den, num))
     record['plant_gain'] = b
     record['plant_pole'] = a
     return record
