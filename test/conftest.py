@@ -15,13 +15,26 @@
 """
 Test-wide ROS isolation: a domain of its own, localhost discovery, logs in a temp dir.
 
-Set before anything imports rclpy; child processes inherit ``os.environ``.
+Set before anything imports rclpy; child processes inherit ``os.environ``. Under
+pytest-xdist each worker (``gw0``, ``gw1``, ...) has its own domain: the run's id picks the
+first, the worker's number the offset, so two workers of one run never share a domain.
 """
 
 import os
 import tempfile
+import zlib
 
-os.environ['ROS_DOMAIN_ID'] = str(1 + os.getpid() % 100)
+
+def ros_domain_id() -> int:
+    """Return a domain in 1..100 for this test process (distinct per xdist worker)."""
+    worker = os.environ.get('PYTEST_XDIST_WORKER', '')
+    run = os.environ.get('PYTEST_XDIST_TESTRUNUID')
+    base = zlib.crc32(run.encode()) if run else os.getpid()
+    offset = int(worker[2:]) if worker.startswith('gw') and worker[2:].isdigit() else 0
+    return 1 + (base + offset) % 100
+
+
+os.environ['ROS_DOMAIN_ID'] = str(ros_domain_id())
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 os.environ.setdefault('ROS_LOG_DIR', tempfile.mkdtemp(prefix='diffdrive_pid_roslog_'))
 os.environ.setdefault('HOME', tempfile.gettempdir())

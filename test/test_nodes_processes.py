@@ -33,15 +33,20 @@ def node_processes():
 
 
 @pytest.fixture(scope='module')
-def client(node_processes):
+def ros():
     rclpy.init()
+    yield
+    rclpy.shutdown()
+
+
+@pytest.fixture(scope='module')
+def client(ros, node_processes):
     node = rclpy.create_node('test_process_client')
     client = EpisodeClient(node, load_scenario(), stall_timeout=10.0)
     client.wait_for_graph(timeout=30.0)
     yield client
     client.close()
     node.destroy_node()
-    rclpy.shutdown()
 
 
 @pytest.mark.parametrize('preset', ['default', 'paper_literal'])
@@ -59,7 +64,7 @@ def test_separate_processes_give_the_core_metrics_with_every_switch_on(client, s
     assert not core['diverged'] and 0 < core['peak_torque'] <= 0.25
 
 
-def test_the_nodes_stop_cleanly_on_sigint():
+def test_the_nodes_stop_cleanly_on_sigint(ros):
     """
     Three processes of their own (a namespace apart from the module's graph), so the test repeats.
 
@@ -70,7 +75,6 @@ def test_the_nodes_stop_cleanly_on_sigint():
     processes = {name: start_node(name, *namespace)
                  for name in ('simulator', 'controller', 'trajectory')}
     try:
-        rclpy.init()
         node = rclpy.create_node('test_sigint_client', namespace='/sigint')
         client = EpisodeClient(node, load_scenario(), stall_timeout=10.0)
         try:
@@ -79,7 +83,6 @@ def test_the_nodes_stop_cleanly_on_sigint():
         finally:
             client.close()
             node.destroy_node()
-            rclpy.shutdown()
         assert all(p.poll() is None for p in processes.values())
     finally:
         stop(processes.values(), signal.SIGINT)

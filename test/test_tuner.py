@@ -97,7 +97,7 @@ def test_signal_keeps_best_so_far(tmp_path, signum, status):
         sent = time.monotonic()
         process.send_signal(signum)
         stdout, stderr = process.communicate(timeout=30)
-        assert time.monotonic() - sent < 5.0
+        assert time.monotonic() - sent < 10.0  # 0.3-1 s quiet; the run alone would take hours
     finally:
         if process.poll() is None:
             os.killpg(process.pid, signal.SIGKILL)

@@ -268,7 +268,7 @@ def test_sigint_on_the_inprocess_graph_keeps_the_best(tmp_path):
         elapsed = time.monotonic() - sent
     print(f'SIGINT to exit: {elapsed:.2f} s')
     assert status == 130, tuner.output()
-    assert elapsed < 3.0  # measured 0.3 to 0.4 s; margin for a loaded 2-core CI machine
+    assert elapsed < 10.0  # 0.3-0.9 s quiet, 2-3.4 s at load 5 (2 cores): prompt, not the run
     summary = read_summary(out)
     assert summary['interrupted'] is True and summary['status'] == 'interrupted'
     assert summary['message'] == 'stopped by SIGINT'

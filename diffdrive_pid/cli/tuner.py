@@ -73,6 +73,7 @@ from diffdrive_pid.core.scenario_set import (holdout_line, holdout_summary, load
 from diffdrive_pid.physics import check_plant, episode_runner, runner_factory
 from diffdrive_pid.tuning.backends import Backend
 from diffdrive_pid.tuning.cluster import add_cluster_arguments, check_cluster
+from diffdrive_pid.tuning.margins import python_control
 from diffdrive_pid.tuning.optimizers import ALGORITHMS, StopOptimization
 from diffdrive_pid.tuning.robust import CONSTRAINED_COST
 from diffdrive_pid.tuning.runs import (algorithm_settings, BACKENDS, default_output_dir,
@@ -306,6 +307,7 @@ def tune(argv: list[str]) -> int:
             node = TunerNode(parameter_defaults(args))
             options = node.settings()
             check_options(options)
+            python_control()  # now, not in the margins after a signal (2 s on a quiet machine)
             return tune_with_node(node, options, quiet=args.quiet, stop=stop)
         finally:
             if node is not None:

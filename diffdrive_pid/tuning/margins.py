@@ -78,8 +78,14 @@ PHASE_CROSSOVER_FLOOR = 1e-3
 GAIN_COUNT = 6
 
 
-def _control():
-    """Return python-control, imported on first use (it imports matplotlib.pyplot: 0.6 s)."""
+def python_control():
+    """
+    Return python-control, imported on first use.
+
+    Its import takes about 2 s (scipy.signal, matplotlib.pyplot): a one-line error need not
+    wait for it, and a run that ends with margins imports it first (``cli/tuner.py``), so the
+    margins after a Ctrl-C do not wait for it either.
+    """
     import control
     return control
 
@@ -107,7 +113,7 @@ def loop_plants(scenario) -> dict[str, tuple[float, float]]:
 @lru_cache(maxsize=64)
 def _plant_polynomials(b: float, a: float, h: float) -> tuple[np.ndarray, np.ndarray]:
     """ZOH discretisation of ``b / (s (s + a))`` at ``h``: ``(num, den)`` in ``z``."""
-    control = _control()
+    control = python_control()
     sampled = control.sample_system(control.tf([b], [1.0, a, 0.0]), h, method='zoh')
     return (np.array(sampled.num[0][0], dtype=float), np.array(sampled.den[0][0], dtype=float))
 
@@ -156,7 +162,7 @@ def pid_loop(b: float, a: float, kp: float, ki: float, kd: float, h: float, tf: 
     ``delay`` is in steps of ``h``; ``tf`` is the derivative filter time constant (s).
     """
     num, den = pid_loop_polynomials(b, a, kp, ki, kd, h, tf, delay)
-    return _control().tf(num, den, h)
+    return python_control().tf(num, den, h)
 
 
 def closed_loop_poles(loop: control.TransferFunction) -> np.ndarray:
@@ -176,13 +182,13 @@ def crossover_margins(loop: control.TransferFunction) -> tuple[np.ndarray, ...]:
     selection and formulas after them; another python-control falls back to the whole call.
     A test holds the two to the same numbers.
     """
-    margins = _control().margins
+    margins = python_control().margins
     try:
         zargs = margins._poly_z_invz(loop)
         z_phase, w_phase = margins._poly_z_real_crossing(*zargs, epsw=0.0)
         z_gain, w_gain = margins._poly_z_mag1_crossing(*zargs, epsw=0.0)
     except AttributeError:  # not python-control 0.10: its public function, whole
-        gms, pms, _, w_phase, w_gain, _ = _control().stability_margins(
+        gms, pms, _, w_phase, w_gain, _ = python_control().stability_margins(
             loop, returnall=True, method='poly')
         return (np.asarray(gms, dtype=float), np.asarray(pms, dtype=float),
                 np.asarray(w_phase, dtype=float), np.asarray(w_gain, dtype=float))
@@ -317,7 +323,7 @@ def single_loop_margins(b: float, a: float, kp: float, ki: float, kd: float, h: 
     Callers must not change the returned dict (``loop_margins`` copies it).
     """
     num, den = pid_loop_polynomials(b, a, kp, ki, kd, h, tf=tf, delay=delay)
-    record = margins_of(_control().tf(num, den, h), characteristic=np.polyadd(den, num))
+    record = margins_of(python_control().tf(num, den, h), characteristic=np.polyadd(den, num))
     record['plant_gain'] = b
     record['plant_pole'] = a
     return record
