@@ -16,37 +16,8 @@
 The ROS-free core: model, references, controllers, episodes, metrics and optimizers.
 
 Nothing in this package imports rclpy. Every formula of docs/model.md lives here
-once, written for a batch of N robots or N gain vectors.
+once, written for a batch of N robots or N gain vectors. Importing the package does nothing
+else: the modules that define numba kernels choose numba's cache folder themselves
+(``numba_cache``), and the scenario's modules (``scenario``, ``schema``, ``parameters``,
+``references``) import no numba at all.
 """
-
-import hashlib
-import os
-from pathlib import Path
-
-
-def _use_source_keyed_numba_cache() -> None:
-    """
-    Point numba's on-disk cache at a folder named by a hash of the core's sources.
-
-    Numba invalidates a cached kernel only when the file defining it changes, but the kernels
-    inline functions from other core files; a cache keyed by all of them can never be stale.
-    An explicit ``NUMBA_CACHE_DIR`` wins; if no cache folder can be made, numba's default
-    (beside the sources) is kept.
-    """
-    if os.environ.get('NUMBA_CACHE_DIR'):
-        return
-    here = Path(__file__).resolve().parent
-    digest = hashlib.sha256()
-    for source in sorted(here.rglob('*.py')):
-        digest.update(source.name.encode() + source.read_bytes())
-    base = Path(os.environ.get('XDG_CACHE_HOME') or Path.home() / '.cache')
-    folder = base / 'diffdrive_pid' / 'numba' / digest.hexdigest()[:16]
-    try:
-        folder.mkdir(parents=True, exist_ok=True)
-    except OSError:
-        return
-    import numba
-    numba.config.CACHE_DIR = str(folder)
-
-
-_use_source_keyed_numba_cache()

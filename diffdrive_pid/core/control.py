@@ -32,16 +32,17 @@ acts on ``e_d`` and gives ``u_v``; loop 2 (``kp2, ki2, kd2``) on ``e_theta`` and
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 import math
 
 from diffdrive_pid.core.model import limit_torque
+from diffdrive_pid.core.numba_cache import use_source_keyed_numba_cache
+from diffdrive_pid.core.parameters import ControllerParams, DISTANCE_ERROR_MODES
 from numba import njit
 import numpy as np
 
-DISTANCE_ERROR_MODES = ('signed', 'unsigned', 'along')
+# The controller's settings, ``ControllerParams``, and its two switches' names are defined in
+# core.parameters (without numba): the codes below are their indices.
 MODE_SIGNED, MODE_UNSIGNED, MODE_ALONG = range(3)
-ANTIWINDUP_STRATEGIES = ('none', 'conditional_integration', 'back_calculation')
 AW_NONE, AW_CONDITIONAL, AW_BACK_CALCULATION = range(3)
 # Indices into the packed controller settings and into a pair's memory.
 C_LIMIT, C_STRATEGY, C_TRACKING, C_FILTER = range(4)
@@ -50,34 +51,12 @@ C_LIMIT, C_STRATEGY, C_TRACKING, C_FILTER = range(4)
 MEMORY_SIZE = 9
 GAIN_NAMES = ('kp1', 'ki1', 'kd1', 'kp2', 'ki2', 'kd2')
 ERROR_LABELS = ('ex', 'ey', 'etheta', 'ed')
+use_source_keyed_numba_cache()  # before the first cached kernel below is made
 
 
 def distance_error_mode(name: str) -> int:
     """Return the integer code the kernels take for a ``distance_error`` mode name."""
     return DISTANCE_ERROR_MODES.index(name)
-
-
-@dataclass(frozen=True)
-class ControllerParams:
-    """
-    The ``controller`` section of a scenario (the controller node's parameters).
-
-    ``torque_limit`` (N m, 0 = none) defaults to ``robot.tau_max`` when a scenario is loaded;
-    ``tracking_time_constant`` ``Tt`` (s) 0 means control_toolbox's rule (``sqrt(kd/ki)``, or
-    ``kp/ki`` without ``kd``); ``derivative_filter_time_constant`` ``Tf`` (s) 0 means none.
-    """
-
-    distance_error: str = 'along'
-    torque_limit: float = 0.0
-    antiwindup_strategy: str = 'none'
-    tracking_time_constant: float = 0.0
-    derivative_filter_time_constant: float = 0.0
-
-    def packed(self) -> np.ndarray:
-        """Return the settings as the float64 vector the jitted PID takes (``C_*`` indices)."""
-        return np.array([self.torque_limit,
-                         float(ANTIWINDUP_STRATEGIES.index(self.antiwindup_strategy)),
-                         self.tracking_time_constant, self.derivative_filter_time_constant])
 
 
 @njit(cache=True, error_model='numpy')

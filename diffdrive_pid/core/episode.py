@@ -32,6 +32,7 @@ from diffdrive_pid.core.metrics import (accumulate_distance_error, accumulate_sa
                                         accumulate_torques, finalize, metrics_record,
                                         sample_diverged, SUM_SIZE)
 from diffdrive_pid.core.model import limit_torque, rk4_step
+from diffdrive_pid.core.numba_cache import use_source_keyed_numba_cache
 from diffdrive_pid.core.references import reference
 from diffdrive_pid.core.scenario import Scenario
 from numba import njit, prange
@@ -41,6 +42,7 @@ TRACE_KEYS = ('t', 'x', 'y', 'theta', 'x_d', 'y_d', 'theta_d', 'e_x', 'e_y', 'e_
               'tau_right', 'tau_left')
 _RECORDED = len(TRACE_KEYS) - 1  # every trace but t is written by the kernel
 PARALLEL_THRESHOLD = 64  # batches at least this large use the threaded kernel
+use_source_keyed_numba_cache()  # before the first cached kernel below is made
 
 
 @njit(cache=True, error_model='numpy')

@@ -34,6 +34,7 @@ from __future__ import annotations
 import math
 
 from diffdrive_pid.core.control import robot_frame_errors
+from diffdrive_pid.core.numba_cache import use_source_keyed_numba_cache
 from numba import njit
 import numpy as np
 
@@ -46,6 +47,7 @@ EFFORT_KEYS = ('peak_torque', 'rms_torque', 'torque_total_variation', 'saturated
 (S_EFFORT, S_SMOOTH, S_VARIATION, S_PEAK, S_SATURATED, S_APPLIED, S_PREVIOUS_RIGHT,
  S_PREVIOUS_LEFT, S_SIGN_CHANGES, S_PREVIOUS_DISTANCE) = range(5, 15)
 SUM_SIZE = 15
+use_source_keyed_numba_cache()  # before the first cached kernel below is made
 
 
 @njit(cache=True, error_model='numpy')

@@ -13,7 +13,9 @@
 # limitations under the License.
 
 """
-Robot parameters and the dynamic model of the paper (eqs 4, 5 and 8), integrated by RK4.
+The dynamic model of the paper (eqs 4, 5 and 8), integrated by RK4.
+
+Its parameters are ``core.parameters.RobotParams`` (imported here too; defined without numba).
 
 State ``s = [x, y, theta, omega_right, omega_left]`` (pose in ``odom``, wheel speeds in rad/s).
 The wheel-space model is eq 8, ``M w' + C(theta_dot) w = k tau``, with::
@@ -28,9 +30,10 @@ The motors apply ``clip(tau, -tau_max, tau_max)`` of whatever they are sent (``l
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 import math
 
+from diffdrive_pid.core.numba_cache import use_source_keyed_numba_cache
+from diffdrive_pid.core.parameters import RobotParams  # noqa: F401  (defined without numba)
 from numba import njit
 import numpy as np
 
@@ -41,70 +44,7 @@ STATE_SIZE = 5
 # nan (an episode then diverges) rather than a ZeroDivisionError, so numba does not test
 # every divisor at run time (that test took about a third of an episode's time). Every
 # divisor (h, L, det M) is validated > 0 by the scenario; the results are bitwise the same.
-
-
-@dataclass(frozen=True)
-class RobotParams:
-    """Table 1 of the paper plus the constants it leaves out (Ic, k, c)."""
-
-    R: float = 0.05
-    L: float = 0.1
-    d: float = 0.1
-    mc: float = 1.8
-    mw: float = 0.1
-    m: float = 2.0
-    Im: float = 0.0025
-    Iw: float = 0.001
-    Ic: float = 0.0
-    k: float = 1.0
-    c: float = 0.0
-    centripetal: bool = True
-    tau_max: float = 0.0  # motor torque limit per wheel [N m]; 0 = none
-    I: float | None = None  # noqa: E741  (the paper's symbol; overrides the sum when given)
-
-    @property
-    def inertia(self) -> float:
-        """Total yaw inertia ``I = Ic + mc d^2 + 2 mw L^2 + 2 Im`` unless given directly."""
-        if self.I is not None:
-            return self.I
-        return self.Ic + self.mc * self.d ** 2 + 2 * self.mw * self.L ** 2 + 2 * self.Im
-
-    @property
-    def m11(self) -> float:
-        """Diagonal entry of M: ``Iw + R^2/(4L^2) (m L^2 + I)``."""
-        return self.Iw + self.R ** 2 / (4 * self.L ** 2) * (self.m * self.L ** 2 + self.inertia)
-
-    @property
-    def m12(self) -> float:
-        """Off-diagonal entry of M: ``R^2/(4L^2) (m L^2 - I)``."""
-        return self.R ** 2 / (4 * self.L ** 2) * (self.m * self.L ** 2 - self.inertia)
-
-    @property
-    def c0(self) -> float:
-        """Centripetal coefficient ``R^2 mc d / (2L)`` (0 when the term is switched off)."""
-        return self.R ** 2 * self.mc * self.d / (2 * self.L) if self.centripetal else 0.0
-
-    @property
-    def mass_matrix(self) -> np.ndarray:
-        """Return the 2x2 inertia matrix M of eq 8."""
-        return np.array([[self.m11, self.m12], [self.m12, self.m11]])
-
-    @property
-    def azimuth_gain(self) -> float:
-        """``b_theta = k R / (L (m11 - m12))``: rad/s^2 of yaw per N m of ``u_theta``."""
-        return self.k * self.R / (self.L * (self.m11 - self.m12))
-
-    def packed(self) -> np.ndarray:
-        """Parameters as the float64 vector the jitted functions take."""
-        return np.array([self.R, self.L, self.m11, self.m12, self.c0, self.k, self.c])
-
-    def wheel_speeds(self, v: float, theta_dot: float) -> tuple[float, float]:
-        """Return wheel speeds ``wR = (v + L theta_dot)/R``, ``wL = (v - L theta_dot)/R``."""
-        return (v + self.L * theta_dot) / self.R, (v - self.L * theta_dot) / self.R
-
-    def body_speeds(self, omega_right: float, omega_left: float) -> tuple[float, float]:
-        """Body speed and turn rate ``(v, theta_dot)`` of eq 4."""
-        return body_velocity(omega_right, omega_left, self.packed())
+use_source_keyed_numba_cache()  # before the first cached kernel below is made
 
 
 @njit(cache=True, error_model='numpy')

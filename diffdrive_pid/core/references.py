@@ -24,17 +24,23 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Callable
 
+from diffdrive_pid.core.schema import setting
 import numpy as np
+
+
+# name -> reference function (``register_reference``); ``trajectory.shape`` is one of them
+REFERENCES: dict[str, Callable] = {}
 
 
 @dataclass(frozen=True)
 class TrajectoryParams:
-    """The ``trajectory`` section of a scenario."""
+    """The ``trajectory`` section of a scenario (its schema as in ``core.parameters``)."""
 
-    shape: str = 'circle'
-    t_end: float = 5.0
-    v: float = 1.0
-    scale: float = 1.0
+    shape: str = setting('circle', 'reference path (circle, sine)', choices=REFERENCES)
+    t_end: float = setting(5.0, 'episode length', unit='s',
+                           note=' (> 0), a whole number of samples', low=0, low_open=True)
+    v: float = setting(1.0, 'reference speed', unit='m/s')
+    scale: float = setting(1.0, 'size factor of the reference path')
 
 
 @dataclass(frozen=True)
@@ -50,7 +56,6 @@ class ReferenceSamples:
 
 
 ReferenceFunction = Callable[[np.ndarray, TrajectoryParams], ReferenceSamples]
-REFERENCES: dict[str, ReferenceFunction] = {}
 
 
 def register_reference(name: str) -> Callable[[ReferenceFunction], ReferenceFunction]:

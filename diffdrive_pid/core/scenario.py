@@ -36,26 +36,26 @@ optional user file merged over that. Keys::
 from __future__ import annotations
 
 import copy
-from dataclasses import asdict, dataclass, field, fields, replace
+from dataclasses import asdict, dataclass, Field, fields, replace
 import math
 import os
 from pathlib import Path
 import reprlib
 from typing import Any
 
-from diffdrive_pid.core.control import (ANTIWINDUP_STRATEGIES, ControllerParams,
-                                        DISTANCE_ERROR_MODES)
 from diffdrive_pid.core.errors import UsageError
-from diffdrive_pid.core.model import RobotParams
+from diffdrive_pid.core.parameters import (ControllerParams, CostParams, INITIAL_STATES,
+                                           InitialOffset, PlantParams, RobotParams,
+                                           SamplingParams, SensingParams)
+from diffdrive_pid.core.parameters import MAX_SEED  # noqa: F401  (the CLI checks seeds by it)
 from diffdrive_pid.core.references import reference, REFERENCES, TrajectoryParams
+from diffdrive_pid.core.schema import entries, kind_of, section, SECTION, setting, SETTING
 import numpy as np
 import yaml
 
-INITIAL_STATES = ('matched', 'v1', 'rest')
 PACKAGE = 'diffdrive_pid'
-SECTIONS = ('robot', 'trajectory', 'sampling', 'controller', 'sensing', 'cost', 'initial_state',
-            'initial_offset', 'plant')
-MAX_SEED = 2 ** 63 - 1
+SIMULATOR, MUJOCO_SIMULATOR = 'simulator', 'mujoco_simulator'
+ROBOT_NODES = (SIMULATOR, MUJOCO_SIMULATOR)  # the nodes of the robot: the two simulators
 QUOTE_LIMIT = 60  # at most this many characters of a user value in a message
 MAX_YAML_BYTES = 16 * 2 ** 20  # a config or set file larger than this is refused
 # Nodes a YAML document may expand to, aliases counted as the nodes they repeat: a large
@@ -204,80 +204,21 @@ def merge(base: dict, update: dict) -> dict:
 
 
 @dataclass(frozen=True)
-class SamplingParams:
-    """Sample period ``dt`` and the number of control/RK4 substeps per sample."""
-
-    dt: float = 0.01
-    substeps: int = 1
-
-
-@dataclass(frozen=True)
-class SensingParams:
-    """
-    What the controller sees: the true pose ``delay_samples`` samples ago, plus noise.
-
-    The noise is one fixed sequence per scenario and ``seed`` (``Scenario.sensing_noise``),
-    Gaussian with ``pose_noise_stddev`` (m, on x and y) and ``yaw_noise_stddev`` (rad).
-    """
-
-    pose_noise_stddev: float = 0.0
-    yaw_noise_stddev: float = 0.0
-    delay_samples: int = 0
-    seed: int = 0
-
-    @property
-    def active(self) -> bool:
-        """Tell whether the controller sees anything but the true pose."""
-        return self.pose_noise_stddev > 0 or self.yaw_noise_stddev > 0 or self.delay_samples > 0
-
-
-@dataclass(frozen=True)
-class CostParams:
-    """Effort terms of the optimizer's cost ``J = MSE + we mean(tau^2) + ws mean(dtau^2)``."""
-
-    effort_weight: float = 0.0
-    smoothness_weight: float = 0.0
-
-
-@dataclass(frozen=True)
-class InitialOffset:
-    """An offset added to the start pose ``(x_d(0), y_d(0), theta_d(0))``."""
-
-    x: float = 0.0
-    y: float = 0.0
-    theta: float = 0.0
-
-
-@dataclass(frozen=True)
-class PlantParams:
-    """
-    The MuJoCo plant (``diffdrive_pid.physics``), used when ``--plant mujoco`` is chosen.
-
-    ``mjcf`` '' means the robot's MJCF generated from ``robot.*``; a user's file names its two
-    wheel motors (``right_actuator``, ``left_actuator``) and the chassis body (its frame is
-    ``base_link``, with a free joint). ``timestep`` (s) must divide the control step.
-    """
-
-    mjcf: str = ''
-    timestep: float = 0.001
-    right_actuator: str = 'right_motor'
-    left_actuator: str = 'left_motor'
-    chassis_body: str = 'chassis'
-
-
-@dataclass(frozen=True)
 class Scenario:
-    """Everything an episode depends on."""
+    """Everything an episode depends on; its fields' metadata is the schema (``core.schema``)."""
 
-    robot: RobotParams = field(default_factory=RobotParams)
-    trajectory: TrajectoryParams = field(default_factory=TrajectoryParams)
-    sampling: SamplingParams = field(default_factory=SamplingParams)
-    controller: ControllerParams = field(default_factory=ControllerParams)
-    sensing: SensingParams = field(default_factory=SensingParams)
-    cost: CostParams = field(default_factory=CostParams)
-    initial_state: str = 'matched'
-    initial_offset: InitialOffset = field(default_factory=InitialOffset)
-    plant: PlantParams = field(default_factory=PlantParams)
+    robot: RobotParams = section(RobotParams, ROBOT_NODES)
+    trajectory: TrajectoryParams = section(TrajectoryParams,
+                                           ROBOT_NODES + ('controller', 'trajectory'))
+    sampling: SamplingParams = section(SamplingParams, ROBOT_NODES + ('controller', 'trajectory'))
+    # the controller node's parameters are this section's keys without ``controller.``
+    controller: ControllerParams = section(ControllerParams, ('controller',), prefixed=False)
+    sensing: SensingParams = section(SensingParams, ROBOT_NODES)
+    cost: CostParams = section(CostParams, ())  # the tuner's cost: no node's parameter
+    initial_state: str = setting('matched', 'initial state of the robot', choices=INITIAL_STATES,
+                                 nodes=ROBOT_NODES)
+    initial_offset: InitialOffset = section(InitialOffset, ROBOT_NODES)
+    plant: PlantParams = section(PlantParams, (MUJOCO_SIMULATOR,))
 
     @property
     def distance_error(self) -> str:
@@ -361,6 +302,9 @@ class Scenario:
                 'initial_offset': asdict(self.initial_offset), 'plant': asdict(self.plant)}
 
 
+SECTIONS = tuple(item.name for item in fields(Scenario))  # the top-level keys, in file order
+
+
 def numeric(value: Any) -> Any:
     """Return ``value`` as a float if it is a string YAML 1.1 left unparsed, like ``1e-3``."""
     if isinstance(value, str):
@@ -388,21 +332,29 @@ def _number(path: str, value: Any, *, integer: bool = False) -> float | int:
     return float(value)
 
 
-def _section(path: str, data: Any, cls: type, special: dict | None = None) -> Any:
+def _section(path: str, data: Any, cls: type) -> Any:
     if not isinstance(data, dict):
         raise UsageError(f'{path} must be a mapping, got {quote(data)}')
     names = {f.name: f for f in fields(cls)}
-    special = special or {}
     values = {}
     for key, value in data.items():
         if key not in names:
             raise UsageError(f'unknown config key {path}.{shown_key(key)} '
                              f'(known: {", ".join(names)})')
-        if key in special:
-            values[key] = special[key](f'{path}.{key}', value)
-        else:
-            values[key] = _number(f'{path}.{key}', value, integer=names[key].type == 'int')
+        values[key] = _parsed(f'{path}.{key}', value, names[key])
     return cls(**values)
+
+
+def _parsed(path: str, value: Any, item: Field) -> Any:
+    """Return one value of a file as its field's type and choices (``core.schema``) want it."""
+    found, kind = item.metadata[SETTING], kind_of(item.type)
+    if found.optional and value is None:
+        return None
+    if kind == 'bool':
+        return _flag(path, value)
+    if kind == 'str':
+        return _choice(found.names)(path, value) if found.names else _text(path, value)
+    return _number(path, value, integer=kind == 'int')
 
 
 def _choice(options: tuple | list):
@@ -419,10 +371,6 @@ def _flag(path: str, value: Any) -> bool:
     return value
 
 
-def _optional_number(path: str, value: Any) -> float | None:
-    return None if value is None else _number(path, value)
-
-
 def _text(path: str, value: Any) -> str:
     if not isinstance(value, str) or len(value) > 4096 or '\0' in value:
         raise UsageError(f'{path} must be a string, got {quote(value)}')
@@ -436,45 +384,35 @@ def scenario_from_dict(data: Any) -> Scenario:
     for key in data:
         if key not in SECTIONS:
             raise UsageError(f'unknown config key {shown_key(key)} (known: {", ".join(SECTIONS)})')
-    robot = _section('robot', data.get('robot', {}), RobotParams,
-                     {'centripetal': _flag, 'I': _optional_number})
-    controller = _section('controller', data.get('controller', {}), ControllerParams,
-                          {'distance_error': _choice(DISTANCE_ERROR_MODES),
-                           'antiwindup_strategy': _choice(ANTIWINDUP_STRATEGIES),
-                           'torque_limit': _optional_number})
-    if controller.torque_limit is None:
-        controller = replace(controller, torque_limit=robot.tau_max)
-    scenario = Scenario(
-        robot=robot,
-        trajectory=_section('trajectory', data.get('trajectory', {}), TrajectoryParams,
-                            {'shape': _choice(sorted(REFERENCES))}),
-        sampling=_section('sampling', data.get('sampling', {}), SamplingParams),
-        controller=controller,
-        sensing=_section('sensing', data.get('sensing', {}), SensingParams),
-        cost=_section('cost', data.get('cost', {}), CostParams),
-        initial_state=_choice(INITIAL_STATES)('initial_state',
-                                              data.get('initial_state', 'matched')),
-        initial_offset=_section('initial_offset', data.get('initial_offset', {}),
-                                InitialOffset),
-        plant=_section('plant', data.get('plant', {}), PlantParams,
-                       {name: _text for name in ('mjcf', 'right_actuator', 'left_actuator',
-                                                 'chassis_body')}),
-    )
-    return validated(scenario)
+    values = {}
+    for item in fields(Scenario):
+        if SECTION in item.metadata:
+            values[item.name] = _section(item.name, data.get(item.name, {}), item.default_factory)
+        else:
+            values[item.name] = _parsed(item.name, data.get(item.name, item.default), item)
+    if values['controller'].torque_limit is None:
+        values['controller'] = replace(values['controller'], torque_limit=values['robot'].tau_max)
+    return validated(Scenario(**values))
 
 
 def validated(scenario: Scenario) -> Scenario:
-    """Check the value ranges; returns the scenario or raises ``UsageError``."""
+    """
+    Check the values; returns the scenario or raises ``UsageError``.
+
+    First each value's range, as the schema gives it (``Setting.problem``), then the checks
+    across keys, written here.
+    """
     if scenario.trajectory.shape not in REFERENCES:
         raise UsageError(f'unknown trajectory {quote(scenario.trajectory.shape)} '
                          f'(known: {", ".join(sorted(REFERENCES))})')
+    for entry in entries(Scenario):
+        value: Any = scenario
+        for part in entry.key.split('.'):
+            value = getattr(value, part)
+        problem = entry.setting.problem(value)
+        if problem:
+            raise UsageError(f'{entry.key} {problem}, got {value}')
     sampling, trajectory, robot = scenario.sampling, scenario.trajectory, scenario.robot
-    if sampling.dt <= 0:
-        raise UsageError(f'sampling.dt must be > 0, got {sampling.dt}')
-    if sampling.substeps < 1:
-        raise UsageError(f'sampling.substeps must be >= 1, got {sampling.substeps}')
-    if trajectory.t_end <= 0:
-        raise UsageError(f'trajectory.t_end must be > 0, got {trajectory.t_end}')
     ratio = trajectory.t_end / sampling.dt
     if not ratio * sampling.substeps <= MAX_CONTROL_STEPS:  # before anything is allocated
         raise UsageError(f'an episode of {ratio * sampling.substeps:.3g} control steps '
@@ -484,34 +422,11 @@ def validated(scenario: Scenario) -> Scenario:
     if abs(ratio - round(ratio)) > 1e-9 * max(1.0, ratio):
         raise UsageError(f'trajectory.t_end ({trajectory.t_end}) must be a whole number of '
                          f'samples of sampling.dt ({sampling.dt})')
-    for name in ('R', 'L', 'm', 'Iw'):
-        if getattr(robot, name) <= 0:
-            raise UsageError(f'robot.{name} must be > 0, got {getattr(robot, name)}')
     if robot.m11 <= abs(robot.m12):
         raise UsageError('robot: the inertia matrix M is not positive definite '
                          f'(m11={robot.m11:g}, m12={robot.m12:g})')
     if trajectory.shape == 'circle' and (trajectory.scale == 0 or trajectory.v <= 0):
         raise UsageError('trajectory: the circle needs v > 0 and scale != 0')
-    non_negative = {
-        'robot.tau_max': robot.tau_max,
-        'controller.torque_limit': scenario.controller.torque_limit,
-        'controller.tracking_time_constant': scenario.controller.tracking_time_constant,
-        'controller.derivative_filter_time_constant':
-            scenario.controller.derivative_filter_time_constant,
-        'sensing.pose_noise_stddev': scenario.sensing.pose_noise_stddev,
-        'sensing.yaw_noise_stddev': scenario.sensing.yaw_noise_stddev,
-        'sensing.delay_samples': scenario.sensing.delay_samples,
-        'sensing.seed': scenario.sensing.seed,
-        'cost.effort_weight': scenario.cost.effort_weight,
-        'cost.smoothness_weight': scenario.cost.smoothness_weight,
-    }
-    for name, value in non_negative.items():
-        if not value >= 0:
-            raise UsageError(f'{name} must be >= 0, got {value}')
-    if not scenario.plant.timestep > 0:
-        raise UsageError(f'plant.timestep must be > 0, got {scenario.plant.timestep}')
-    if scenario.sensing.seed > MAX_SEED:
-        raise UsageError(f'sensing.seed must be < 2^63, got {scenario.sensing.seed}')
     if scenario.sensing.delay_samples > scenario.n_steps:
         raise UsageError(f'sensing.delay_samples ({scenario.sensing.delay_samples}) must not '
                          f"exceed the episode's {scenario.n_steps} samples")

@@ -20,7 +20,8 @@ A node's scenario is a set of ROS parameters named after the scenario YAML (``ro
 ``controller`` section's keys without the prefix: ``distance_error``, ``torque_limit``,
 ``antiwindup_strategy``, ``tracking_time_constant``, ``derivative_filter_time_constant``);
 ``robot.I = 0.0`` means "computed from the parts". Each has a descriptor of its own with its
-meaning, unit, fixed type and range (``PARAMETER_DOCS``, ``describe``). The command
+meaning, unit, fixed type and range, made from the scenario's schema (``core.schema``:
+``parameter_descriptor``, ``describe``). The command
 line (``--preset``, ``--config``, ``--trajectory``) gives their defaults, ``--ros-args -p``
 overrides them, and a change at run time is validated as a whole scenario by the core.
 """
@@ -30,9 +31,9 @@ from __future__ import annotations
 import os
 from typing import Any, Iterable, Sequence
 
-from diffdrive_pid.core.control import ANTIWINDUP_STRATEGIES, DISTANCE_ERROR_MODES
 from diffdrive_pid.core.errors import UsageError
-from diffdrive_pid.core.scenario import INITIAL_STATES, quote, Scenario, scenario_from_dict
+from diffdrive_pid.core.scenario import quote, Scenario, scenario_from_dict
+from diffdrive_pid.core.schema import Entry, entries
 from diffdrive_pid.tuning.stop import StopSignals
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 SetParametersResult)
@@ -48,63 +49,14 @@ TRAJECTORY_SECTIONS = ('trajectory', 'sampling')
 CONTROLLER_SECTIONS = ('controller', 'trajectory', 'sampling')  # t_end/dt is checked whole
 EXECUTOR_ENV = 'DIFFDRIVE_PID_EXECUTOR'  # 'events' (default) or 'single'
 FOREVER = float('inf')
-# A range for rclpy (inclusive), only where it is exactly the core's check; values the core
-# wants > 0 say so in their description and have none.
+# A range for rclpy (inclusive), only where it is exactly the core's check (a closed lower
+# bound of the schema, ``core.schema.Setting``); values the core wants > 0 say so in their
+# description and have none. An integer range needs a top: ROS_INTEGER_TOP where the core
+# sets none.
 NON_NEGATIVE = (0.0, FOREVER)
-# name: (description, range (low, high) or None, choices or None)
-PARAMETER_DOCS = {
-    'robot.R': ('wheel radius [m] (> 0)', None, None),
-    'robot.L': ('half the wheel separation [m] (> 0)', None, None),
-    'robot.d': ('centre of mass ahead of the axle centre [m]', None, None),
-    'robot.mc': ('chassis mass [kg]', None, None),
-    'robot.mw': ('mass of one wheel [kg]', None, None),
-    'robot.m': ('total mass, mc + 2 mw [kg] (> 0)', None, None),
-    'robot.Im': ('inertia of a wheel about a diameter [kg m^2]', None, None),
-    'robot.Iw': ('inertia of a wheel about its axle [kg m^2] (> 0)', None, None),
-    'robot.Ic': ('chassis yaw inertia about the centre of mass [kg m^2]', None, None),
-    'robot.I': ('total yaw inertia [kg m^2]; 0 = Ic + mc d^2 + 2 mw L^2 + 2 Im', None, None),
-    'robot.k': ('torque gain (K = k I)', None, None),
-    'robot.c': ('viscous friction of the wheels [N m s]', None, None),
-    'robot.centripetal': ('the centripetal term of eq 8', None, None),
-    'robot.tau_max': ("the motors' torque limit per wheel, applied to whatever arrives [N m]; "
-                      '0 = none', NON_NEGATIVE, None),
-    'trajectory.shape': ('reference path (circle, sine)', None, None),
-    'trajectory.t_end': ('episode length [s] (> 0), a whole number of samples', None, None),
-    'trajectory.v': ('reference speed [m/s]', None, None),
-    'trajectory.scale': ('size factor of the reference path', None, None),
-    'sampling.dt': ('sample period [s] (> 0)', None, None),
-    'sampling.substeps': ('control steps per sample: the PID and RK4 period is dt/substeps',
-                          (1, 2 ** 31), None),
-    'initial_state': ('initial state of the robot', None, INITIAL_STATES),
-    'initial_offset.x': ('offset of the initial x from the reference [m]', None, None),
-    'initial_offset.y': ('offset of the initial y from the reference [m]', None, None),
-    'initial_offset.theta': ('offset of the initial heading from the reference [rad]', None,
-                             None),
-    'distance_error': ('distance error e_d of the velocity loop', None, DISTANCE_ERROR_MODES),
-    'torque_limit': ("the controller's clamp on each wheel torque [N m]; 0 = none",
-                     NON_NEGATIVE, None),
-    'antiwindup_strategy': ('anti-windup of both loops (control_toolbox names)', None,
-                            ANTIWINDUP_STRATEGIES),
-    'tracking_time_constant': ('back-calculation tracking time constant Tt [s]; 0 = '
-                               'sqrt(kd/ki), or kp/ki without kd', NON_NEGATIVE, None),
-    'derivative_filter_time_constant': ('derivative filter Tf of kd s/(Tf s + 1) [s]; 0 = '
-                                        'unfiltered', NON_NEGATIVE, None),
-    'sensing.pose_noise_stddev': ('Gaussian noise on the x and y of /odom [m]', NON_NEGATIVE,
-                                  None),
-    'sensing.yaw_noise_stddev': ('Gaussian noise on the yaw of /odom [rad]', NON_NEGATIVE,
-                                 None),
-    'sensing.delay_samples': ('/odom reports the pose of this many samples ago', (0, 2 ** 31),
-                              None),
-    'sensing.seed': ('seed of the fixed /odom noise sequence', (0, 2 ** 63 - 1), None),
-    'plant.mjcf': ("mujoco_simulator: the robot's MJCF file; '' = generated from robot.*",
-                   None, None),
-    'plant.timestep': ("mujoco_simulator: MuJoCo's timestep [s]; must divide dt / substeps",
-                       None, None),
-    'plant.right_actuator': ('mujoco_simulator: the right wheel motor in the MJCF', None, None),
-    'plant.left_actuator': ('mujoco_simulator: the left wheel motor in the MJCF', None, None),
-    'plant.chassis_body': ('mujoco_simulator: the chassis body (base_link, a free joint)',
-                           None, None),
-}
+ROS_INTEGER_TOP = 2 ** 31
+# the scenario's parameters: ROS name -> its schema entry (``core.schema.Entry``)
+SCENARIO_SCHEMA = {entry.parameter: entry for entry in entries(Scenario) if entry.nodes}
 
 
 def describe(name: str, value: Any, description: str, limits: tuple | None = None,
@@ -178,11 +130,23 @@ def declare(node, name: str, value: Any, descriptor: ParameterDescriptor) -> Any
         raise UsageError(f'{node.get_name()}: {name} {problem}') from None
 
 
+def schema_limits(entry: Entry) -> tuple | None:
+    """Return rclpy's inclusive range of a scenario parameter, where it is the core's check."""
+    found = entry.setting
+    if found.low is None or found.low_open:
+        return None
+    if entry.kind == 'int':
+        return (found.low, ROS_INTEGER_TOP if found.below is None else found.below - 1)
+    return (float(found.low), FOREVER)
+
+
 def parameter_descriptor(name: str, value: Any) -> ParameterDescriptor:
-    """Return the descriptor of a scenario parameter (``PARAMETER_DOCS``), a new one each call."""
-    description, limits, choices = PARAMETER_DOCS.get(
-        name, ('scenario value (see config/presets/default.yaml)', None, None))
-    return describe(name, value, description, limits, choices)
+    """Return the descriptor of a scenario parameter (from its schema), a new one each call."""
+    entry = SCENARIO_SCHEMA.get(name)
+    if entry is None:
+        return describe(name, value, 'scenario value (see config/presets/default.yaml)')
+    return describe(name, value, entry.setting.text, schema_limits(entry),
+                    entry.setting.fixed_choices)
 
 
 def scenario_with_parameters(base: Scenario, values: dict[str, Any]) -> Scenario:
