@@ -58,7 +58,8 @@ class RobotParams:
                              'arrives', unit='N m', note='; 0 = none', low=0)
     # the paper's symbol; overrides the sum when given (null in YAML, 0.0 as a ROS parameter)
     I: float | None = setting(None, 'total yaw inertia', unit='kg m^2',  # noqa: E741
-                              note='; 0 = Ic + mc d^2 + 2 mw L^2 + 2 Im', optional=True)
+                              note='; 0 = Ic + mc d^2 + 2 mw L^2 + 2 Im',
+                              null='computed from the parts')
 
     @property
     def inertia(self) -> float:
@@ -128,7 +129,7 @@ class ControllerParams:
     distance_error: str = setting('along', 'distance error e_d of the velocity loop',
                                   choices=DISTANCE_ERROR_MODES)
     torque_limit: float = setting(0.0, "the controller's clamp on each wheel torque", unit='N m',
-                                  note='; 0 = none', low=0, optional=True)
+                                  note='; 0 = none', low=0, null='robot.tau_max')
     antiwindup_strategy: str = setting('none', 'anti-windup of both loops (control_toolbox '
                                        'names)', choices=ANTIWINDUP_STRATEGIES)
     tracking_time_constant: float = setting(

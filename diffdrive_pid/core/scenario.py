@@ -49,7 +49,7 @@ from diffdrive_pid.core.parameters import (ControllerParams, CostParams, INITIAL
                                            SamplingParams, SensingParams)
 from diffdrive_pid.core.parameters import MAX_SEED  # noqa: F401  (the CLI checks seeds by it)
 from diffdrive_pid.core.references import reference, REFERENCES, TrajectoryParams
-from diffdrive_pid.core.schema import entries, kind_of, section, SECTION, setting, SETTING
+from diffdrive_pid.core.schema import entries, kind_of, SECTION, section, SETTING, setting
 import numpy as np
 import yaml
 

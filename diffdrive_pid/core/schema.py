@@ -53,8 +53,9 @@ class Setting:
     ``note`` is the rest of that line (what 0 or '' means, a bound the core checks across keys).
     The value must be ``>= low`` (``> low`` when ``low_open``) and ``< below``, and one of
     ``choices``: a tuple of names, or a registry (a mapping, open to names registered later:
-    checked, but not fixed in a ROS descriptor). ``optional``: ``null`` is allowed (the note
-    says what it means). ``nodes`` is for a key outside any section (``initial_state``).
+    checked, but not fixed in a ROS descriptor). ``null``, if given, says what a ``null`` in a
+    file means (else ``null`` is refused). ``nodes`` is for a key outside any section
+    (``initial_state``).
     """
 
     description: str
@@ -64,8 +65,13 @@ class Setting:
     low_open: bool = False
     below: int | None = None
     choices: tuple[str, ...] | Mapping[str, Any] = ()
-    optional: bool = False
+    null: str = ''
     nodes: tuple[str, ...] = ()
+
+    @property
+    def optional(self) -> bool:
+        """Tell whether ``null`` is allowed."""
+        return bool(self.null)
 
     @property
     def text(self) -> str:
@@ -106,8 +112,8 @@ class Setting:
         if self.names:
             registered = ' (registered shapes)' if isinstance(self.choices, Mapping) else ''
             parts.append(f'one of {", ".join(self.names)}{registered}')
-        if self.optional:
-            parts.append('or null')
+        if self.null:
+            parts.append(f'or null: {self.null}')
         return ', '.join(parts)
 
 
@@ -142,7 +148,7 @@ def setting(default: Any, description: str, **options: Any) -> Any:
 
 
 def section(section_type: type, nodes: tuple[str, ...], prefixed: bool = True) -> Any:
-    """Return a ``Scenario`` field holding a section (``section_type()`` by default)."""
+    """Return a ``Scenario`` field that holds a section, by default ``section_type()``."""
     return field(default_factory=section_type, metadata={SECTION: Section(nodes, prefixed)})
 
 
@@ -192,17 +198,20 @@ def parameter_table(scenario: Any) -> str:
     """
     Return the Markdown table of every scenario key, its defaults taken from ``scenario``.
 
-    Columns: the key, the node parameter and the nodes that declare it, its ROS type, the
-    default, the unit, the range or choices, the meaning.
+    Columns: the key (and its node parameter's name where that differs), the nodes that
+    declare it as a ROS parameter, its ROS type, the default, the unit, the range or choices,
+    the meaning.
     """
-    lines = ['| key | node parameter | nodes | type | default | unit | values | meaning |',
-             '|---|---|---|---|---|---|---|---|']
+    lines = ['| key | nodes | type | default | unit | values | meaning |',
+             '|---|---|---|---|---|---|---|']
     for entry in entries(type(scenario)):
         value: Any = scenario
         for part in entry.key.split('.'):
             value = getattr(value, part)
-        parameter = f'`{entry.parameter}`' if entry.nodes else '-'
-        cells = (f'`{entry.key}`', parameter, ', '.join(entry.nodes) or '-',
+        key = f'`{entry.key}`'
+        if entry.nodes and entry.parameter != entry.key:
+            key += f' (parameter `{entry.parameter}`)'
+        cells = (key, ', '.join(entry.nodes) or '-',
                  ROS_TYPES[entry.kind], f'`{value_text(value)}`', entry.setting.unit,
                  entry.setting.values_text(),
                  entry.setting.description + entry.setting.note)

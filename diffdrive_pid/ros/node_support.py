@@ -33,7 +33,7 @@ from typing import Any, Iterable, Sequence
 
 from diffdrive_pid.core.errors import UsageError
 from diffdrive_pid.core.scenario import quote, Scenario, scenario_from_dict
-from diffdrive_pid.core.schema import Entry, entries
+from diffdrive_pid.core.schema import entries, Entry
 from diffdrive_pid.tuning.stop import StopSignals
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 SetParametersResult)
