@@ -196,6 +196,31 @@ def test_the_kernels_choose_a_numba_cache_keyed_by_the_core_sources(tmp_path):
     assert run_python(code, XDG_CACHE_HOME=str(tmp_path))[1] == str(folder)
 
 
+KERNEL_FOLDERS = """
+import importlib, json, pkgutil
+import diffdrive_pid.core as core
+from numba.core.dispatcher import Dispatcher
+folders = {}
+for module in pkgutil.iter_modules(core.__path__):
+    loaded = importlib.import_module(f'diffdrive_pid.core.{module.name}')
+    for name, value in vars(loaded).items():
+        cache = getattr(value, '_cache', None) if isinstance(value, Dispatcher) else None
+        if getattr(cache, '_cache_path', None):
+            folders[f'{module.name}.{name}'] = cache._cache_path
+print(json.dumps(folders))
+"""
+
+
+def test_every_cached_kernel_of_the_core_is_cached_in_the_keyed_folder(tmp_path):
+    """Whichever module is imported first, no kernel was made before the folder was chosen."""
+    folders = run_python(KERNEL_FOLDERS, XDG_CACHE_HOME=str(tmp_path))
+    assert {'model.rk4_step', 'control.pid_pair_step', 'metrics.accumulate_sample',
+            'episode._episode'} <= set(folders)
+    assert any(name.startswith('fast_episode.') for name in folders)
+    keyed = tmp_path / 'diffdrive_pid' / 'numba'
+    assert all(Path(folder).is_relative_to(keyed) for folder in folders.values()), folders
+
+
 def test_an_explicit_numba_cache_dir_wins(tmp_path):
     code = ('import json\n'
             'from diffdrive_pid.core.model import limit_torque\n'

@@ -63,7 +63,6 @@ from diffdrive_pid.core.metrics import (DIVERGENCE_DISTANCE, finalize, S_APPLIED
                                         S_SATURATED, S_SIGN_CHANGES, S_SMOOTH, S_VARIATION,
                                         SUM_SIZE)
 from diffdrive_pid.core.model import P_C, P_C0, P_K, P_L, P_M11, P_M12, P_R
-from diffdrive_pid.core.numba_cache import use_source_keyed_numba_cache
 from diffdrive_pid.core.scenario import Scenario
 from llvmlite import ir
 from numba import njit, prange, types
@@ -118,7 +117,6 @@ NEAR = 2.0 ** -5  # rad: turn's range
 _TWO_PI = 2.0 * math.pi
 _INV_TWO_PI = 1.0 / _TWO_PI
 _DIVERGENCE_SQUARED = DIVERGENCE_DISTANCE * DIVERGENCE_DISTANCE
-use_source_keyed_numba_cache()  # before the first cached kernel below is made
 
 
 @intrinsic

@@ -30,7 +30,10 @@ optional user file merged over that. Keys::
     plant:          {mjcf, timestep, right_actuator, left_actuator, chassis_body}
                                              # the MuJoCo plant (``--plant mujoco``)
 
-``controller.torque_limit`` left out (or ``null``) takes ``robot.tau_max``.
+``controller.torque_limit`` left out (or ``null``) takes ``robot.tau_max``. What each key
+means, its unit, range or choices and the nodes that take it is the metadata of the section
+dataclasses (``core.parameters``, ``core.schema``; the table in ``docs/node_graph.md``): the
+checks here read it, and add those across keys (``validated``).
 """
 
 from __future__ import annotations
