@@ -32,7 +32,7 @@ DISTANCE_ERROR_MODES = ('signed', 'unsigned', 'along')
 ANTIWINDUP_STRATEGIES = ('none', 'conditional_integration', 'back_calculation')
 INITIAL_STATES = ('matched', 'v1', 'rest')
 MAX_SEED = 2 ** 63 - 1
-MJCF = 'mujoco_simulator: '  # the plant's keys are read by that node only
+_MUJOCO_ONLY = 'mujoco_simulator: '  # how a description of a key only that node reads starts
 
 
 @dataclass(frozen=True)
@@ -197,9 +197,12 @@ class PlantParams:
     ``base_link``, with a free joint). ``timestep`` (s) must divide the control step.
     """
 
-    mjcf: str = setting('', f"{MJCF}the robot's MJCF file", note="; '' = generated from robot.*")
-    timestep: float = setting(0.001, f"{MJCF}MuJoCo's timestep", unit='s',
+    mjcf: str = setting('', f"{_MUJOCO_ONLY}the robot's MJCF file",
+                        note="; '' = generated from robot.*")
+    timestep: float = setting(0.001, f"{_MUJOCO_ONLY}MuJoCo's timestep", unit='s',
                               note='; must divide dt / substeps', low=0, low_open=True)
-    right_actuator: str = setting('right_motor', f'{MJCF}the right wheel motor in the MJCF')
-    left_actuator: str = setting('left_motor', f'{MJCF}the left wheel motor in the MJCF')
-    chassis_body: str = setting('chassis', f'{MJCF}the chassis body (base_link, a free joint)')
+    right_actuator: str = setting('right_motor',
+                                  f'{_MUJOCO_ONLY}the right wheel motor in the MJCF')
+    left_actuator: str = setting('left_motor', f'{_MUJOCO_ONLY}the left wheel motor in the MJCF')
+    chassis_body: str = setting('chassis',
+                                f'{_MUJOCO_ONLY}the chassis body (base_link, a free joint)')

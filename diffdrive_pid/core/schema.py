@@ -33,7 +33,7 @@ This module imports neither numba nor rclpy, so a scenario is read without eithe
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, fields, MISSING
+from dataclasses import dataclass, field, fields
 from typing import Any, Iterator, Mapping
 
 SETTING = 'diffdrive_pid.setting'  # the metadata key of a section field's Setting
@@ -109,9 +109,10 @@ class Setting:
             parts.append(f'{">" if self.low_open else ">="} {self.low}')
         if self.below is not None:
             parts.append(f'< {bound_text(self.below)}')
-        if self.names:
-            registered = ' (registered shapes)' if isinstance(self.choices, Mapping) else ''
-            parts.append(f'one of {", ".join(self.names)}{registered}')
+        if isinstance(self.choices, Mapping):
+            parts.append(f'one registered: {", ".join(self.names)}')
+        elif self.names:
+            parts.append(f'one of {", ".join(self.names)}')
         if self.null:
             parts.append(f'or null: {self.null}')
         return ', '.join(parts)
@@ -136,7 +137,6 @@ class Entry:
 
     key: str
     kind: str  # 'float', 'int', 'bool' or 'str', from the field's annotation
-    default: Any
     setting: Setting
     nodes: tuple[str, ...]
     parameter: str  # the ROS parameter's name (``robot.R``, ``torque_limit``)
@@ -168,12 +168,11 @@ def entries(scenario_type: type) -> Iterator[Entry]:
             section_type, where = outer.default_factory, outer.metadata[SECTION]
             for inner in fields(section_type):
                 key = f'{outer.name}.{inner.name}'
-                yield Entry(key, kind_of(inner.type), inner.default, inner.metadata[SETTING],
-                            where.nodes, key if where.prefixed else inner.name)
+                yield Entry(key, kind_of(inner.type), inner.metadata[SETTING], where.nodes,
+                            key if where.prefixed else inner.name)
         else:
             found = outer.metadata[SETTING]
-            default = outer.default if outer.default is not MISSING else None
-            yield Entry(outer.name, kind_of(outer.type), default, found, found.nodes, outer.name)
+            yield Entry(outer.name, kind_of(outer.type), found, found.nodes, outer.name)
 
 
 def bound_text(value: Any) -> str:
