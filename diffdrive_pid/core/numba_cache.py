@@ -19,7 +19,10 @@ Numba invalidates a cached kernel only when the file defining it changes, but th
 inline functions from other core files; a cache keyed by all of them can never be stale.
 Numba picks a function's cache folder when ``@njit(cache=True)`` wraps it, so each module that
 defines cached kernels calls ``use_source_keyed_numba_cache()`` before its first one (the
-call is made once per process; the later ones return what it chose).
+work is done once per process; the later calls return what it chose). ``fast_episode`` gets
+the folder from the modules it imports first (``model``, ``metrics``); a test checks that
+every cached kernel of the core is cached in the keyed folder. Importing ``diffdrive_pid.core``
+or reading a scenario does not import numba.
 """
 
 from __future__ import annotations
