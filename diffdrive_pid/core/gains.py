@@ -27,6 +27,9 @@ renamed node); the other nodes declare none of its parameters, so they ignore it
 
 Files keyed by the node's name (``controller``, ``/robot1/controller``, ``/**/controller``)
 are read too.
+
+``GAIN_BOUNDS`` is the paper's search space, every gain in [0, 200]: the default bounds of the
+problems, the optimizers' settings, the rule and a scenario set without its own.
 """
 
 from __future__ import annotations
@@ -38,6 +41,8 @@ from typing import Any, Sequence
 from diffdrive_pid.core.control import GAIN_NAMES
 from diffdrive_pid.core.errors import UsageError
 from diffdrive_pid.core.scenario import config_dir, read_yaml
+
+GAIN_BOUNDS = (0.0, 200.0)  # the paper's search space: (lower, upper) of every gain
 
 
 def gain_error(name: str, value: Any) -> str | None:

@@ -86,6 +86,7 @@ import re
 from typing import Any
 
 from diffdrive_pid.core.errors import UsageError
+from diffdrive_pid.core.gains import GAIN_BOUNDS
 from diffdrive_pid.core.scenario import (config_dir, merge, numeric, presets, quote, read_yaml,
                                          Scenario, scenario_from_dict)
 import numpy as np
@@ -229,8 +230,8 @@ def _search_bounds(raw: dict, where: str) -> tuple[float, float] | None:
     if raw.get('bounds') is None:
         return None
     spec = _mapping(raw['bounds'], f'{where}: bounds', BOUNDS_KEYS)
-    lower = _number_at_least_zero(spec.get('lower', 0.0), f'{where}: bounds.lower')
-    upper = _number_at_least_zero(spec.get('upper', 200.0), f'{where}: bounds.upper')
+    lower = _number_at_least_zero(spec.get('lower', GAIN_BOUNDS[0]), f'{where}: bounds.lower')
+    upper = _number_at_least_zero(spec.get('upper', GAIN_BOUNDS[1]), f'{where}: bounds.upper')
     if not lower < upper:
         raise UsageError(f'{where}: bounds.lower ({lower:g}) must be below bounds.upper '
                          f'({upper:g})')

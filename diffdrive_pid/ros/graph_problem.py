@@ -31,6 +31,7 @@ import sys
 from typing import Any, Sequence
 
 from diffdrive_pid.core.errors import UsageError
+from diffdrive_pid.core.gains import GAIN_BOUNDS
 from diffdrive_pid.core.metrics import record_cost
 from diffdrive_pid.core.scenario import Scenario
 from diffdrive_pid.ros.graph import (EpisodeClient, EpisodeInterrupted, GraphError, InProcessGraph,
@@ -63,7 +64,8 @@ class GraphProblem:
 
     n_var = 6
 
-    def __init__(self, node, scenario: Scenario, lower: float = 0.0, upper: float = 200.0,
+    def __init__(self, node, scenario: Scenario, lower: float = GAIN_BOUNDS[0],
+                 upper: float = GAIN_BOUNDS[1],
                  stop: Any = None, inprocess: bool = False, episode_timeout: float = 60.0,
                  stall_timeout: float = 5.0, plant: str = 'model',
                  namespaces: Sequence[str] = (), count: int = 1) -> None:

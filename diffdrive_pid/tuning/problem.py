@@ -17,6 +17,7 @@
 from __future__ import annotations
 
 from diffdrive_pid.core.episode import EpisodeRunner
+from diffdrive_pid.core.gains import GAIN_BOUNDS
 from diffdrive_pid.core.scenario import Scenario
 import numpy as np
 
@@ -31,8 +32,8 @@ class TrackingProblem:
 
     n_var = 6
 
-    def __init__(self, scenario: Scenario, lower: float = 0.0, upper: float = 200.0,
-                 runner=None) -> None:
+    def __init__(self, scenario: Scenario, lower: float = GAIN_BOUNDS[0],
+                 upper: float = GAIN_BOUNDS[1], runner=None) -> None:
         self.scenario = scenario
         self.runner = runner if runner is not None else EpisodeRunner(scenario)
         self.lower = np.full(self.n_var, float(lower))

@@ -32,6 +32,7 @@ from typing import Callable, Sequence
 
 from diffdrive_pid.core.episode import EpisodeRunner
 from diffdrive_pid.core.fast_episode import BLOCK, FastRunner
+from diffdrive_pid.core.gains import GAIN_BOUNDS
 from diffdrive_pid.core.scenario import Scenario
 from diffdrive_pid.core.scenario_set import Aggregate, parse_aggregate
 from diffdrive_pid.tuning.margins import (closed_loop_pole_modulus, loop_margins, min_margins,
@@ -91,7 +92,8 @@ class RobustProblem:
     n_var = 6
 
     def __init__(self, problems: Sequence, labels: Sequence[str],
-                 aggregate: str | Aggregate = 'mean', lower: float = 0.0, upper: float = 200.0,
+                 aggregate: str | Aggregate = 'mean', lower: float = GAIN_BOUNDS[0],
+                 upper: float = GAIN_BOUNDS[1],
                  constraints: MarginConstraints | None = None,
                  nominal: Sequence[Scenario] = (), fast_runner=None, remote=None) -> None:
         self.problems = list(problems)
@@ -115,11 +117,12 @@ class RobustProblem:
         Return the problem a ``ScenarioSet`` poses on the core model (or ``make_runner``'s).
 
         ``bounds`` and ``constraints`` default to the set's own (``bounds``, ``constraints``),
-        else ``[0, 200]`` and none. ``make_runner(scenario)`` gives another plant's runner
-        (e.g. ``physics.runner_factory('mujoco')``); the vectorised kernel is the core's only.
+        else the paper's ``GAIN_BOUNDS`` and none. ``make_runner(scenario)`` gives another
+        plant's runner (e.g. ``physics.runner_factory('mujoco')``); the vectorised kernel is
+        the core's only.
         """
         from diffdrive_pid.tuning.problem import TrackingProblem
-        lower, upper = bounds or scenario_set.bounds or (0.0, 200.0)
+        lower, upper = bounds or scenario_set.bounds or GAIN_BOUNDS
         if constraints is None:
             constraints = MarginConstraints(**scenario_set.constraints)
         problems = [TrackingProblem(s, lower, upper,

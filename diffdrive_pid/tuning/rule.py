@@ -37,6 +37,7 @@ import math
 from typing import Sequence
 
 from diffdrive_pid.core.errors import UsageError
+from diffdrive_pid.core.gains import GAIN_BOUNDS
 from diffdrive_pid.tuning.margins import loop_arguments, loop_plants, LOOPS, single_loop_margins
 import numpy as np
 
@@ -77,7 +78,8 @@ def _loop_margins(scenarios, index: int, pid: tuple[float, float, float]
     return phase, delay
 
 
-def rule_gains(scenarios: Sequence, lower: float = 0.0, upper: float = 200.0,
+def rule_gains(scenarios: Sequence, lower: float = GAIN_BOUNDS[0],
+               upper: float = GAIN_BOUNDS[1],
                min_phase_margin: float = RULE_PHASE_MARGIN,
                min_delay_margin: float = 0.0) -> RuleGains:
     """
@@ -119,11 +121,11 @@ def set_rule_gains(scenario_set, lower: float | None = None,
     """
     Return the rule's gains for a ``ScenarioSet``: its nominal paths, bounds and margins.
 
-    The bounds are ``lower``/``upper`` if given, else the set's (else ``[0, 200]``); the phase
-    margin is the larger of ``RULE_PHASE_MARGIN`` and the set's ``min_phase_margin``, the
-    delay margin the set's ``min_delay_margin``.
+    The bounds are ``lower``/``upper`` if given, else the set's (else the paper's
+    ``GAIN_BOUNDS``); the phase margin is the larger of ``RULE_PHASE_MARGIN`` and the set's
+    ``min_phase_margin``, the delay margin the set's ``min_delay_margin``.
     """
-    set_lower, set_upper = scenario_set.bounds or (0.0, 200.0)
+    set_lower, set_upper = scenario_set.bounds or GAIN_BOUNDS
     constraints = scenario_set.constraints
     return rule_gains(scenario_set.nominal, set_lower if lower is None else lower,
                       set_upper if upper is None else upper,

@@ -33,6 +33,7 @@ import math
 from typing import Any, Callable, Protocol
 
 from diffdrive_pid.core.errors import UsageError
+from diffdrive_pid.core.gains import GAIN_BOUNDS
 from diffdrive_pid.core.scenario import numeric
 import numpy as np
 
@@ -294,8 +295,8 @@ class LibrarySettings:
     """What the settings of every library optimizer share: target, bounds, budget, warm start."""
 
     target_cost: float = 0.0
-    lower: float = 0.0
-    upper: float = 200.0
+    lower: float = GAIN_BOUNDS[0]
+    upper: float = GAIN_BOUNDS[1]
     evaluations: int = 0  # 0: TABLE4_EVALUATIONS
     warm_start: tuple[float, ...] = ()
 

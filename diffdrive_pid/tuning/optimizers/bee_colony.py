@@ -37,6 +37,7 @@ from dataclasses import dataclass
 import itertools
 
 from diffdrive_pid.core.errors import UsageError
+from diffdrive_pid.core.gains import GAIN_BOUNDS
 from diffdrive_pid.tuning.optimizers.base import (check_bounds, check_budget, check_population,
                                                   check_positive, Optimizer)
 import numpy as np
@@ -54,8 +55,8 @@ class ABCSettings:
     max_scouts: int = 1
     variant: str = 'sequential'
     target_cost: float = 0.0
-    lower: float = 0.0
-    upper: float = 200.0
+    lower: float = GAIN_BOUNDS[0]
+    upper: float = GAIN_BOUNDS[1]
     evaluations: int = 0  # 0: the cycle budget; N > 0: exactly N evaluations
     warm_start: tuple[float, ...] = ()
 

@@ -31,6 +31,7 @@ import itertools
 import math
 
 from diffdrive_pid.core.errors import UsageError
+from diffdrive_pid.core.gains import GAIN_BOUNDS
 from diffdrive_pid.tuning.optimizers.base import (check_bounds, check_budget, check_population,
                                                   check_positive, Optimizer)
 import numpy as np
@@ -45,8 +46,8 @@ class GASettings:
     keep_fraction: float = 0.5
     mutation_rate: float = 0.2
     target_cost: float = 1e-15
-    lower: float = 0.0
-    upper: float = 200.0
+    lower: float = GAIN_BOUNDS[0]
+    upper: float = GAIN_BOUNDS[1]
     evaluations: int = 0  # 0: the generation budget; N > 0: exactly N evaluations
     warm_start: tuple[float, ...] = ()
 
