@@ -17,6 +17,7 @@
 import math
 
 from diffdrive_pid.core.errors import UsageError
+from diffdrive_pid.core.gains import GAIN_BOUNDS
 from diffdrive_pid.core.scenario import load_scenario
 from diffdrive_pid.tuning.optimizers import (ABC, ABCSettings, ALGORITHMS, GA, GASettings,
                                              StopOptimization)
@@ -49,6 +50,17 @@ def run(name, problem, seed=0, settings=None, callback=None):
 def test_registry():
     assert ALGORITHMS['ga'] == (GA, GASettings) and ALGORITHMS['abc'] == (ABC, ABCSettings)
     assert set(ALGORITHMS) == {'ga', 'abc', 'cmaes', 'de', 'pso', 'neldermead', 'random'}
+
+
+def test_every_default_bound_is_the_papers_search_space(circle_problem):
+    from diffdrive_pid.tuning.runs import algorithm_settings
+    assert GAIN_BOUNDS == (0.0, 200.0)  # the paper's [0, 200] for every gain
+    for name, (_, settings_class) in ALGORITHMS.items():
+        defaults, from_file = settings_class(), algorithm_settings(name)
+        assert (defaults.lower, defaults.upper) == GAIN_BOUNDS, name
+        assert (from_file.lower, from_file.upper) == GAIN_BOUNDS, f'config/{name}.yaml'
+    assert (circle_problem.lower.tolist(), circle_problem.upper.tolist()) == \
+        ([GAIN_BOUNDS[0]] * 6, [GAIN_BOUNDS[1]] * 6)
 
 
 def test_problem_costs_are_episode_costs(circle_problem):
