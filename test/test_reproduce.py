@@ -74,7 +74,8 @@ def test_published_gains_reported_diverged(report):
 
 
 def test_robustness_table_is_the_core_on_each_plant(report):
-    from diffdrive_pid.experiments.paper_report import robustness, scaled_masses
+    from diffdrive_pid.experiments.paper_report import robustness
+    from diffdrive_pid.experiments.runner import scaled_masses
     _, text = report
     section = text.split('## Robustness')[1].split('\n## ')[0]
     circle = section.split('### Circle')[1].split('### Sine')[0]

@@ -25,9 +25,10 @@ from diffdrive_pid.core.episode import EpisodeRunner
 from diffdrive_pid.core.errors import UsageError
 from diffdrive_pid.core.metrics import DIVERGED_COST
 from diffdrive_pid.core.scenario import load_scenario
-from diffdrive_pid.experiments.paper_report import scaled_masses
-from diffdrive_pid.experiments.study import (best_after, holm, parse_algorithms, rank_test,
-                                             run_study, seed_quantiles, study_settings, StudyRun,
+from diffdrive_pid.experiments.runner import run_optimizer, RunRecord, scaled_masses
+from diffdrive_pid.experiments.seed_statistics import (best_after, holm, rank_test,
+                                                       seed_quantiles)
+from diffdrive_pid.experiments.study import (parse_algorithms, run_study, study_settings,
                                              write_study_report)
 from diffdrive_pid.tuning.margins import loop_margins, min_margins
 from diffdrive_pid.tuning.problem import TrackingProblem
@@ -69,6 +70,19 @@ def test_every_run_uses_the_budget_and_is_the_tuner_with_its_seed(study):
         result = TuningRun(run_.algorithm, settings, run_.seed, problems[run_.problem]).run()
         assert run_.best_cost == result.best_cost
         assert run_.best_gains == [float(g) for g in result.best_x]
+
+
+def test_run_optimizer_records_the_tuning_run():
+    problem = TrackingProblem(load_scenario(shape='sine'))
+    settings = algorithm_settings('de', evaluations=BUDGET)
+    record = run_optimizer('de', problem, 1, settings, 'sine')
+    result = TuningRun('de', settings, 1, problem).run()
+    assert (record.algorithm, record.problem, record.seed) == ('de', 'sine', 1)
+    assert record.best_gains == [float(g) for g in result.best_x]
+    assert record.best_cost == result.best_cost and record.evaluations == BUDGET
+    assert record.history_evaluations == [h.evaluations for h in result.history]
+    assert record.history_cost == [h.best_cost for h in result.history]
+    assert record.wall_time_s > 0.0 and record.stable is None and record.checks == {}
 
 
 def test_margins_and_checks_are_the_cores(study):
@@ -137,8 +151,8 @@ def test_costs_equal_to_the_tie_digits_tie():
 
 def test_anytime_and_quantiles_follow_the_history():
     def fake(costs, used):
-        return StudyRun('x', 'circle', 0, [0.0] * 6, costs[-1], used[-1], 0.0, used, costs,
-                        True, 45.0, 0.01)
+        return RunRecord('x', 'circle', 0, [0.0] * 6, costs[-1], used[-1], 0.0, used, costs,
+                         True, 45.0, 0.01)
     one = fake([5.0, 3.0, 1.0], [20, 500, 1000])
     assert best_after(one, 10) == math.inf
     assert best_after(one, 500) == 3.0 and best_after(one, 999) == 3.0
@@ -152,7 +166,7 @@ def test_anytime_and_quantiles_follow_the_history():
 
 
 def test_a_quantile_between_a_stable_and_a_diverged_run_is_diverged():
-    from diffdrive_pid.experiments.study import cost_quantile
+    from diffdrive_pid.experiments.seed_statistics import cost_quantile
     assert cost_quantile([1.0, 2.0, 3.0, 4.0], 0.5) == np.quantile([1.0, 2.0, 3.0, 4.0], 0.5)
     assert cost_quantile([1e-7, 1.5e6], 0.25) == 1.5e6
     assert cost_quantile([1e-7, 2e-7, 1.5e6], 0.5) == 2e-7

@@ -31,37 +31,21 @@ from typing import Callable
 
 from diffdrive_pid.core.control import GAIN_NAMES
 from diffdrive_pid.core.episode import EpisodeRunner
-from diffdrive_pid.core.gains import paper_gains
+from diffdrive_pid.core.gains import GAIN_BOUNDS, paper_gains
 from diffdrive_pid.core.metrics import DIVERGED_COST, DIVERGENCE_DISTANCE
-from diffdrive_pid.core.scenario import (config_dir, load_scenario, merge, read_yaml, Scenario,
-                                         scenario_from_dict)
+from diffdrive_pid.core.scenario import config_dir, load_scenario, read_yaml
+from diffdrive_pid.experiments.runner import NAMES, run_optimizer, RunRecord, scaled_masses, SHAPES
 from diffdrive_pid.tuning.problem import TrackingProblem
-from diffdrive_pid.tuning.runs import algorithm_settings, TuningRun
+from diffdrive_pid.tuning.runs import algorithm_settings
 import numpy as np
 
-SHAPES = ('circle', 'sine')
 ALGORITHM_ORDER = ('ga', 'abc')
 PAPER_TABLES = {'circle': 'Table 6', 'sine': 'Table 7'}
 PAPER_GAIN_TABLES = {'ga': 'Table 3', 'abc': 'Table 5'}
-NAMES = {'ga': 'GA', 'abc': 'ABC'}
-MASS_KEYS = ('mc', 'mw', 'm', 'Im', 'Iw', 'Ic')  # masses and inertias scaled together
 ROBUSTNESS_PRESETS = ('default', 'realistic')  # tuned on each, with ABC
 ROBUSTNESS_SEEDS = 3  # ABC seeds per tuning preset (the best is kept)
 ROBUSTNESS_PLANTS = (('default', 1.0), ('realistic', 1.0), ('default', 0.8), ('default', 1.2),
                      ('realistic', 0.8), ('realistic', 1.2))
-
-
-@dataclass
-class SeedRun:
-    """One tuning run: its best gains, cost, evaluations and convergence history."""
-
-    seed: int
-    best_gains: list[float]
-    best_cost: float
-    evaluations: int
-    wall_time_s: float
-    history_evaluations: list[int]
-    history_cost: list[float]
 
 
 @dataclass
@@ -70,7 +54,7 @@ class Experiment:
 
     seeds: int
     preset: str
-    runs: dict[str, dict[str, list[SeedRun]]] = field(default_factory=dict)
+    runs: dict[str, dict[str, list[RunRecord]]] = field(default_factory=dict)
     best_metrics: dict[str, dict[str, dict]] = field(default_factory=dict)
     best_traces: dict[str, dict[str, dict]] = field(default_factory=dict)
     published: dict[str, dict[str, dict[str, dict]]] = field(default_factory=dict)
@@ -103,44 +87,36 @@ def robust_comparison(path, aggregate: str = 'mean', seed: int = 0,
     """
     Tune ABC (paper budget, ``seed``) on the set's first nominal scenario and on the whole set.
 
-    The nominal tuning has the paper's problem (bounds [0, 200], no constraint); the robust
-    tuning the set's (its bounds and margin constraints, ``aggregate`` over its training
-    scenarios). Both are scored by the core on each nominal path and on the held-out sample.
+    The nominal tuning has the paper's problem (``GAIN_BOUNDS``, [0, 200], no constraint);
+    the robust tuning the set's (its bounds and margin constraints, ``aggregate`` over its
+    training scenarios). Both are scored by the core on each nominal path and on the held-out
+    sample.
     """
     from diffdrive_pid.tuning.margins import loop_margins, min_margins
     from diffdrive_pid.tuning.robust import evaluate_scenarios, RobustProblem
     from diffdrive_pid.core.scenario_set import load_scenario_set
     scenario_set = load_scenario_set(path)
-    settings = algorithm_settings('abc')
-    problems = {'nominal-tuned': TrackingProblem(scenario_set.nominal[0]),
-                'robust-tuned': RobustProblem.for_set(scenario_set, aggregate)}
+    first = scenario_set.nominal[0]
+    problems = {'nominal-tuned': (first.trajectory.shape, TrackingProblem(first)),
+                'robust-tuned': (scenario_set.name,
+                                 RobustProblem.for_set(scenario_set, aggregate))}
     out = RobustComparison(scenario_set.name, len(scenario_set.training), aggregate,
-                           scenario_set.bounds or (0.0, 200.0), dict(scenario_set.constraints),
+                           scenario_set.bounds or GAIN_BOUNDS, dict(scenario_set.constraints),
                            {}, {}, {}, {}, {}, {})
-    for label, problem in problems.items():
-        tuning = TuningRun('abc', settings, seed, problem)
-        result = tuning.run()
-        gains = [float(g) for g in result.best_x]
+    for label, (name, problem) in problems.items():
+        run = run_optimizer('abc', problem, seed, problem_name=name)
+        gains = run.best_gains
         out.gains[label] = gains
-        out.evaluations[label] = result.evaluations
-        out.wall_time_s[label] = tuning.wall_time
+        out.evaluations[label] = run.evaluations
+        out.wall_time_s[label] = run.wall_time_s
         out.nominal[label] = {s.trajectory.shape: record for s, record in zip(
             scenario_set.nominal, evaluate_scenarios(scenario_set.nominal, gains))}
         out.holdout[label] = evaluate_scenarios(scenario_set.holdout, gains)
         out.margins[label] = {s.trajectory.shape: min_margins(loop_margins(s, gains))
                               for s in scenario_set.nominal}
-        log(f'{scenario_set.name}: ABC {label}, {result.evaluations} evaluations in '
-            f'{tuning.wall_time:.1f} s')
+        log(f'{scenario_set.name}: ABC {label}, {run.evaluations} evaluations in '
+            f'{run.wall_time_s:.1f} s')
     return out
-
-
-def scaled_masses(scenario: Scenario, factor: float) -> Scenario:
-    """Return ``scenario`` with every mass and inertia (``MASS_KEYS``, ``robot.I``) scaled."""
-    data = scenario.to_dict()
-    robot = {key: data['robot'][key] * factor for key in MASS_KEYS}
-    if 'I' in data['robot']:
-        robot['I'] = data['robot']['I'] * factor
-    return scenario_from_dict(merge(data, {'robot': robot}))
 
 
 def plant_label(preset: str, factor: float) -> str:
@@ -154,10 +130,9 @@ def robustness(shape: str, seeds: int, log: Callable[[str], None] = print
     out = {}
     for preset in ROBUSTNESS_PRESETS:
         problem = TrackingProblem(load_scenario(preset, shape=shape))
-        runs = [TuningRun('abc', algorithm_settings('abc'), seed, problem).run()
-                for seed in range(seeds)]
-        best = min(runs, key=lambda result: result.best_cost)
-        gains = [float(g) for g in best.best_x]
+        runs = [run_optimizer('abc', problem, seed, problem_name=shape) for seed in range(seeds)]
+        best = min(runs, key=lambda run: run.best_cost)
+        gains = best.best_gains
         records = {}
         for plant, factor in ROBUSTNESS_PLANTS:
             scenario = scaled_masses(load_scenario(plant, shape=shape), factor)
@@ -182,15 +157,8 @@ def run_experiment(seeds: int = 10, preset: str = 'default',
         experiment.best_traces[shape] = {}
         for algorithm in ALGORITHM_ORDER:
             settings = algorithm_settings(algorithm)
-            runs = []
-            for seed in range(seeds):
-                tuning = TuningRun(algorithm, settings, seed, problem)
-                result = tuning.run()
-                runs.append(SeedRun(seed, [float(g) for g in result.best_x],
-                                    float(result.best_cost), result.evaluations,
-                                    tuning.wall_time,
-                                    [h.evaluations for h in result.history],
-                                    [h.best_cost for h in result.history]))
+            runs = [run_optimizer(algorithm, problem, seed, settings, shape)
+                    for seed in range(seeds)]
             experiment.runs[shape][algorithm] = runs
             best = min(runs, key=lambda run: run.best_cost)
             batch = EpisodeRunner(scenario).run([best.best_gains], traces=True)
@@ -386,7 +354,8 @@ def robust_set_section(comparison: RobustComparison, output: Path) -> list[str]:
     constraints = ', '.join(f'{key} {value:g}' for key, value in comparison.constraints.items())
     lines = [f'## Robust tuning on the scenario set `{comparison.name}`', '',
              'ABC, paper budget, seed 0. *nominal-tuned*: on the first nominal scenario of the '
-             'set (bounds [0, 200] of the paper, no constraint). *robust-tuned*: the '
+             f'set (bounds [{GAIN_BOUNDS[0]:g}, {GAIN_BOUNDS[1]:g}] of the paper, no '
+             'constraint). *robust-tuned*: the '
              f'{comparison.aggregate} cost over the {comparison.training} training scenarios, '
              f'bounds [{comparison.bounds[0]:g}, {comparison.bounds[1]:g}], constraints: '
              f'{constraints or "none"}. Both are then scored on each nominal path and on the '
@@ -421,7 +390,7 @@ def robust_set_section(comparison: RobustComparison, output: Path) -> list[str]:
     return lines
 
 
-def seed_spread(runs: list[SeedRun]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def seed_spread(runs: list[RunRecord]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """
     Return evaluations and the median, lowest and highest best cost over seeds, per iteration.
 

@@ -15,26 +15,28 @@
 """
 The optimizer study: every algorithm at one budget in episodes, over many seeds, both paths.
 
-``run_study`` runs each (algorithm, problem, seed) as one independent tuning run (a
-``TuningRun`` with ``evaluations`` exactly), in worker processes when ``workers > 1``; a run
-depends only on its own (algorithm, problem, seed), so the results are the same with any
-number of workers. The problems are the two nominal paths of a preset (eq 12 on the core
-model), or one scenario set's robust cost (``--scenarios``: its aggregate over the training
-scenarios, its bounds and margin constraints). Each run's best gains are also checked: their
-linearised loops' margins (``core.margins``) on the problem's nominal scenarios, and their
-episodes on perturbed scenarios (masses and inertias 0.8x and 1.2x, and the held-out sample
-of ``robust_default`` on the same path; for a set, its own held-out sample). The rule of
-``core.rule`` is scored beside them as the no-search baseline.
+``run_study`` runs each (algorithm, problem, seed) as one independent tuning run
+(``runner.run_optimizer`` at exactly ``evaluations``, a ``RunRecord`` with the checks below),
+in worker processes when ``workers > 1``; a run depends only on its own (algorithm, problem,
+seed), so the results are the same with any number of workers. The problems are the two
+nominal paths of a preset (eq 12 on the core model), or one scenario set's robust cost
+(``--scenarios``: its aggregate over the training scenarios, its bounds and margin
+constraints). Each run's best gains are also checked: their linearised loops' margins
+(``core.margins``) on the problem's nominal scenarios, and their episodes on perturbed
+scenarios (masses and inertias 0.8x and 1.2x, and the held-out sample of ``robust_default``
+on the same path; for a set, its own held-out sample). The rule of ``core.rule`` is scored
+beside them as the no-search baseline.
 
 ``write_study_report`` writes ``report.md`` (tables, the Friedman test with Holm-corrected
-pairwise Wilcoxon signed-rank tests, the ranking it finds), ``convergence_<problem>.png``
-(median and quartiles over the seeds) and ``study.json`` (every run), each atomically.
+pairwise Wilcoxon signed-rank tests of ``seed_statistics``, the ranking it finds),
+``convergence_<problem>.png`` (median and quartiles over the seeds) and ``study.json`` (every
+run), each atomically.
 """
 
 from __future__ import annotations
 
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, replace
 import math
 import multiprocessing
 import os
@@ -43,25 +45,23 @@ import time
 from typing import Any, Callable, Sequence
 
 from diffdrive_pid.core.errors import UsageError
+from diffdrive_pid.core.gains import GAIN_BOUNDS
 from diffdrive_pid.core.metrics import DIVERGED_COST
+from diffdrive_pid.experiments.runner import (NAMES, run_optimizer, RunRecord, scaled_masses,
+                                              SHAPES)
+from diffdrive_pid.experiments.seed_statistics import (ALPHA, best_after, cost_quantile,
+                                                       rank_test, RankTest, seed_quantiles,
+                                                       TIE_DIGITS)
 from diffdrive_pid.tuning.optimizers import ALGORITHMS
 from diffdrive_pid.tuning.robust import CONSTRAINED_COST
 from diffdrive_pid.tuning.runs import algorithm_settings
 import numpy as np
 
 STUDY_ALGORITHMS = ('ga', 'abc', 'cmaes', 'de', 'pso', 'random')
-NAMES = {'ga': 'GA', 'abc': 'ABC', 'cmaes': 'CMA-ES', 'de': 'DE', 'pso': 'PSO',
-         'neldermead': 'Nelder-Mead', 'random': 'random', 'rule': 'rule (no search)'}
-SHAPES = ('circle', 'sine')
 ANYTIME_EPISODES = (500, 1000, 2000, 4120)
 HOLDOUT_SET = 'robust_default'  # the held-out sample the nominal problems are checked on
 MASS_FACTORS = (0.8, 1.2)
-ALPHA = 0.05  # family-wise error rate of the Holm-corrected pairwise tests
-# Costs equal to this many significant digits are ties in the tests (the kernels agree to
-# 1e-9 relative, so smaller differences are not findings).
-TIE_DIGITS = 9
 PRINTED_DIGITS = 5  # the tables' precision: the second ranking's ties
-CURVE_POINTS = 400
 
 
 @dataclass(frozen=True)
@@ -79,26 +79,6 @@ class StudyTask:
 
 
 @dataclass
-class StudyRun:
-    """One run's result: best gains and cost, budget used, history, margins and checks."""
-
-    algorithm: str
-    problem: str
-    seed: int
-    best_gains: list[float]
-    best_cost: float
-    evaluations: int
-    wall_time_s: float
-    history_evaluations: list[int]
-    history_cost: list[float]
-    stable: bool  # both linearised loops stable on every nominal scenario of the problem
-    phase_margin_deg: float  # the worse loop's, over the nominal scenarios (-inf: unstable)
-    delay_margin_s: float
-    checks: dict[str, dict[str, float]] = field(default_factory=dict)
-    node: str = ''  # the Ray node the run ran on (``--cluster ray``), else ''
-
-
-@dataclass
 class Study:
     """Everything the study report shows."""
 
@@ -111,13 +91,13 @@ class Study:
     aggregate: str
     workers: int
     warm_start_rule: bool
-    runs: list[StudyRun]
-    rule: dict[str, StudyRun]  # problem -> the rule's gains scored like a run
+    runs: list[RunRecord]
+    rule: dict[str, RunRecord]  # problem -> the rule's gains scored like a run
     check_labels: dict[str, list[str]]  # problem -> the labels of its checks
     wall_time_s: float = 0.0
     cluster: dict | None = None  # with --cluster ray: nodes, CPUs, runs per node
 
-    def select(self, algorithm: str, problem: str) -> list[StudyRun]:
+    def select(self, algorithm: str, problem: str) -> list[RunRecord]:
         """Return the runs of one algorithm on one problem, by seed."""
         return sorted((r for r in self.runs if r.algorithm == algorithm and r.problem == problem),
                       key=lambda r: r.seed)
@@ -177,17 +157,16 @@ def _problem_parts(task: StudyTask) -> dict[str, Any]:
     from diffdrive_pid.tuning.rule import rule_gains, set_rule_gains
     from diffdrive_pid.core.scenario import load_scenario
     from diffdrive_pid.core.scenario_set import load_scenario_set
-    from diffdrive_pid.experiments.paper_report import scaled_masses
     if task.scenarios:
         scenario_set = load_scenario_set(task.scenarios, _set_preset(task.preset))
-        bounds = scenario_set.bounds or (0.0, 200.0)
+        bounds = scenario_set.bounds or GAIN_BOUNDS
         problem = RobustProblem.for_set(scenario_set, task.aggregate)
         nominal = list(scenario_set.nominal)
         checks = {'held-out': scenario_set.holdout} if scenario_set.holdout else {}
         rule = set_rule_gains(scenario_set)
     else:
         scenario = load_scenario(task.preset, shape=task.problem)
-        bounds = None  # the algorithms' own, [0, 200] as in the paper
+        bounds = None  # the algorithms' own: GAIN_BOUNDS, as in the paper
         problem = TrackingProblem(scenario)
         nominal = [scenario]
         checks = {f'masses {factor:g}x': [scaled_masses(scenario, factor)]
@@ -226,24 +205,19 @@ def _margins(nominal, gains) -> tuple[bool, float, float]:
     return phase > -math.inf, phase, delay
 
 
-def run_task(task: StudyTask) -> StudyRun:
+def run_task(task: StudyTask) -> RunRecord:
     """Run one study task in this process and check its best gains."""
-    from diffdrive_pid.tuning.runs import TuningRun
     parts = _problem_parts(task)
     warm = parts['rule'].gains if task.warm_start_rule else None
     settings = study_settings(task.algorithm, task.evaluations, parts['bounds'], warm)
-    tuning = TuningRun(task.algorithm, settings, task.seed, parts['problem'])
-    result = tuning.run()
-    gains = [float(g) for g in result.best_x]
-    stable, phase, delay = _margins(parts['nominal'], gains)
-    return StudyRun(task.algorithm, task.problem, task.seed, gains, float(result.best_cost),
-                    int(result.evaluations), tuning.wall_time,
-                    [int(h.evaluations) for h in result.history],
-                    [float(h.best_cost) for h in result.history], stable, phase, delay,
-                    check_results(parts, gains))
+    run = run_optimizer(task.algorithm, parts['problem'], task.seed, settings, task.problem)
+    run.stable, run.phase_margin_deg, run.delay_margin_s = _margins(parts['nominal'],
+                                                                    run.best_gains)
+    run.checks = check_results(parts, run.best_gains)
+    return run
 
 
-def rule_run(task: StudyTask) -> StudyRun:
+def rule_run(task: StudyTask) -> RunRecord:
     """Score the rule's gains on a task's problem as a one-episode run (the baseline)."""
     parts = _problem_parts(task)
     gains = [float(g) for g in parts['rule'].gains]
@@ -252,11 +226,11 @@ def rule_run(task: StudyTask) -> StudyRun:
     cost = float(parts['problem'].evaluate(np.asarray([gains]))[0])
     wall = time.perf_counter() - start
     stable, phase, delay = _margins(parts['nominal'], gains)
-    return StudyRun('rule', task.problem, 0, gains, cost, 1, wall, [1], [cost], stable, phase,
-                    delay, check_results(parts, gains))
+    return RunRecord('rule', task.problem, 0, gains, cost, 1, wall, [1], [cost], stable, phase,
+                     delay, check_results(parts, gains))
 
 
-def ray_task(task: StudyTask) -> StudyRun:
+def ray_task(task: StudyTask) -> RunRecord:
     """Run one study task as a Ray task (one CPU: one numba thread); note its node."""
     import numba
     from diffdrive_pid.tuning.cluster import node_id
@@ -374,141 +348,12 @@ def run_study(algorithms: Sequence[str] = STUDY_ALGORITHMS, seeds: int = 30,
     return study
 
 
-# --- statistics --------------------------------------------------------------------------------
-
-def best_after(run: StudyRun, episodes: int) -> float:
-    """Return the best cost known after the last iteration ending at or before ``episodes``."""
-    best = math.inf
-    for used, cost in zip(run.history_evaluations, run.history_cost):
-        if used > episodes:
-            break
-        best = cost
-    return best
-
-
-def cost_quantile(values: Sequence[float], q: float) -> float:
-    """
-    Return the ``q`` quantile of costs, linearly interpolated as numpy's default.
-
-    Where the interpolation would mix a real cost with a diverged, constrained or infinite one
-    (``>= DIVERGED_COST``) it returns the worse of the two, so a median between a stable and
-    a diverged run reads as diverged, never as a number between them.
-    """
-    ordered = np.sort(np.asarray(values, dtype=float).reshape(-1))
-    position = q * (ordered.size - 1)
-    low, high = ordered[int(math.floor(position))], ordered[int(math.ceil(position))]
-    if high >= DIVERGED_COST or low == high:
-        return float(high)
-    return float(low + (high - low) * (position - math.floor(position)))
-
-
-def tie_rounded(costs: np.ndarray, digits: int = TIE_DIGITS) -> np.ndarray:
-    """Return ``costs`` rounded to ``digits`` significant digits (ties for the tests)."""
-    return np.array([float(f'{c:.{digits - 1}e}') if math.isfinite(c) else c
-                     for c in np.asarray(costs, dtype=float).reshape(-1)]).reshape(np.shape(costs))
-
-
-def holm(p_values: Sequence[float]) -> list[float]:
-    """Return Holm's step-down adjusted p-values, in the order given."""
-    p = np.asarray(p_values, dtype=float)
-    order = np.argsort(p, kind='stable')
-    m = p.size
-    adjusted = np.empty(m)
-    running = 0.0
-    for rank, index in enumerate(order):
-        running = max(running, min(1.0, (m - rank) * p[index]))
-        adjusted[index] = running
-    return [float(v) for v in adjusted]
-
-
-@dataclass
-class RankTest:
-    """A Friedman test over blocks (seeds) and its Holm-corrected pairwise Wilcoxon tests."""
-
-    algorithms: list[str]
-    blocks: int
-    mean_ranks: dict[str, float]
-    statistic: float | None
-    p_value: float | None
-    pairs: list[dict[str, Any]]  # a, b, wins_a, wins_b, ties, p, p_holm, better
-
-    def ranking(self) -> list[str]:
-        """Return the algorithms by mean rank, best (lowest) first."""
-        return sorted(self.algorithms, key=lambda a: (self.mean_ranks[a], a))
-
-
-def rank_test(costs: dict[str, np.ndarray], digits: int = TIE_DIGITS) -> RankTest:
-    """
-    Friedman test of ``costs`` (algorithm -> cost per block, the same blocks) and the pairs.
-
-    Costs are compared to ``digits`` significant digits. Each pair gets a two-sided
-    Wilcoxon signed-rank test (``p = 1`` when every block ties), the ``m`` pairs' p-values
-    Holm-corrected; ``better`` names the pair's algorithm with the lower median difference
-    when ``p_holm < ALPHA``.
-    """
-    from scipy.stats import friedmanchisquare, rankdata, wilcoxon
-    algorithms = list(costs)
-    matrix = np.column_stack([tie_rounded(costs[a], digits) for a in algorithms])
-    ranks = np.apply_along_axis(rankdata, 1, matrix)
-    mean_ranks = {a: float(ranks[:, i].mean()) for i, a in enumerate(algorithms)}
-    statistic = p_value = None
-    if len(algorithms) >= 3 and matrix.shape[0] >= 2:
-        if np.all(matrix == matrix[:, :1]):
-            statistic, p_value = 0.0, 1.0
-        else:
-            test = friedmanchisquare(*matrix.T)
-            statistic, p_value = float(test.statistic), float(test.pvalue)
-    pairs = []
-    for i in range(len(algorithms)):
-        for j in range(i + 1, len(algorithms)):
-            a, b = matrix[:, i], matrix[:, j]
-            finite = np.isfinite(a) & np.isfinite(b)
-            difference = a[finite] - b[finite]
-            if not np.any(difference != 0):
-                p = 1.0
-            else:
-                p = float(wilcoxon(a[finite], b[finite]).pvalue)
-            pairs.append({'a': algorithms[i], 'b': algorithms[j],
-                          'wins_a': int(np.sum(a < b)), 'wins_b': int(np.sum(b < a)),
-                          'ties': int(np.sum(a == b)), 'p': p,
-                          'median_difference': float(np.median(a - b))})
-    for pair, adjusted in zip(pairs, holm([pair['p'] for pair in pairs])):
-        pair['p_holm'] = adjusted
-        pair['better'] = None
-        if adjusted < ALPHA and pair['median_difference'] != 0:
-            pair['better'] = pair['a'] if pair['median_difference'] < 0 else pair['b']
-    return RankTest(algorithms, matrix.shape[0], mean_ranks, statistic, p_value, pairs)
-
-
 def study_rank_test(study: Study, problems: Sequence[str] | None = None,
                     digits: int = TIE_DIGITS) -> RankTest:
     """Return ``rank_test`` over the study's seeds (blocks: every (problem, seed))."""
     problems = list(problems or study.problems)
     return rank_test({a: np.concatenate([[r.best_cost for r in study.select(a, p)]
                                          for p in problems]) for a in study.algorithms}, digits)
-
-
-def seed_quantiles(runs: Sequence[StudyRun], points: int = CURVE_POINTS
-                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """
-    Return ``(episodes, median, q1, q3)`` of the best cost so far over the runs.
-
-    On a grid of episodes from 1 to the largest budget used; a run's best cost at ``x`` is
-    that of its last iteration ending at or before ``x`` (inf before its first), diverged
-    costs count as inf, so a quartile is finite only where enough runs have a stable best.
-    """
-    top = max(r.history_evaluations[-1] for r in runs)
-    episodes = np.unique(np.linspace(1, top, points).round())
-    curves = np.empty((len(runs), episodes.size))
-    for row, run in enumerate(runs):
-        used = np.asarray(run.history_evaluations)
-        cost = np.asarray(run.history_cost, dtype=float)
-        cost = np.where(cost >= DIVERGED_COST, np.inf, cost)
-        index = np.searchsorted(used, episodes, side='right') - 1
-        curves[row] = np.where(index >= 0, cost[np.maximum(index, 0)], np.inf)
-    q1, median, q3 = (np.array([cost_quantile(column, q) for column in curves.T])
-                      for q in (0.25, 0.5, 0.75))
-    return episodes, median, q1, q3
 
 
 # --- the report --------------------------------------------------------------------------------
@@ -751,7 +596,6 @@ def study_json(study: Study) -> dict:
     return _plain(data)
 
 
-__all__ = ['best_after', 'check_study', 'cost_quantile', 'holm', 'parse_algorithms',
-           'rank_test', 'ranking_sentence', 'run_study', 'run_task', 'seed_quantiles',
-           'Study', 'study_rank_test', 'study_settings', 'StudyRun', 'StudyTask',
-           'STUDY_ALGORITHMS', 'write_study_report']
+__all__ = ['check_study', 'parse_algorithms', 'ranking_sentence', 'run_study', 'run_task',
+           'Study', 'study_rank_test', 'study_settings', 'StudyTask', 'STUDY_ALGORITHMS',
+           'write_study_report']

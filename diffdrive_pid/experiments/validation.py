@@ -34,15 +34,14 @@ from diffdrive_pid.core.episode import EpisodeRunner
 from diffdrive_pid.core.gains import paper_gains
 from diffdrive_pid.core.scenario import load_scenario, Scenario
 from diffdrive_pid.core.scenario_set import load_scenario_set
+from diffdrive_pid.experiments.runner import run_optimizer, SHAPES
 from diffdrive_pid.physics import episode_runner
 from diffdrive_pid.physics.mujoco_plant import MujocoModel, MujocoPlant
 from diffdrive_pid.tuning.margins import loop_margins, min_margins
 from diffdrive_pid.tuning.problem import TrackingProblem
 from diffdrive_pid.tuning.robust import RobustProblem
-from diffdrive_pid.tuning.runs import algorithm_settings, TuningRun
+from diffdrive_pid.tuning.runs import algorithm_settings
 import numpy as np
-
-SHAPES = ('circle', 'sine')
 
 
 @dataclass
@@ -125,20 +124,21 @@ def tuned_gains(scenario_set_path: str, seed: int, log: Callable[[str], None]
     gains: dict[str, dict[str, list[float]]] = {'nominal-tuned': {}}
     seconds: dict[str, float] = {}
     for shape in SHAPES:
-        run = TuningRun('abc', settings, seed, TrackingProblem(load_scenario(shape=shape)))
-        gains['nominal-tuned'][shape] = [float(g) for g in run.run().best_x]
-        seconds[f'nominal-tuned {shape}'] = run.wall_time
-        log(f'nominal-tuned ({shape}): {run.wall_time:.1f} s')
+        run = run_optimizer('abc', TrackingProblem(load_scenario(shape=shape)), seed, settings,
+                            shape)
+        gains['nominal-tuned'][shape] = run.best_gains
+        seconds[f'nominal-tuned {shape}'] = run.wall_time_s
+        log(f'nominal-tuned ({shape}): {run.wall_time_s:.1f} s')
     scenario_set = load_scenario_set(scenario_set_path)
     robust_settings = settings
     if scenario_set.bounds is not None:
         robust_settings = replace(settings, lower=scenario_set.bounds[0],
                                   upper=scenario_set.bounds[1])
-    run = TuningRun('abc', robust_settings, seed, RobustProblem.for_set(scenario_set))
-    best = [float(g) for g in run.run().best_x]
-    gains['robust-tuned'] = {shape: best for shape in SHAPES}
-    seconds['robust-tuned'] = run.wall_time
-    log(f'robust-tuned ({scenario_set.name}): {run.wall_time:.1f} s')
+    run = run_optimizer('abc', RobustProblem.for_set(scenario_set), seed, robust_settings,
+                        scenario_set.name)
+    gains['robust-tuned'] = {shape: run.best_gains for shape in SHAPES}
+    seconds['robust-tuned'] = run.wall_time_s
+    log(f'robust-tuned ({scenario_set.name}): {run.wall_time_s:.1f} s')
     return gains, seconds, scenario_set
 
 
