@@ -502,15 +502,8 @@ def run_tuning(node, options: dict[str, Any], algorithm: str, settings, scenario
 
         run.progress.append(progress)
         if not quiet:
-            what = (f'scenario set {scenario_set.name} ({len(scenario_set.training)} training '
-                    f'scenarios, aggregate {options["aggregate"]})' if scenario_set is not None
-                    else scenario.trajectory.shape)
-            length = f'{budget} evaluations' if budget else f'{total} iterations'
-            on = '' if options['plant'] == 'model' else f', {options["plant"]} plant'
-            if options['cluster'] != 'none':
-                on += f', {options["cluster"]} cluster'
-            print(f'tuning {what} with {algorithm} ({options["backend"]} '
-                  f'backend{on}), seed {options["seed"]}, {length}', flush=True)
+            print(start_line(options, algorithm, scenario, scenario_set, budget, total),
+                  flush=True)
             scenarios = len(scenario_set.training) if scenario_set is not None else 1
             run.progress.append(ProgressPrinter(total, scenarios, budget))
         result = run.run()
@@ -544,6 +537,31 @@ def run_tuning(node, options: dict[str, Any], algorithm: str, settings, scenario
             backend.put_back(result.best_x)
         backend.close()
     report(output, result, metrics, quiet, recording)
+    report_checks(data)
+    if result.status == 'interrupted':
+        return stop.exit_status
+    if result.status == 'failed':
+        print_error(result.message)
+        return EXIT_FAILED
+    return 0
+
+
+def start_line(options: dict[str, Any], algorithm: str, scenario, scenario_set,
+               budget: int, total: int) -> str:
+    """Return the line the tuner prints as the search starts: what, with what, how long."""
+    what = (f'scenario set {scenario_set.name} ({len(scenario_set.training)} training '
+            f'scenarios, aggregate {options["aggregate"]})' if scenario_set is not None
+            else scenario.trajectory.shape)
+    length = f'{budget} evaluations' if budget else f'{total} iterations'
+    on = '' if options['plant'] == 'model' else f', {options["plant"]} plant'
+    if options['cluster'] != 'none':
+        on += f', {options["cluster"]} cluster'
+    return (f'tuning {what} with {algorithm} ({options["backend"]} '
+            f'backend{on}), seed {options["seed"]}, {length}')
+
+
+def report_checks(data: dict) -> None:
+    """Print what ``summary.json`` says beyond the gains: graph notes, held-out, margins."""
     notes = data.get('graph_notes')
     if notes:
         print(f'tuner: warning: {notes["episodes"]} episode notes from the graph (summary.json '
@@ -552,12 +570,6 @@ def run_tuning(node, options: dict[str, Any], algorithm: str, settings, scenario
         print(f'held-out check: {holdout_line(data["holdout"])}', flush=True)
     if data.get('margins') is not None:
         print(f'margins: {margins_line(data["margins"])}', flush=True)
-    if result.status == 'interrupted':
-        return stop.exit_status
-    if result.status == 'failed':
-        print_error(result.message)
-        return EXIT_FAILED
-    return 0
 
 
 def robust_results(backend: Backend, gains, scenario, scenario_set,
