@@ -307,7 +307,6 @@ def tune(argv: list[str]) -> int:
             node = TunerNode(parameter_defaults(args))
             options = node.settings()
             check_options(options)
-            python_control()  # now, not in the margins after a signal (2 s on a quiet machine)
             return tune_with_node(node, options, quiet=args.quiet, stop=stop)
         finally:
             if node is not None:
@@ -485,6 +484,7 @@ def run_tuning(node, options: dict[str, Any], algorithm: str, settings, scenario
               file=sys.stderr, flush=True)
         return stop.exit_status
     problem = backend.problem
+    python_control()  # now, not in the margins after a signal (2 s on a quiet machine)
     recording = None
     result = None
     try:
