@@ -19,6 +19,7 @@ import signal
 import subprocess
 import sys
 import tempfile
+import time
 
 from diffdrive_pid.core.episode import EpisodeRunner
 from diffdrive_pid.core.gains import paper_gains
@@ -80,6 +81,16 @@ def output(process: subprocess.Popen) -> str:
     """Return what a process started by ``start_node`` has printed so far."""
     process.log.seek(0)
     return process.log.read()
+
+
+def wait_for_output(process: subprocess.Popen, text: str, timeout: float = 30.0) -> bool:
+    """Wait until a process started by ``start_node`` has printed ``text``; False on timeout."""
+    deadline = time.monotonic() + timeout
+    while text not in output(process):
+        if time.monotonic() > deadline or process.poll() is not None:
+            return text in output(process)
+        time.sleep(0.05)
+    return True
 
 
 def stop(processes, sig=signal.SIGINT) -> None:

@@ -138,7 +138,21 @@ def test_the_client_ignores_malformed_ends_and_keeps_going(ros):
         assert not client.run(GAINS['tuned'])['diverged']
 
 
-def test_episode_cli_with_an_injector_on_episode_end_is_one_line(tmp_path):
+def publishers_seen(topic: str, count: int, timeout: float = 30.0) -> bool:
+    """Wait until a node of this process sees ``count`` publishers of ``topic``."""
+    node = rclpy.create_node('publisher_count_probe')
+    try:
+        deadline = time.monotonic() + timeout
+        while node.count_publishers(topic) < count:
+            if time.monotonic() > deadline:
+                return False
+            time.sleep(0.1)
+        return True
+    finally:
+        node.destroy_node()
+
+
+def test_episode_cli_with_an_injector_on_episode_end_is_one_line(ros, tmp_path):
     """A node publishing garbage on /simulator/episode_end: no traceback, named, exit 1 or 2."""
     processes = [start_node('simulator', '--no-autostart'), start_node('controller'),
                  start_node('trajectory')]
@@ -146,6 +160,9 @@ def test_episode_cli_with_an_injector_on_episode_end_is_one_line(tmp_path):
         [sys.executable, '-c', INJECTOR], env=os.environ.copy(), start_new_session=True,
         stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT)
     try:
+        # the injector is up before the two executables start (else a loaded machine runs the
+        # episode before the injector exists)
+        assert publishers_seen('/simulator/episode_end', 2)
         result = subprocess.run(
             [sys.executable, '-m', 'diffdrive_pid', 'episode', '--gains', '50', '1', '0.5',
              '30', '0', '0.5', '--wait', '30'], env=os.environ.copy(), capture_output=True,

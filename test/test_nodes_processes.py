@@ -19,7 +19,7 @@ import signal
 from diffdrive_pid.core.scenario import load_scenario
 from diffdrive_pid.ros.graph import EpisodeClient
 from graph_helpers import (assert_graph_episode_is_the_core, GAINS, output, REALISTIC_GAINS,
-                           start_node, stop)
+                           start_node, stop, wait_for_output)
 import pytest
 import rclpy
 
@@ -74,7 +74,10 @@ def test_the_nodes_stop_cleanly_on_sigint(ros):
     namespace = ('--ros-args', '-r', '__ns:=/sigint')
     processes = {name: start_node(name, *namespace)
                  for name in ('simulator', 'controller', 'trajectory')}
+    simulator = processes['simulator']
     try:
+        # episode 1 by itself first (a client's reset before the match would start it instead)
+        assert wait_for_output(simulator, 'starting episode 1'), output(simulator)
         node = rclpy.create_node('test_sigint_client', namespace='/sigint')
         client = EpisodeClient(node, load_scenario(), stall_timeout=10.0)
         try:
@@ -83,6 +86,8 @@ def test_the_nodes_stop_cleanly_on_sigint(ros):
         finally:
             client.close()
             node.destroy_node()
+        # the simulator logs the divergence after it has published the episode's end
+        assert wait_for_output(simulator, 'diverged: non-finite state'), output(simulator)
         assert all(p.poll() is None for p in processes.values())
     finally:
         stop(processes.values(), signal.SIGINT)
