@@ -49,6 +49,7 @@ C_LIMIT, C_STRATEGY, C_TRACKING, C_FILTER = range(4)
 # integral_d, integral_theta, previous_d, previous_theta, started, D_d, D_theta, and the
 # back-calculation gains h / (ki Tt) of both loops (set at the first sample)
 MEMORY_SIZE = 9
+MEMORY_START = (0.0,) * MEMORY_SIZE  # pid_pair_update's memory before the first sample
 GAIN_NAMES = ('kp1', 'ki1', 'kd1', 'kp2', 'ki2', 'kd2')
 ERROR_LABELS = ('ex', 'ey', 'etheta', 'ed')
 use_source_keyed_numba_cache()  # before the first cached kernel below is made
@@ -131,38 +132,39 @@ def back_calculation_gain(kp, ki, kd, given_time_constant, h):
 
 
 @njit(cache=True, error_model='numpy')
-def pid_pair_step(gains, distance_error, azimuth_error, memory, h, settings):
+def pid_pair_update(gains, distance_error, azimuth_error, memory, h, settings):
     """
-    Both loops, the mixing and the controller's torque limit for one sample.
+    Both loops, the mixing and the controller's torque limit for one sample, on scalars.
 
-    ``gains`` is ``[kp1, ki1, kd1, kp2, ki2, kd2]``; ``settings`` is
-    ``ControllerParams.packed()``; ``memory`` (``MEMORY_SIZE``) is updated in place.
-    Returns ``(tau_right, tau_left, u_v, u_theta)``: the clamped torques and the loops'
-    unsaturated outputs.
+    ``gains`` is the tuple ``(kp1, ki1, kd1, kp2, ki2, kd2)``, ``settings`` the tuple of
+    ``ControllerParams.packed()``, ``memory`` the pair's ``MEMORY_SIZE`` floats as a tuple
+    (``MEMORY_START`` before the first sample). Returns ``(tau_right, tau_left, u_v, u_theta,
+    memory)``: the clamped torques, the loops' unsaturated outputs and the memory after this
+    sample. No arrays in or out, so a kernel that calls it pays no reference counting.
     """
-    kp1, ki1, kd1, kp2, ki2, kd2 = gains[0], gains[1], gains[2], gains[3], gains[4], gains[5]
-    if memory[4] == 0.0:
-        memory[2] = distance_error
-        memory[3] = azimuth_error
-        memory[4] = 1.0
-        memory[5] = 0.0
-        memory[6] = 0.0
-        memory[7] = back_calculation_gain(kp1, ki1, kd1, settings[C_TRACKING], h)
-        memory[8] = back_calculation_gain(kp2, ki2, kd2, settings[C_TRACKING], h)
-    limit = settings[C_LIMIT]
-    filter_time_constant = settings[C_FILTER]
-    derivative_v = derivative_term(kd1, distance_error, memory[2], memory[5], h,
+    kp1, ki1, kd1, kp2, ki2, kd2 = gains
+    limit, strategy, tracking, filter_time_constant = settings
+    (held_v, held_theta, previous_v, previous_theta, started, previous_derivative_v,
+     previous_derivative_theta, back_v, back_theta) = memory
+    if started == 0.0:
+        previous_v = distance_error
+        previous_theta = azimuth_error
+        started = 1.0
+        previous_derivative_v = 0.0
+        previous_derivative_theta = 0.0
+        back_v = back_calculation_gain(kp1, ki1, kd1, tracking, h)
+        back_theta = back_calculation_gain(kp2, ki2, kd2, tracking, h)
+    derivative_v = derivative_term(kd1, distance_error, previous_v, previous_derivative_v, h,
                                    filter_time_constant)
-    derivative_theta = derivative_term(kd2, azimuth_error, memory[3], memory[6], h,
-                                       filter_time_constant)
-    integral_v = memory[0] + distance_error * h
-    integral_theta = memory[1] + azimuth_error * h
+    derivative_theta = derivative_term(kd2, azimuth_error, previous_theta,
+                                       previous_derivative_theta, h, filter_time_constant)
+    integral_v = held_v + distance_error * h
+    integral_theta = held_theta + azimuth_error * h
     u_v = kp1 * distance_error + ki1 * integral_v + derivative_v
     u_theta = kp2 * azimuth_error + ki2 * integral_theta + derivative_theta
     tau_right = u_v + u_theta
     tau_left = u_v - u_theta
     if limit > 0.0:
-        strategy = settings[C_STRATEGY]
         right = limit_torque(tau_right, limit)
         left = limit_torque(tau_left, limit)
         delta_right = right - tau_right
@@ -170,11 +172,11 @@ def pid_pair_step(gains, distance_error, azimuth_error, memory, h, settings):
         if strategy == AW_CONDITIONAL:
             again = False
             if delta_right + delta_left != 0.0 and distance_error * u_v > 0.0:
-                integral_v = memory[0]
+                integral_v = held_v
                 u_v = kp1 * distance_error + ki1 * integral_v + derivative_v
                 again = True
             if delta_right - delta_left != 0.0 and azimuth_error * u_theta > 0.0:
-                integral_theta = memory[1]
+                integral_theta = held_theta
                 u_theta = kp2 * azimuth_error + ki2 * integral_theta + derivative_theta
                 again = True
             if again:
@@ -182,17 +184,59 @@ def pid_pair_step(gains, distance_error, azimuth_error, memory, h, settings):
                 left = limit_torque(u_v - u_theta, limit)
         elif strategy == AW_BACK_CALCULATION:
             # I += h (u_sat - u) / (ki Tt), with u_sat - u = (dR + dL) / 2 or (dR - dL) / 2
-            integral_v += memory[7] * ((delta_right + delta_left) / 2.0)
-            integral_theta += memory[8] * ((delta_right - delta_left) / 2.0)
+            integral_v += back_v * ((delta_right + delta_left) / 2.0)
+            integral_theta += back_theta * ((delta_right - delta_left) / 2.0)
         tau_right = right
         tau_left = left
-    memory[0] = integral_v
-    memory[1] = integral_theta
-    memory[2] = distance_error
-    memory[3] = azimuth_error
-    memory[5] = derivative_v
-    memory[6] = derivative_theta
+    return (tau_right, tau_left, u_v, u_theta,
+            (integral_v, integral_theta, distance_error, azimuth_error, started, derivative_v,
+             derivative_theta, back_v, back_theta))
+
+
+@njit(cache=True, error_model='numpy')
+def pid_pair_step(gains, distance_error, azimuth_error, memory, h, settings):
+    """
+    ``pid_pair_update`` on arrays: ``gains`` (6), ``settings`` (4), ``memory`` (9) in place.
+
+    Returns ``(tau_right, tau_left, u_v, u_theta)``: the clamped torques and the loops'
+    unsaturated outputs.
+    """
+    tau_right, tau_left, u_v, u_theta, after = pid_pair_update(
+        (gains[0], gains[1], gains[2], gains[3], gains[4], gains[5]), distance_error,
+        azimuth_error, (memory[0], memory[1], memory[2], memory[3], memory[4], memory[5],
+                        memory[6], memory[7], memory[8]), h,
+        (settings[0], settings[1], settings[2], settings[3]))
+    for f in range(MEMORY_SIZE):
+        memory[f] = after[f]
     return tau_right, tau_left, u_v, u_theta
+
+
+@njit(cache=True, error_model='numpy')
+def controller_step(gains, memory, settings, tau_max, mode, h, x, y, theta, sensing, seen_x,
+                    seen_y, seen_theta, x_d, y_d, theta_d):
+    """
+    One control step of the closed loop: what the controller and the plant's limit do.
+
+    The true errors (eqs 10, 11) of the pose ``x, y, theta`` against the reference ``x_d,
+    y_d, theta_d``; with ``sensing``, the errors of the pose the controller sees (``seen_*``:
+    the true pose through ``core.sensing``'s delay line plus the noise), else those; the PID
+    pair with the mixing and the controller's clamp (``pid_pair_update``); the plant's torque
+    limit ``tau_max`` (0: none). ``gains``, ``memory`` and ``settings`` are the tuples
+    ``pid_pair_update`` takes. Returns ``(e_x, e_y, e_theta, e_d seen, tau_right, tau_left,
+    memory)``. The batch kernel (``core.episode``) and the loop over any plant
+    (``core.plant``) both call this one function; it takes and returns scalars and tuples
+    only (an array argument costs reference counting per call, 1.6x the kernel's time).
+    """
+    error_x, error_y, error_theta, distance_error = tracking_errors(
+        x, y, theta, x_d, y_d, theta_d, mode)
+    seen_theta_error, seen_distance_error = error_theta, distance_error
+    if sensing:
+        _, _, seen_theta_error, seen_distance_error = tracking_errors(
+            seen_x, seen_y, seen_theta, x_d, y_d, theta_d, mode)
+    tau_right, tau_left, _, _, memory = pid_pair_update(gains, seen_distance_error,
+                                                        seen_theta_error, memory, h, settings)
+    return (error_x, error_y, error_theta, seen_distance_error,
+            limit_torque(tau_right, tau_max), limit_torque(tau_left, tau_max), memory)
 
 
 class PidPair:

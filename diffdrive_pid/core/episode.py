@@ -19,22 +19,26 @@ At each of the ``N + 1`` samples: the true errors (eqs 10, 11), the metrics sums
 divergence check; at every control step (``substeps`` per sample, period ``h``) except after
 the last sample: the pose the controller sees (the true pose ``delay_steps`` steps ago plus
 that step's sensing noise), its errors, the PID pair, the mixing and the controller's clamp,
-the plant's torque limit, and the torques held over one RK4 step of ``h``.
+the plant's torque limit, and the torques held over one RK4 step of ``h``. The control step
+is ``control.controller_step`` and the delay line's rule ``sensing.delay_line_advance``, the
+functions the loop over any plant (``core.plant``) calls too; both take and return scalars and
+tuples only, so LLVM inlines them here and the kernel pays no reference counting per step.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
-from diffdrive_pid.core.control import (distance_error_mode, GAIN_NAMES, MEMORY_SIZE,
-                                        pid_pair_step, tracking_errors)
+from diffdrive_pid.core.control import (controller_step, distance_error_mode, GAIN_NAMES,
+                                        MEMORY_START)
 from diffdrive_pid.core.metrics import (accumulate_distance_error, accumulate_sample,
                                         accumulate_torques, finalize, metrics_record,
                                         sample_diverged, SUM_SIZE)
-from diffdrive_pid.core.model import limit_torque, rk4_step
+from diffdrive_pid.core.model import rk4_step
 from diffdrive_pid.core.numba_cache import use_source_keyed_numba_cache
 from diffdrive_pid.core.references import reference
 from diffdrive_pid.core.scenario import Scenario
+from diffdrive_pid.core.sensing import delay_line_advance
 from numba import njit, prange
 import numpy as np
 
@@ -50,10 +54,11 @@ def _episode(i, gains, ref_x, ref_y, ref_theta, initial, p, h, substeps, mode, n
              settings, tau_max, saturation_limit, noise, delay, sensing, record, traces, sums,
              diverged_index):
     """Run episode ``i`` of the batch: write its sums, diverged index and (if asked) traces."""
-    memory = np.zeros(MEMORY_SIZE)
+    memory = MEMORY_START
     history = np.empty((delay + 1, 3))  # the true poses of the last delay + 1 steps
     slot = 0
-    gains_i = gains[i]
+    gains_i = (gains[i, 0], gains[i, 1], gains[i, 2], gains[i, 3], gains[i, 4], gains[i, 5])
+    settings_tuple = (settings[0], settings[1], settings[2], settings[3])
     sums_i = sums[i]
     x, y, theta, omega_right, omega_left = (initial[0], initial[1], initial[2],
                                             initial[3], initial[4])
@@ -61,22 +66,19 @@ def _episode(i, gains, ref_x, ref_y, ref_theta, initial, p, h, substeps, mode, n
     for k in range(n_steps + 1):
         for s in range(substeps):
             j = k * substeps + s
-            error_x, error_y, error_theta, distance_error = tracking_errors(
-                x, y, theta, ref_x[j], ref_y[j], ref_theta[j], mode)
-            seen_theta_error, seen_distance_error = error_theta, distance_error
+            seen_x, seen_y, seen_theta = x, y, theta
             if sensing:
-                history[slot, 0] = x  # slot = j % (delay + 1); the oldest, j - delay, is next
+                history[slot, 0] = x
                 history[slot, 1] = y
                 history[slot, 2] = theta
-                slot = slot + 1 if slot < delay else 0
-                source = slot if j >= delay else 0
-                _, _, seen_theta_error, seen_distance_error = tracking_errors(
-                    history[source, 0] + noise[j, 0], history[source, 1] + noise[j, 1],
-                    history[source, 2] + noise[j, 2], ref_x[j], ref_y[j], ref_theta[j], mode)
-            tau_right, tau_left, _, _ = pid_pair_step(gains_i, seen_distance_error,
-                                                      seen_theta_error, memory, h, settings)
-            tau_right = limit_torque(tau_right, tau_max)
-            tau_left = limit_torque(tau_left, tau_max)
+                slot, source = delay_line_advance(slot, j, delay)
+                seen_x = history[source, 0] + noise[j, 0]
+                seen_y = history[source, 1] + noise[j, 1]
+                seen_theta = history[source, 2] + noise[j, 2]
+            (error_x, error_y, error_theta, seen_distance_error, tau_right, tau_left,
+             memory) = controller_step(gains_i, memory, settings_tuple, tau_max, mode, h, x, y,
+                                       theta, sensing, seen_x, seen_y, seen_theta, ref_x[j],
+                                       ref_y[j], ref_theta[j])
             if s == 0:
                 if record:
                     row = traces[i, k]

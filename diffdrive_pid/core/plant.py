@@ -19,9 +19,11 @@ A plant has ``reset(state) -> state`` and ``step(tau_right, tau_left) -> state``
 step ``h`` with the torques held; ``state = (x, y, theta, omega_R, omega_L)``, ``theta``
 continuous). ``ModelPlant`` is the core's RK4 model (what the ``simulator`` node steps);
 ``diffdrive_pid.physics.MujocoPlant`` is MuJoCo. ``PlantEpisodeRunner`` runs the episode of
-``core.episode`` in Python over such a plant with the same jitted pieces (errors, sensing
-rule, PID pair, limits, metrics), so a plant the batch kernel cannot call is scored the same
-way; over ``ModelPlant`` it gives the kernel's numbers (tested to 1e-12).
+``core.episode`` in Python over such a plant with the batch kernel's own control step
+(``control.controller_step``: errors, sensing, PID pair, mixing, limits), delay line
+(``sensing.delay_line_advance``, through ``PoseSensor``) and metric functions, so a plant the
+batch kernel cannot call is scored the same way; over ``ModelPlant`` it gives the kernel's
+numbers (tested to 1e-12).
 """
 
 from __future__ import annotations
@@ -29,12 +31,12 @@ from __future__ import annotations
 from concurrent.futures import ThreadPoolExecutor
 from typing import Callable, Protocol
 
-from diffdrive_pid.core.control import (distance_error_mode, GAIN_NAMES, MEMORY_SIZE,
-                                        pid_pair_step, tracking_errors)
+from diffdrive_pid.core.control import (controller_step, distance_error_mode, GAIN_NAMES,
+                                        MEMORY_START)
 from diffdrive_pid.core.episode import _RECORDED, episode_batch, EpisodeBatch
 from diffdrive_pid.core.metrics import (accumulate_distance_error, accumulate_sample,
                                         accumulate_torques, sample_diverged, SUM_SIZE)
-from diffdrive_pid.core.model import limit_torque, rk4_step
+from diffdrive_pid.core.model import rk4_step
 from diffdrive_pid.core.references import reference
 from diffdrive_pid.core.scenario import Scenario
 from diffdrive_pid.core.sensing import PoseSensor
@@ -85,12 +87,13 @@ class PlantEpisodeRunner:
                  threads: int = 1) -> None:
         self.scenario = scenario
         ref = reference(scenario.trajectory, scenario.control_times())
-        self.ref_x, self.ref_y, self.ref_theta = (np.asarray(ref.x, dtype=float),
-                                                  np.asarray(ref.y, dtype=float),
-                                                  np.asarray(ref.theta, dtype=float))
+        # floats and tuples of floats: what controller_step takes from Python at no cost
+        self.ref_x, self.ref_y, self.ref_theta = (np.asarray(ref.x, dtype=float).tolist(),
+                                                  np.asarray(ref.y, dtype=float).tolist(),
+                                                  np.asarray(ref.theta, dtype=float).tolist())
         self.initial = tuple(float(v) for v in scenario.initial_state_vector())
         self.mode = distance_error_mode(scenario.distance_error)
-        self.settings = scenario.controller.packed()
+        self.settings = tuple(float(v) for v in scenario.controller.packed())
         self.make_plant = make_plant
         self.threads = max(1, int(threads))
         self._plants = [make_plant(scenario)]
@@ -109,30 +112,25 @@ class PlantEpisodeRunner:
         (``N + 1, len(TRACE_KEYS) - 1``) if given.
         """
         scenario = self.scenario
-        gains = np.ascontiguousarray(gains, dtype=float)
+        gains = tuple(float(g) for g in np.asarray(gains, dtype=float).reshape(len(GAIN_NAMES)))
         h, substeps, n_steps, mode = (scenario.control_dt, scenario.sampling.substeps,
                                       scenario.n_steps, self.mode)
         tau_max, saturation_limit = scenario.robot.tau_max, scenario.saturation_limit
-        sensor = PoseSensor(scenario) if scenario.sensing.active else None
+        sensing = scenario.sensing.active
+        sensor = PoseSensor(scenario) if sensing else None
         ref_x, ref_y, ref_theta, settings = self.ref_x, self.ref_y, self.ref_theta, self.settings
-        memory = np.zeros(MEMORY_SIZE)
+        memory = MEMORY_START
         sums = np.zeros(SUM_SIZE)
         state = plant.reset(self.initial)
         for k in range(n_steps + 1):
             for s in range(substeps):
                 j = k * substeps + s
                 x, y, theta = state[0], state[1], state[2]
-                error_x, error_y, error_theta, distance_error = tracking_errors(
-                    x, y, theta, ref_x[j], ref_y[j], ref_theta[j], mode)
-                seen_theta_error, seen_distance_error = error_theta, distance_error
-                if sensor is not None:
-                    seen = sensor.measure(j, state)
-                    _, _, seen_theta_error, seen_distance_error = tracking_errors(
-                        seen[0], seen[1], seen[2], ref_x[j], ref_y[j], ref_theta[j], mode)
-                tau_right, tau_left, _, _ = pid_pair_step(
-                    gains, seen_distance_error, seen_theta_error, memory, h, settings)
-                tau_right = limit_torque(tau_right, tau_max)
-                tau_left = limit_torque(tau_left, tau_max)
+                seen = state if sensor is None else sensor.measure(j, state)
+                (error_x, error_y, error_theta, seen_distance_error, tau_right, tau_left,
+                 memory) = controller_step(gains, memory, settings, tau_max, mode, h, x, y,
+                                           theta, sensing, seen[0], seen[1], seen[2],
+                                           ref_x[j], ref_y[j], ref_theta[j])
                 if s == 0:
                     if traces is not None:
                         traces[k] = (x, y, theta, ref_x[j], ref_y[j], ref_theta[j], error_x,

@@ -17,27 +17,47 @@ The pose the controller sees, one control step at a time (for the simulator node
 
 At control step ``j`` the controller sees the true state of step ``max(j - D, 0)``
 (``D = sensing.delay_samples * substeps``) with ``Scenario.sensing_noise()[j]`` added to its
-``[x, y, theta]``: the rule the batch kernel (``core.episode``) applies in its inner loop.
+``[x, y, theta]``. The delay line is a ring of ``D + 1`` rows; ``delay_line_advance`` says
+which row step ``j`` is written to and which one the controller reads: the one rule of the batch
+kernel (``core.episode``), its SIMD specialisation (``core.fast_episode``), the loop over any
+plant (``core.plant``, through ``PoseSensor``) and the simulator node (``PoseSensor``).
 """
 
 from __future__ import annotations
 
-from collections import deque
-
+from diffdrive_pid.core.numba_cache import use_source_keyed_numba_cache
 from diffdrive_pid.core.scenario import Scenario
+from numba import njit
+
+use_source_keyed_numba_cache()  # before the first cached kernel below is made
+
+
+@njit(cache=True, error_model='numpy')
+def delay_line_advance(slot: int, step: int, delay: int) -> tuple[int, int]:
+    """
+    Step ``step``'s true state was just written to row ``slot`` of the ring; say what is next.
+
+    The ring has ``delay + 1`` rows and steps come in order from 0 (row ``step % (delay +
+    1)``). Returns ``(next_slot, source)``: the row step ``step + 1`` is written to, and the
+    row the controller reads at step ``step``, which holds the state of step ``max(step -
+    delay, 0)`` (row 0 until the ring is full).
+    """
+    next_slot = slot + 1 if slot < delay else 0  # the oldest row, step - delay, is next
+    return next_slot, (next_slot if step >= delay else 0)
 
 
 class PoseSensor:
-    """A delay line of true states plus the scenario's fixed noise sequence."""
+    """The delay line of true states (``delay_line_advance``) plus the fixed noise sequence."""
 
     def __init__(self, scenario: Scenario) -> None:
         self.noise = scenario.sensing_noise()
         self.delay = scenario.delay_steps
-        self.history: deque = deque(maxlen=self.delay + 1)
+        self.reset()
 
     def reset(self) -> None:
         """Forget the past states (a new episode)."""
-        self.history.clear()
+        self.history: list[tuple] = [()] * (self.delay + 1)
+        self.slot = 0
 
     def measure(self, step: int, state: tuple) -> tuple:
         """
@@ -46,10 +66,14 @@ class PoseSensor:
         ``state`` is ``(x, y, theta, *rest)``; the returned tuple has the same length, the
         noise added to the first three.
         """
-        self.history.append(tuple(state))
-        seen = self.history[0]
+        self.history[self.slot] = tuple(state)
+        self.slot, source = _advance(self.slot, step, self.delay)
+        seen = self.history[source]
         noise = self.noise[step]
         return (seen[0] + noise[0], seen[1] + noise[1], seen[2] + noise[2]) + tuple(seen[3:])
+
+
+_advance = delay_line_advance.py_func  # from Python: the same rule, no dispatch
 
 
 def pose_covariance(scenario: Scenario) -> list[float]:
