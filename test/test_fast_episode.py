@@ -14,7 +14,9 @@
 
 """The vectorised batch kernel held to ``EpisodeRunner``, scenario by scenario; its pieces."""
 
+import json
 import math
+from pathlib import Path
 
 from diffdrive_pid.core.control import wrap_angle
 from diffdrive_pid.core.episode import EpisodeRunner
@@ -209,6 +211,48 @@ def test_result_keys_are_finalize_keys_and_bad_input_is_refused():
         FastRunner([])
     with pytest.raises(ValueError):
         FastRunner(scenario()).run(np.ones((3, 5)))
+
+
+SAVED_OUTPUTS = Path(__file__).resolve().parent / 'data' / 'fast_episode_outputs.json'
+# the cases whose outputs are saved: every stage variant of the block (plain PID, the
+# clamp and each anti-windup, the plant's limit, sensing with every distance-error mode, the
+# far-angle paths, a non-ideal robot, substeps) and blocks that mix scenarios
+SAVED_CASES = ('default', 'realistic', 'realistic_signed_delay', 'realistic_unsigned',
+               'conditional', 'back_calculation', 'effort', 'plant_only', 'large_yaw_noise',
+               'circle_50_turns', 'signed', 'clamp_only')
+
+
+def saved_cases() -> dict:
+    """Return ``{name: (scenarios, gains)}`` of the saved outputs (16 gains each)."""
+    cases = {name: ([CASES[name][0]], CASES[name][1](16, seed=11)) for name in SAVED_CASES}
+    mixed = [scenario(), scenario('realistic', sensing={'seed': 3}), scenario(robot={'m': 1.7}),
+             scenario('realistic', controller={'distance_error': 'signed'})]
+    cases['mixed_blocks'] = (mixed, np.vstack([mixed_gains(12, seed=12),
+                                               gentle_gains(12, seed=13)]))
+    return cases
+
+
+def encoded(metrics: dict) -> dict:
+    """Return every metric array as a list of exact hexadecimal floats."""
+    return {key: [float(v).hex() for v in np.asarray(value, dtype=float).ravel()]
+            for key, value in metrics.items()}
+
+
+def test_outputs_are_bitwise_the_saved_ones():
+    """
+    The kernel's outputs on ``saved_cases`` are bit for bit those saved in ``SAVED_OUTPUTS``.
+
+    They were written by the kernel of f51c4b5, before its body was split into stage
+    functions: that commit's ``FastRunner`` run on ``saved_cases()``, ``encoded`` and dumped
+    as JSON. Any change to the kernel's arithmetic shows here.
+    """
+    saved = json.loads(SAVED_OUTPUTS.read_text())
+    cases = saved_cases()
+    assert set(saved) == set(cases)
+    for name, (scenarios, gains) in cases.items():
+        for parallel in (True, False):
+            got = encoded(FastRunner(scenarios).run(gains, parallel=parallel))
+            assert got == saved[name], (name, parallel)
 
 
 @njit(cache=True)

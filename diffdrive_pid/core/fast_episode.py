@@ -32,15 +32,19 @@ runs the blocks. A block keeps its lanes' state, PID memory, gains, robot consta
 noise and metric sums as the rows of one local ``(ROWS, BLOCK)`` array and runs each stage of
 a control step as a loop of fixed trip count ``BLOCK`` over the lanes, which LLVM turns into
 SIMD code; what a group shares is a scalar of the block, and each of its variants has its own
-loop. The stages are the functions of ``core.fast_stages``, inlined into ``_block`` at numba's
-IR level; the kernel's arrays travel as one ``BlockInputs``. The delay line's rule is
+loop. The stages are the functions of ``core.fast_stages`` (reference and noise fill, errors
+and the delay line, divergence check, sample sums, PID and clamp per anti-windup strategy,
+torque sums, RK4 stages), inlined into ``_block`` at numba's IR level and handed views of the
+block's arrays that hold no reference (``borrowed``), so that a stage costs no reference
+counting; the kernel's arrays travel as one ``BlockInputs``. The delay line's rule is
 ``sensing.delay_line_advance``, the plain kernel's.
 
-Arithmetic. That of ``_episode`` (``tracking_errors``, ``pid_pair_step``, ``limit_torque``,
+Arithmetic. That of ``_episode`` (``tracking_errors``, ``pid_pair_update``, ``limit_torque``,
 ``state_derivative`` and ``rk4_step``, the ``accumulate_*`` functions), written again over the
 lanes operation for operation in the same order, except (``core.fast_math``): sin and cos,
-which libm gives one at a time (see ``sincos``), come from fdlibm's polynomials, or for an angle within ``NEAR`` of one
-whose sin and cos are known (the RK4 stages', the sensed one) from turning those (``turn``);
+which libm gives one at a time (see ``sincos``), come from fdlibm's polynomials, or for an
+angle within ``NEAR`` of one whose sin and cos are known (the RK4 stages', the sensed one)
+from turning those (``turn``);
 a division is a multiplication corrected by fused multiply-adds (``divide``: the same correctly
 rounded quotient); ``wrap`` is ``wrap_angle`` without branches. So a lane differs from
 ``_episode`` by an ulp of a sin or cos here and there: a well-conditioned episode agrees to
@@ -60,15 +64,15 @@ from __future__ import annotations
 
 from diffdrive_pid.core.control import C_FILTER, C_LIMIT, C_STRATEGY, GAIN_NAMES
 from diffdrive_pid.core.episode import EpisodeRunner
-from diffdrive_pid.core.fast_math import (divide, NEAR, SINCOS_LIMIT,  # noqa: F401 (public)
-                                          sincos, turn, wrap)
+from diffdrive_pid.core.fast_math import (divide, NEAR, sincos,  # noqa: F401 (public names)
+                                          SINCOS_LIMIT, turn, wrap)
 from diffdrive_pid.core.fast_stages import (add_sample, apply_torques, BLOCK, block_switches,
-                                            BlockInputs, borrowed, keep_alive, exact_seen_errors, fill_noise,
-                                            fill_reference, leaving_lanes, mix_and_clamp,
-                                            pid_outputs, pid_plain, retire_leaving, rk4_lanes,
-                                            ROWS, sensed_errors, start_lanes, start_pid,
-                                            true_errors, true_errors_into_delay_line,
-                                            write_survivors)
+                                            BlockInputs, borrowed, exact_seen_errors,
+                                            fill_noise, fill_reference, keep_alive,
+                                            leaving_lanes, mix_and_clamp, pid_outputs,
+                                            pid_plain, retire_leaving, rk4_lanes, ROWS,
+                                            sensed_errors, start_lanes, start_pid, true_errors,
+                                            true_errors_into_delay_line, write_survivors)
 from diffdrive_pid.core.metrics import finalize, SUM_SIZE
 from diffdrive_pid.core.model import P_C, P_K
 from diffdrive_pid.core.numba_cache import use_source_keyed_numba_cache

@@ -34,8 +34,8 @@ import math
 from diffdrive_pid.core.control import (AW_BACK_CALCULATION, AW_CONDITIONAL, back_calculation_gain,
                                         C_FILTER, C_LIMIT, C_STRATEGY, C_TRACKING, MODE_ALONG,
                                         MODE_UNSIGNED)
-from diffdrive_pid.core.fast_math import (clip, distance_error, divide, NEAR, quotient,
-                                          SINCOS_LIMIT, sincos, turn, wrap)
+from diffdrive_pid.core.fast_math import (clip, distance_error, divide, NEAR, quotient, sincos,
+                                          SINCOS_LIMIT, turn, wrap)
 from diffdrive_pid.core.metrics import (DIVERGENCE_DISTANCE, S_APPLIED, S_EFFORT, S_PEAK,
                                         S_PREVIOUS_DISTANCE, S_PREVIOUS_LEFT, S_PREVIOUS_RIGHT,
                                         S_SATURATED, S_SIGN_CHANGES, S_SMOOTH, S_VARIATION,
@@ -55,7 +55,7 @@ BLOCK = 64  # lanes per block: a compile-time trip count, so each stage loop is 
  U_V, U_THETA, HELD_V, HELD_THETA, RIGHT_NEW, LEFT_NEW,
  X_D, Y_D, THETA_D, NOISE_X, NOISE_Y, NOISE_THETA) = range(48)
 ACC = 48  # rows ACC + 0..4: the RK4 sum of the stages' derivatives
-MODEL = 53  # rows MODEL + 0..9: the lane's robot constants (_derivative's model)
+MODEL = 53  # rows MODEL + 0..9: the lane's robot constants (derivative's model)
 SUMS = 63  # rows SUMS + S_* hold metrics.SUM_SIZE's accumulators
 ROWS = SUMS + SUM_SIZE
 _GAIN_ROWS = (KP1, KI1, KD1, KP2, KI2, KD2)
@@ -105,7 +105,7 @@ def keep_alive(*arrays):
 
 @njit(cache=True, error_model='numpy')
 def derivative(sin_theta, cos_theta, omega_right, omega_left, tau_right, tau_left, model):
-    """Return ``model.state_derivative`` given ``sin(theta)``, ``cos(theta)``: the same operations."""
+    """Return ``model.state_derivative`` given ``sin(theta)``, ``cos(theta)``: its operations."""
     radius, two_l, inverse_two_l, k, c, c0, m11, m12, det, inverse_det = model
     v = radius * (omega_right + omega_left) / 2.0
     theta_dot = quotient(radius * (omega_right - omega_left), two_l, inverse_two_l)
@@ -118,7 +118,7 @@ def derivative(sin_theta, cos_theta, omega_right, omega_left, tau_right, tau_lef
 
 @njit(cache=True, error_model='numpy')
 def derivative_ideal(sin_theta, cos_theta, omega_right, omega_left, tau_right, tau_left,
-                      model):
+                     model):
     """Return ``derivative`` for ``k = 1``, ``c = 0`` without those terms (finite: the same)."""
     radius, two_l, inverse_two_l, _, _, c0, m11, m12, det, inverse_det = model
     v = radius * (omega_right + omega_left) / 2.0
@@ -132,7 +132,7 @@ def derivative_ideal(sin_theta, cos_theta, omega_right, omega_left, tau_right, t
 
 @njit(cache=True, error_model='numpy')
 def write_lane(w, i, out_sums, k, substeps):
-    """Copy lane ``i``'s sums into ``out_sums`` as ``core.episode._episode`` leaves them at sample ``k``."""
+    """Copy lane ``i``'s sums into ``out_sums`` as ``_episode`` leaves them at sample ``k``."""
     for f in range(SUM_SIZE):
         out_sums[f] = w[SUMS + f, i]
     out_sums[S_APPLIED] = float(k * substeps)
@@ -331,11 +331,12 @@ def exact_seen_errors(w, along_mode, signed):
 @njit(error_model='numpy', inline='always')
 def sensed_errors(w, seen, along_mode, signed):
     """
-    ``e_theta`` and ``e_d`` of the pose the controller sees: the delay line's row ``seen``
-    (the true pose ``delay`` steps ago, with its sin and cos) plus this step's noise.
+    Put ``e_theta`` and ``e_d`` of the pose the controller sees in ``w``.
 
-    sin and cos of the seen angle are the row's turned by the yaw noise; a lane with a noise
-    beyond ``NEAR / 2`` calls ``sincos``, lane by lane.
+    That pose is the delay line's row ``seen`` (the true pose ``delay`` steps ago, with its
+    sin and cos) plus this step's noise. The sin and cos of the seen angle are the row's
+    turned by the yaw noise; a lane with a noise beyond ``NEAR / 2`` calls ``sincos``, lane by
+    lane.
     """
     if not signed:
         for i in range(BLOCK):
@@ -346,33 +347,33 @@ def sensed_errors(w, seen, along_mode, signed):
             error_y = w[Y_D, i] - (seen[1, i] + w[NOISE_Y, i])
             w[SEEN_THETA, i] = wrap(w[THETA_D, i] - theta)
             w[SEEN_D, i] = math.sqrt(error_x * error_x + error_y * error_y)
-        return
-    far = 0
-    for i in range(BLOCK):
-        noise_theta = w[NOISE_THETA, i]
-        theta = seen[2, i] + noise_theta
-        sin_theta, cos_theta = turn(seen[3, i], seen[4, i], theta - seen[2, i])
-        error_x = w[X_D, i] - (seen[0, i] + w[NOISE_X, i])
-        error_y = w[Y_D, i] - (seen[1, i] + w[NOISE_Y, i])
-        w[SEEN_THETA, i] = wrap(w[THETA_D, i] - theta)
-        w[SEEN_D, i] = error_x * cos_theta + error_y * sin_theta
-        far += 0 if abs(noise_theta) <= NEAR / 2.0 else 1
-    if far > 0:
+    else:
+        far = 0
         for i in range(BLOCK):
-            theta = seen[2, i] + w[NOISE_THETA, i]
-            sin_theta, cos_theta = sincos(theta)
+            noise_theta = w[NOISE_THETA, i]
+            theta = seen[2, i] + noise_theta
+            sin_theta, cos_theta = turn(seen[3, i], seen[4, i], theta - seen[2, i])
             error_x = w[X_D, i] - (seen[0, i] + w[NOISE_X, i])
             error_y = w[Y_D, i] - (seen[1, i] + w[NOISE_Y, i])
-            near = abs(w[NOISE_THETA, i]) <= NEAR / 2.0
-            along = error_x * cos_theta + error_y * sin_theta
-            w[SEEN_D, i] = w[SEEN_D, i] if near else along
-            size = 0.0 if near else abs(theta)
-            w[LARGEST, i] = size if size > w[LARGEST, i] else w[LARGEST, i]
-    if not along_mode:
-        for i in range(BLOCK):
-            error_x = w[X_D, i] - (seen[0, i] + w[NOISE_X, i])
-            error_y = w[Y_D, i] - (seen[1, i] + w[NOISE_Y, i])
-            w[SEEN_D, i] = distance_error(error_x, error_y, w[SEEN_D, i], True)
+            w[SEEN_THETA, i] = wrap(w[THETA_D, i] - theta)
+            w[SEEN_D, i] = error_x * cos_theta + error_y * sin_theta
+            far += 0 if abs(noise_theta) <= NEAR / 2.0 else 1
+        if far > 0:
+            for i in range(BLOCK):
+                theta = seen[2, i] + w[NOISE_THETA, i]
+                sin_theta, cos_theta = sincos(theta)
+                error_x = w[X_D, i] - (seen[0, i] + w[NOISE_X, i])
+                error_y = w[Y_D, i] - (seen[1, i] + w[NOISE_Y, i])
+                near = abs(w[NOISE_THETA, i]) <= NEAR / 2.0
+                along = error_x * cos_theta + error_y * sin_theta
+                w[SEEN_D, i] = w[SEEN_D, i] if near else along
+                size = 0.0 if near else abs(theta)
+                w[LARGEST, i] = size if size > w[LARGEST, i] else w[LARGEST, i]
+        if not along_mode:
+            for i in range(BLOCK):
+                error_x = w[X_D, i] - (seen[0, i] + w[NOISE_X, i])
+                error_y = w[Y_D, i] - (seen[1, i] + w[NOISE_Y, i])
+                w[SEEN_D, i] = distance_error(error_x, error_y, w[SEEN_D, i], True)
 
 
 @njit(error_model='numpy', inline='always')
@@ -491,7 +492,7 @@ def pid_plain(w, h, inverse_h, later):
 
 @njit(error_model='numpy', inline='always')
 def pid_outputs(w, h, filter_time_constant, filtered, denominator, inverse_denominator):
-    """The PID loops' unsaturated ``u_v``, ``u_theta``; the integrals before them in ``HELD_*``."""
+    """Put the PID loops' unsaturated ``u_v``, ``u_theta`` and the integrals before in ``w``."""
     for i in range(BLOCK):
         distance = w[SEEN_D, i]
         azimuth = w[SEEN_THETA, i]
@@ -521,7 +522,7 @@ def pid_outputs(w, h, filter_time_constant, filtered, denominator, inverse_denom
 @njit(error_model='numpy', inline='always')
 def mix_and_clamp(w, limit, conditional, back):
     """
-    The mixing, the controller's clamp ``limit`` (0: none) and its anti-windup, a loop each.
+    Mix, clamp at the controller's ``limit`` (0: none) with its anti-windup, a loop each.
 
     ``conditional``: conditional integration (an integral held when its loop is saturated and
     ``e u > 0``, then ``u`` again); ``back``: back-calculation. The torques go to ``*_NEW``.
@@ -574,7 +575,7 @@ def mix_and_clamp(w, limit, conditional, back):
 
 @njit(error_model='numpy', inline='always')
 def apply_torques(w, clip_plant, plant_limit, later, saturated_at):
-    """The plant's limit (if ``clip_plant``) on ``*_NEW``, and ``accumulate_torques``."""
+    """Apply the plant's limit (if ``clip_plant``) to ``*_NEW``; ``accumulate_torques``."""
     for i in range(BLOCK):
         tau_right = w[RIGHT_NEW, i]
         tau_left = w[LEFT_NEW, i]
@@ -600,7 +601,7 @@ def apply_torques(w, clip_plant, plant_limit, later, saturated_at):
 @njit(error_model='numpy', inline='always')
 def stage_angles(w, far):
     """
-    sin and cos of every lane's stage angle: theta's turned (within ``NEAR`` of it).
+    Put the sin and cos of every lane's stage angle in ``w``: theta's turned (within ``NEAR``).
 
     ``far`` > 0: some lanes are beyond ``NEAR``; those call ``sincos`` (lane by lane, so a
     lane's result never depends on its neighbours).
