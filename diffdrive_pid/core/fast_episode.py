@@ -44,13 +44,13 @@ Arithmetic. That of ``_episode`` (``tracking_errors``, ``pid_pair_update``, ``li
 lanes operation for operation in the same order, except (``core.fast_math``): sin and cos,
 which libm gives one at a time (see ``sincos``), come from fdlibm's polynomials, or for an
 angle within ``NEAR`` of one whose sin and cos are known (the RK4 stages', the sensed one)
-from turning those (``turn``);
-a division is a multiplication corrected by fused multiply-adds (``divide``: the same correctly
-rounded quotient); ``wrap`` is ``wrap_angle`` without branches. So a lane differs from
-``_episode`` by an ulp of a sin or cos here and there: a well-conditioned episode agrees to
-~1e-11 relative (test_fast_episode holds it to 1e-9), a diverging one diverges at the same
-sample, and a chaotic one (gains riding a torque limit) ends anywhere, as it does when its
-start pose moves by 1e-12 m.
+from turning those (``turn``); a division is a multiplication corrected by fused multiply-adds
+(``divide``: the same correctly rounded quotient); ``wrap`` is ``wrap_angle`` without
+branches. So a lane differs from ``_episode`` by an ulp of a sin or cos here and there: a
+well-conditioned episode agrees to ~1e-11 relative (test_fast_episode holds it to 1e-9), a
+diverging one diverges at the same sample, and a chaotic one (gains riding a torque limit)
+ends anywhere, as it does when its start pose moves by 1e-12 m. test_fast_episode also holds
+the outputs bitwise to those saved from the kernel before its split into stages.
 
 Divergence. A lane that diverges (``sample_diverged`` at a sample) has its sums and sample
 index copied out at once, then coasts from the start with zero gains; a block stops when all
