@@ -123,7 +123,7 @@ def print_robust_run() -> None:
     print(f'(d) robust paper-budget run: ABC seed 0 on robust_default '
           f'({len(scenario_set.training)} training scenarios, bounds {scenario_set.bounds}, '
           f'constraints {scenario_set.constraints}):')
-    from diffdrive_pid.core import margins
+    from diffdrive_pid.tuning import margins
     for label, fast in (('fast kernel', True), ("today's kernel", False)):
         margins.single_loop_margins.cache_clear()  # each run computes its own margins
         margins.single_loop_pole_modulus.cache_clear()
