@@ -17,7 +17,7 @@ The layers' rule, read from the source with ``ast`` (every import, at any depth)
 
     core <- physics <- tuning <- experiments
     records (reading recordings, the episode assembler; no ROS) over core
-    ros (everything that imports rclpy) over core, physics, tuning, experiments and records
+    ros (everything that imports rclpy) over core, physics, tuning and records
     cli (every executable's main) over all; nothing imports cli
 
 A layer may import itself and the layers listed for it; rclpy and the ROS message packages
@@ -36,7 +36,7 @@ ALLOWED = {
     'tuning': {'core', 'physics', 'tuning'},
     'experiments': {'core', 'physics', 'tuning', 'experiments'},
     'records': {'core', 'records'},
-    'ros': {'core', 'physics', 'tuning', 'experiments', 'records', 'ros'},
+    'ros': {'core', 'physics', 'tuning', 'records', 'ros'},
     'cli': {'core', 'physics', 'tuning', 'experiments', 'records', 'ros', 'cli'},
     # the package's top: the executables' table and ``python -m``; they import cli by name
     # only (strings in EXECUTABLES), and the core's errors

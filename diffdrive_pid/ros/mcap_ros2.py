@@ -51,7 +51,7 @@ from diffdrive_pid import __version__
 from diffdrive_pid.core.errors import RunFailure, UsageError
 from diffdrive_pid.records.names import STAMP_PREFIX
 from diffdrive_pid.records.reader import (ChannelInfo, MESSAGE_ENCODING, PROFILE,
-                                          RecordedMessage, RecordError, RecordReader)
+                                          RecordError, RecordReader)
 import mcap
 from mcap.writer import CompressionType, Writer
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProfile,
@@ -616,14 +616,3 @@ class McapReader(RecordReader):
         except Exception as error:  # noqa: B902 (rclpy raises plain exceptions)
             raise self._fail(f'{channel.topic}: cannot decode a {channel.type_name} message: '
                              f'{error}') from None
-
-
-def read_messages(path: str | os.PathLike, topics: Sequence[str] | None = None
-                  ) -> list[RecordedMessage]:
-    """Return every message (of ``topics``) of the file at ``path``, deserialised."""
-    return list(McapReader(path).messages(topics))
-
-
-def stamp_to_ns(stamp: Any) -> int:
-    """Return a ``builtin_interfaces/Time`` in ns."""
-    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
