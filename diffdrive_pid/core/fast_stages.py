@@ -295,21 +295,13 @@ def true_errors(w):
 @njit(error_model='numpy', inline='always')
 def true_errors_into_delay_line(w, history, slot):
     """``true_errors``, the pose (and its sin and cos) entering row ``slot`` of the delay line."""
+    true_errors(w)
     for i in range(BLOCK):
-        theta = w[THETA, i]
-        sin_theta, cos_theta = sincos(theta)
-        size = abs(theta)
-        w[LARGEST, i] = size if size > w[LARGEST, i] else w[LARGEST, i]
-        w[COS, i] = cos_theta
-        w[SIN, i] = sin_theta
-        w[ERROR_X, i] = w[X_D, i] - w[X, i]
-        w[ERROR_Y, i] = w[Y_D, i] - w[Y, i]
-        w[ERROR_THETA, i] = wrap(w[THETA_D, i] - theta)
         history[slot, 0, i] = w[X, i]
         history[slot, 1, i] = w[Y, i]
-        history[slot, 2, i] = theta
-        history[slot, 3, i] = sin_theta
-        history[slot, 4, i] = cos_theta
+        history[slot, 2, i] = w[THETA, i]
+        history[slot, 3, i] = w[SIN, i]
+        history[slot, 4, i] = w[COS, i]
 
 
 @njit(error_model='numpy', inline='always')
