@@ -92,6 +92,31 @@ def test_a_simulator_joining_during_the_run_fails_that_episode(ros):
         assert client.run(GAINS['tuned'])['mse'] == first['mse']
 
 
+def test_a_simulator_joining_during_graph_tuning_refuses_the_run(ros):
+    """Found after some episodes, a second graph is the same refusal as at the start (exit 2)."""
+    from diffdrive_pid.core.errors import UsageError
+    from diffdrive_pid.ros.graph_problem import GraphProblem
+    node = rclpy.create_node('test_joining_tuner')
+    problem = GraphProblem(node, SHORT, inprocess=True)
+    try:
+        assert problem.evaluate(np.array([GAINS['tuned']]))[0] < DIVERGED_COST
+        graph = problem.graph
+        extra = SimulatorNode(SHORT, autostart=False,
+                              **namespace_options(graph.simulator.get_namespace()))
+        graph.add_node(extra)
+        try:
+            assert spin_until(graph, lambda: problem.client.duplicates())
+            with pytest.raises(UsageError, match='--backend graph: episode 2 not scored: more '
+                               'than one graph answers here: .*nothing written'):
+                problem.evaluate(np.array([GAINS['tuned']]))
+        finally:
+            graph.executor.remove_node(extra)
+            extra.destroy_node()
+    finally:
+        problem.close()
+        node.destroy_node()
+
+
 # --- item 3: /simulator/episode_end is untrusted input --------------------------------------
 
 GOOD_END = ('{"episode": 3, "reason": "completed", "sample": 500, "t": 5.0, '

@@ -70,6 +70,11 @@ SINGLE_ENDPOINTS = (
     ('publisher', messages.REFERENCE_TOPIC, 'trajectory'))
 UNKNOWN_NAMESPACE, UNKNOWN_NODE = '_NODE_NAMESPACE_UNKNOWN_', '_NODE_NAME_UNKNOWN_'  # rmw's
 NAME_WAIT = 2.0  # how long a duplicate's owner may stay unnamed before it is shown so, s
+# Discovery reaches a new participant one peer at a time (DESIGN.md: typically under 150 ms,
+# sometimes 2.6 s): once the three nodes are found, wait until the graph has not changed for
+# DISCOVERY_QUIET s (at most DISCOVERY_SETTLE s), so that a second graph or a stray publisher
+# found a moment later is refused before the first episode, not during it.
+DISCOVERY_QUIET, DISCOVERY_SETTLE = 0.3, 2.0
 SPIN_PERIOD = 0.05  # longest single spin_once wait while polling, s
 # Wait for samples in flight this long after the end and after the last one [s]. Two graphs
 # of three processes each on 2 CPUs delivered samples more than 1 s late (bench_cluster.py
@@ -79,6 +84,10 @@ END_GRACE = 5.0
 
 class GraphError(RunFailure):
     """The node graph is missing a node or stopped answering (a one-line message)."""
+
+
+class DuplicateGraph(GraphError):
+    """More than one publisher or server answers where the graph has one (see ``duplicates``)."""
 
 
 class EpisodeInterrupted(GraphError):
@@ -311,18 +320,8 @@ class EpisodeClient:
         Names the nodes behind each (``SINGLE_ENDPOINTS``), e.g. ``2 publishers of /odom
         (/simulator, /simulator)``.
         """
-        node = self.node
-        found = []
-        for kind, name, _ in SINGLE_ENDPOINTS:
-            if kind == 'publisher':
-                resolved = node.resolve_topic_name(name)
-                count = node.count_publishers(resolved)
-            else:
-                resolved = node.resolve_service_name(name)
-                count = node.count_services(resolved)
-            if count > 1:
-                found.append(f'{count} {kind}s of {resolved} '
-                             f'({", ".join(self._owners(kind, resolved))})')
+        found = [f'{count} {kind}s of {resolved} ({", ".join(self._owners(kind, resolved))})'
+                 for kind, resolved, count in self._single_endpoint_counts() if count > 1]
         return '; '.join(found)
 
     def _owners(self, kind: str, resolved: str) -> list[str]:
@@ -348,9 +347,35 @@ class EpisodeClient:
             duplicates = duplicates.replace(f'{UNKNOWN_NAMESPACE}/{UNKNOWN_NODE}',
                                             '<a node not yet named>')
         if duplicates:
-            raise GraphError(f'{when}: more than one graph answers here: {duplicates}; stop '
-                             'the extra nodes, or give each graph its own namespace or '
-                             'ROS_DOMAIN_ID')
+            raise DuplicateGraph(f'{when}: more than one graph answers here: {duplicates}; '
+                                 'stop the extra nodes, or give each graph its own namespace '
+                                 'or ROS_DOMAIN_ID')
+
+    def _single_endpoint_counts(self) -> list[tuple[str, str, int]]:
+        """Return ``(kind, resolved name, count)`` for each of ``SINGLE_ENDPOINTS``."""
+        node, counts = self.node, []
+        for kind, name, _ in SINGLE_ENDPOINTS:
+            if kind == 'publisher':
+                resolved = node.resolve_topic_name(name)
+                counts.append((kind, resolved, node.count_publishers(resolved)))
+            else:
+                resolved = node.resolve_service_name(name)
+                counts.append((kind, resolved, node.count_services(resolved)))
+        return counts
+
+    def _settle_discovery(self) -> None:
+        """Spin until the graph is unchanged for ``DISCOVERY_QUIET`` s (bounded)."""
+        deadline = time.monotonic() + DISCOVERY_SETTLE
+
+        def graph_view() -> tuple:
+            return (sorted(self.node.get_node_names_and_namespaces()),
+                    self._single_endpoint_counts())
+        view, quiet_since = graph_view(), time.monotonic()
+        while time.monotonic() < min(deadline, quiet_since + DISCOVERY_QUIET):
+            self._spin_until(lambda: False, SPIN_PERIOD)
+            now_view = graph_view()
+            if now_view != view:
+                view, quiet_since = now_view, time.monotonic()
 
     def wait_for_graph(self, timeout: float = 10.0) -> Scenario:
         """
@@ -390,6 +415,7 @@ class EpisodeClient:
                              f' start {"it" if len(nodes) == 1 else "them"} with `ros2 run '
                              f'diffdrive_pid {start}{where}` or `python -m diffdrive_pid '
                              f'{start}{where}`')
+        self._settle_discovery()
         self._refuse_duplicates('refusing the graph')
         self.configure()
         self._ready = True
@@ -596,5 +622,5 @@ class EpisodeClient:
             self.executor.shutdown()
 
 
-__all__ = ['ControllerNode', 'EpisodeClient', 'GraphError', 'InProcessGraph', 'make_executor',
-           'NODE_NAMES', 'SimulatorNode', 'TrajectoryNode']
+__all__ = ['ControllerNode', 'DuplicateGraph', 'EpisodeClient', 'GraphError', 'InProcessGraph',
+           'make_executor', 'NODE_NAMES', 'SimulatorNode', 'TrajectoryNode']

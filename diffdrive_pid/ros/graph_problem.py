@@ -34,8 +34,8 @@ from diffdrive_pid.core.errors import UsageError
 from diffdrive_pid.core.gains import GAIN_BOUNDS
 from diffdrive_pid.core.metrics import record_cost
 from diffdrive_pid.core.scenario import Scenario
-from diffdrive_pid.ros.graph import (EpisodeClient, EpisodeInterrupted, GraphError, InProcessGraph,
-                                     namespace_options)
+from diffdrive_pid.ros.graph import (DuplicateGraph, EpisodeClient, EpisodeInterrupted, GraphError,
+                                     InProcessGraph, namespace_options)
 from diffdrive_pid.ros.node_support import make_executor
 from diffdrive_pid.tuning.backends import Backend
 from diffdrive_pid.tuning.optimizers import StopOptimization
@@ -144,6 +144,9 @@ class GraphProblem:
             records = [client.finish() for client in clients]
         except EpisodeInterrupted as error:  # SIGINT or SIGTERM during the episode
             raise StopOptimization('interrupted', str(error)) from None
+        except DuplicateGraph as error:  # found late: the episodes so far may be mixed too
+            raise UsageError(f'--backend graph: {error}; nothing written, since the episodes '
+                             'so far may have mixed two graphs') from None
         except GraphError as error:
             raise StopOptimization('failed', str(error)) from None
         for client in clients:
