@@ -28,6 +28,8 @@ controller:
   antiwindup_strategy: none           # none | conditional_integration | back_calculation
   tracking_time_constant: 0.0         # back-calculation Tt [s]; 0 = sqrt(kd/ki), or kp/ki
   derivative_filter_time_constant: 0.0  # Tf [s] of kd s / (Tf s + 1); 0 = unfiltered
+  lateral_gain: 0.0                   # k_lat [1/m]: track theta_d + atan(k_lat n); 0 = the paper's theta_d
+  delay_compensation: none            # none | reference_time (a delayed pose meets its own reference)
 sensing:
   pose_noise_stddev: 0.0   # Gaussian noise on the x and y the controller sees [m]
   yaw_noise_stddev: 0.0    # on the yaw it sees [rad]
@@ -36,6 +38,9 @@ sensing:
 cost:
   effort_weight: 0.0       # J = MSE + effort_weight mean(tau_R^2 + tau_L^2)
   smoothness_weight: 0.0   #       + smoothness_weight mean(dtau_R^2 + dtau_L^2)
+  settle_time: 1.0         # the outcome (tracked | lost | limit_cycle | diverged) judges t >= this [s]
+  lost_distance: 0.2       # lost: the position error passes this after settle_time [m]
+  max_saturated_fraction: 0.5  # limit_cycle: more of the control steps after it at the torque limit
 initial_state: matched     # matched | v1 | rest
 initial_offset: {x: 0.0, y: 0.0, theta: 0.0}   # added to the start pose [m, m, rad]
 plant:                     # the MuJoCo plant, used with --plant mujoco (docs/mujoco.md)

@@ -28,6 +28,11 @@ acts on ``e_d`` and gives ``u_v``; loop 2 (``kp2, ki2, kd2``) on ``e_theta`` and
 ``torque_limit`` (0: none). Anti-windup (control_toolbox's names and rules, MODEL.md):
 ``conditional_integration`` keeps ``I_{k-1}`` when the loop is saturated and ``e u > 0``;
 ``back_calculation`` adds ``h (u_sat - u) / (ki Tt)`` to the integral for the next sample.
+
+Converging to the path (MODEL.md): the cross-track error ``n = -e_x sin theta_d + e_y cos
+theta_d`` (positive when the path lies to the robot's left); with the lateral gain ``k_lat`` >
+0 the azimuth loop's error is ``wrap(theta_d + atan(k_lat n) - theta)`` (line of sight, a
+look-ahead of ``1/k_lat``), the distance loop unchanged. ``k_lat`` is the seventh gain.
 """
 
 from __future__ import annotations
@@ -50,7 +55,9 @@ C_LIMIT, C_STRATEGY, C_TRACKING, C_FILTER = range(4)
 # back-calculation gains h / (ki Tt) of both loops (set at the first sample)
 MEMORY_SIZE = 9
 MEMORY_START = (0.0,) * MEMORY_SIZE  # pid_pair_update's memory before the first sample
-GAIN_NAMES = ('kp1', 'ki1', 'kd1', 'kp2', 'ki2', 'kd2')
+GAIN_NAMES = ('kp1', 'ki1', 'kd1', 'kp2', 'ki2', 'kd2')  # the PID pair's
+LATERAL_GAIN_NAME = 'k_lat'  # the seventh gain: controller.lateral_gain
+ALL_GAIN_NAMES = GAIN_NAMES + (LATERAL_GAIN_NAME,)
 ERROR_LABELS = ('ex', 'ey', 'etheta', 'ed')
 use_source_keyed_numba_cache()  # before the first cached kernel below is made
 
@@ -99,6 +106,28 @@ def tracking_errors(x, y, theta, x_d, y_d, theta_d, mode):
             if along < 0.0:
                 distance_error = -distance_error
     return error_x, error_y, error_theta, distance_error
+
+
+@njit(cache=True, error_model='numpy')
+def cross_track_error(error_x: float, error_y: float, theta_d: float) -> float:
+    """``n = -e_x sin theta_d + e_y cos theta_d``: the path to the robot's left is positive."""
+    return -error_x * math.sin(theta_d) + error_y * math.cos(theta_d)
+
+
+@njit(cache=True, error_model='numpy')
+def controller_errors(x, y, theta, x_d, y_d, theta_d, lateral_gain, mode):
+    """
+    ``(e_theta, e_d)`` the PID pair acts on: eqs 10, 11 with the line of sight of ``k_lat``.
+
+    With ``lateral_gain`` 0 these are ``tracking_errors``'; else ``e_theta = wrap(theta_d +
+    atan(k_lat n) - theta)`` with ``n = cross_track_error``.
+    """
+    error_x, error_y, error_theta, distance_error = tracking_errors(
+        x, y, theta, x_d, y_d, theta_d, mode)
+    if lateral_gain > 0.0:
+        cross = cross_track_error(error_x, error_y, theta_d)
+        error_theta = wrap_angle(theta_d + math.atan(lateral_gain * cross) - theta)
+    return error_theta, distance_error
 
 
 @njit(cache=True, error_model='numpy')
@@ -212,29 +241,34 @@ def pid_pair_step(gains, distance_error, azimuth_error, memory, h, settings):
 
 
 @njit(cache=True, error_model='numpy')
-def controller_step(gains, memory, settings, tau_max, mode, h, x, y, theta, sensing, seen_x,
-                    seen_y, seen_theta, x_d, y_d, theta_d):
+def controller_step(gains, memory, settings, tau_max, mode, h, x, y, theta, own_view, seen_x,
+                    seen_y, seen_theta, x_d, y_d, theta_d, seen_x_d, seen_y_d, seen_theta_d):
     """
     One control step of the closed loop: what the controller and the plant's limit do.
 
-    The true errors (eqs 10, 11) of the pose ``x, y, theta`` against the reference ``x_d,
-    y_d, theta_d``; with ``sensing``, the errors of the pose the controller sees (``seen_*``:
-    the true pose through ``core.sensing``'s delay line plus the noise), else those; the PID
-    pair with the mixing and the controller's clamp (``pid_pair_update``); the plant's torque
-    limit ``tau_max`` (0: none). ``gains``, ``memory`` and ``settings`` are the tuples
-    ``pid_pair_update`` takes. Returns ``(e_x, e_y, e_theta, e_d seen, tau_right, tau_left,
-    memory)``. The batch kernel (``core.episode``) and the loop over any plant
+    The true errors (eqs 10, 11) of the pose ``x, y, theta`` against the reference of now
+    ``x_d, y_d, theta_d``; the controller's errors (``controller_errors``, with ``k_lat =
+    gains[6]``) of the pose it sees ``seen_*`` against the reference it compares it with
+    ``seen_*_d`` (the true pose and now's reference unless ``own_view``: sensing on, with
+    ``core.sensing``'s delay line and noise, or ``reference_time`` compensation, with the
+    reference of the pose's time); the PID pair with the mixing and the controller's
+    clamp (``pid_pair_update``); the plant's torque limit ``tau_max`` (0: none). ``gains`` is
+    the 7-tuple ``(kp1, ki1, kd1, kp2, ki2, kd2, k_lat)``, ``memory`` and ``settings`` the
+    tuples ``pid_pair_update`` takes. Returns ``(e_x, e_y, e_theta, e_d seen, tau_right,
+    tau_left, memory)``. The batch kernel (``core.episode``) and the loop over any plant
     (``core.plant``) both call this one function; it takes and returns scalars and tuples
     only (an array argument costs reference counting per call, 1.6x the kernel's time).
     """
     error_x, error_y, error_theta, distance_error = tracking_errors(
         x, y, theta, x_d, y_d, theta_d, mode)
+    lateral_gain = gains[6]
     seen_theta_error, seen_distance_error = error_theta, distance_error
-    if sensing:
-        _, _, seen_theta_error, seen_distance_error = tracking_errors(
-            seen_x, seen_y, seen_theta, x_d, y_d, theta_d, mode)
-    tau_right, tau_left, _, _, memory = pid_pair_update(gains, seen_distance_error,
-                                                        seen_theta_error, memory, h, settings)
+    if own_view or lateral_gain > 0.0:
+        seen_theta_error, seen_distance_error = controller_errors(
+            seen_x, seen_y, seen_theta, seen_x_d, seen_y_d, seen_theta_d, lateral_gain, mode)
+    tau_right, tau_left, _, _, memory = pid_pair_update(
+        (gains[0], gains[1], gains[2], gains[3], gains[4], gains[5]), seen_distance_error,
+        seen_theta_error, memory, h, settings)
     return (error_x, error_y, error_theta, seen_distance_error,
             limit_torque(tau_right, tau_max), limit_torque(tau_left, tau_max), memory)
 
@@ -264,6 +298,11 @@ class PidPair:
     def errors(self, x, y, theta, x_d, y_d, theta_d) -> tuple[float, float, float, float]:
         """``(e_x, e_y, e_theta, e_d)`` with this pair's distance-error mode."""
         return tracking_errors(x, y, theta, x_d, y_d, theta_d, self.mode)
+
+    def controller_errors(self, x, y, theta, x_d, y_d, theta_d) -> tuple[float, float]:
+        """``(e_theta, e_d)`` the pair acts on: with this controller's ``lateral_gain``."""
+        return controller_errors(x, y, theta, x_d, y_d, theta_d,
+                                 self.controller.lateral_gain, self.mode)
 
     def step(self, distance_error: float, azimuth_error: float) -> tuple[float, float]:
         """Advance both loops one sample; returns the clamped ``(tau_right, tau_left)``."""

@@ -19,7 +19,9 @@ At each of the ``N + 1`` samples: the true errors (eqs 10, 11), the metrics sums
 divergence check; at every control step (``substeps`` per sample, period ``h``) except after
 the last sample: the pose the controller sees (the true pose ``delay_steps`` steps ago plus
 that step's sensing noise), its errors, the PID pair, the mixing and the controller's clamp,
-the plant's torque limit, and the torques held over one RK4 step of ``h``. The control step
+the plant's torque limit, and the torques held over one RK4 step of ``h``. With
+``controller.delay_compensation: reference_time`` the controller compares its pose with the
+reference of step ``max(j - delay_steps, 0)``, else with step ``j``'s. The control step
 is ``control.controller_step`` and the delay line's rule ``sensing.delay_line_advance``, the
 functions the loop over any plant (``core.plant``) calls too; both take and return scalars and
 tuples only, so LLVM inlines them here and the kernel pays no reference counting per step.
@@ -29,11 +31,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from diffdrive_pid.core.control import (controller_step, distance_error_mode, GAIN_NAMES,
-                                        MEMORY_START)
-from diffdrive_pid.core.metrics import (accumulate_distance_error, accumulate_sample,
-                                        accumulate_torques, finalize, metrics_record,
-                                        sample_diverged, SUM_SIZE)
+from diffdrive_pid.core.control import controller_step, distance_error_mode, MEMORY_START
+from diffdrive_pid.core.gains import gains_matrix
+from diffdrive_pid.core.metrics import (accumulate_torques, metrics_record, scenario_finalize,
+                                        score_sample, SUM_SIZE)
 from diffdrive_pid.core.model import rk4_step
 from diffdrive_pid.core.numba_cache import use_source_keyed_numba_cache
 from diffdrive_pid.core.references import reference
@@ -51,13 +52,14 @@ use_source_keyed_numba_cache()  # before the first cached kernel below is made
 
 @njit(cache=True, error_model='numpy')
 def _episode(i, gains, ref_x, ref_y, ref_theta, initial, p, h, substeps, mode, n_steps,
-             settings, tau_max, saturation_limit, noise, delay, sensing, record, traces, sums,
-             diverged_index):
+             settings, tau_max, saturation_limit, noise, delay, sensing, compensate,
+             settle_sample, settle_step, record, traces, sums, diverged_index):
     """Run episode ``i`` of the batch: write its sums, diverged index and (if asked) traces."""
     memory = MEMORY_START
     history = np.empty((delay + 1, 3))  # the true poses of the last delay + 1 steps
     slot = 0
-    gains_i = (gains[i, 0], gains[i, 1], gains[i, 2], gains[i, 3], gains[i, 4], gains[i, 5])
+    gains_i = (gains[i, 0], gains[i, 1], gains[i, 2], gains[i, 3], gains[i, 4], gains[i, 5],
+               gains[i, 6])
     settings_tuple = (settings[0], settings[1], settings[2], settings[3])
     sums_i = sums[i]
     x, y, theta, omega_right, omega_left = (initial[0], initial[1], initial[2],
@@ -75,10 +77,12 @@ def _episode(i, gains, ref_x, ref_y, ref_theta, initial, p, h, substeps, mode, n
                 seen_x = history[source, 0] + noise[j, 0]
                 seen_y = history[source, 1] + noise[j, 1]
                 seen_theta = history[source, 2] + noise[j, 2]
+            r = max(j - delay, 0) if compensate else j  # the reference the pose is compared with
             (error_x, error_y, error_theta, seen_distance_error, tau_right, tau_left,
              memory) = controller_step(gains_i, memory, settings_tuple, tau_max, mode, h, x, y,
-                                       theta, sensing, seen_x, seen_y, seen_theta, ref_x[j],
-                                       ref_y[j], ref_theta[j])
+                                       theta, sensing or compensate, seen_x, seen_y,
+                                       seen_theta, ref_x[j], ref_y[j], ref_theta[j], ref_x[r],
+                                       ref_y[r], ref_theta[r])
             if s == 0:
                 if record:
                     row = traces[i, k]
@@ -94,14 +98,13 @@ def _episode(i, gains, ref_x, ref_y, ref_theta, initial, p, h, substeps, mode, n
                     row[9] = seen_distance_error
                     row[10] = tau_right
                     row[11] = tau_left
-                if sample_diverged(error_x, error_y, error_theta):
+                if score_sample(sums_i, error_x, error_y, error_theta, theta, ref_theta[j],
+                                seen_distance_error, k >= settle_sample):
                     diverged_index[i] = k
                     return
-                accumulate_sample(sums_i, error_x, error_y, error_theta, theta)
-                accumulate_distance_error(sums_i, seen_distance_error)
                 if k == n_steps:
                     return
-            accumulate_torques(sums_i, tau_right, tau_left, saturation_limit)
+            accumulate_torques(sums_i, tau_right, tau_left, saturation_limit, j >= settle_step)
             x, y, theta, omega_right, omega_left = rk4_step(
                 x, y, theta, omega_right, omega_left, tau_right, tau_left, p, h)
 
@@ -111,22 +114,23 @@ def _episode(i, gains, ref_x, ref_y, ref_theta, initial, p, h, substeps, mode, n
 # function compiled serial and parallel would share, and swap, a single cache entry.
 @njit(cache=True, error_model='numpy')
 def _episodes_serial(gains, ref_x, ref_y, ref_theta, initial, p, h, substeps, mode, n_steps,
-                     settings, tau_max, saturation_limit, noise, delay, sensing, record, traces,
-                     sums, diverged_index):
+                     settings, tau_max, saturation_limit, noise, delay, sensing, compensate,
+                     settle_sample, settle_step, record, traces, sums, diverged_index):
     for i in range(gains.shape[0]):
         _episode(i, gains, ref_x, ref_y, ref_theta, initial, p, h, substeps, mode, n_steps,
-                 settings, tau_max, saturation_limit, noise, delay, sensing, record, traces,
-                 sums, diverged_index)
+                 settings, tau_max, saturation_limit, noise, delay, sensing, compensate,
+                 settle_sample, settle_step, record, traces, sums, diverged_index)
 
 
 @njit(cache=True, error_model='numpy', parallel=True)
 def _episodes_parallel(gains, ref_x, ref_y, ref_theta, initial, p, h, substeps, mode,
                        n_steps, settings, tau_max, saturation_limit, noise, delay, sensing,
-                       record, traces, sums, diverged_index):
+                       compensate, settle_sample, settle_step, record, traces, sums,
+                       diverged_index):
     for i in prange(gains.shape[0]):
         _episode(i, gains, ref_x, ref_y, ref_theta, initial, p, h, substeps, mode, n_steps,
-                 settings, tau_max, saturation_limit, noise, delay, sensing, record, traces,
-                 sums, diverged_index)
+                 settings, tau_max, saturation_limit, noise, delay, sensing, compensate,
+                 settle_sample, settle_step, record, traces, sums, diverged_index)
 
 
 @dataclass
@@ -150,9 +154,7 @@ def episode_batch(scenario: Scenario, sums: np.ndarray, diverged_index: np.ndarr
                   traces: np.ndarray | None) -> EpisodeBatch:
     """Return the ``EpisodeBatch`` of a batch's metric sums and (N, N + 1, 12) traces."""
     n, n_steps = len(sums), scenario.n_steps
-    metrics = finalize(sums, diverged_index, n_steps + 1, scenario.sampling.dt,
-                       scenario.trajectory.t_end, scenario.cost.effort_weight,
-                       scenario.cost.smoothness_weight)
+    metrics = scenario_finalize(sums, diverged_index, scenario)
     trace_dict = None
     if traces is not None:
         trace_dict = {'t': np.broadcast_to(scenario.sample_times(), (n, n_steps + 1))}
@@ -175,14 +177,18 @@ class EpisodeRunner:
         self.mode = distance_error_mode(scenario.distance_error)
         self.settings = scenario.controller.packed()
         self.noise = np.ascontiguousarray(scenario.sensing_noise())
+        self.compensate = scenario.compensates_delay
 
     def run(self, gains, traces: bool = False, parallel: bool | None = None) -> EpisodeBatch:
-        """Run one episode per row of ``gains`` (N, 6) ``[kp1, ki1, kd1, kp2, ki2, kd2]``."""
-        gains = np.ascontiguousarray(np.atleast_2d(np.asarray(gains, dtype=float)))
-        if gains.ndim != 2 or gains.shape[1] != len(GAIN_NAMES):
-            raise ValueError(f'gains must have shape (N, 6), got {gains.shape}')
-        n = gains.shape[0]
+        """
+        Run one episode per row of ``gains``: (N, 6) or (N, 7) (``gains_matrix``).
+
+        A row is ``[kp1, ki1, kd1, kp2, ki2, kd2]`` (``k_lat`` the scenario's
+        ``controller.lateral_gain``) or those and ``k_lat``.
+        """
         scenario = self.scenario
+        gains = gains_matrix(gains, scenario.controller.lateral_gain)
+        n = gains.shape[0]
         n_steps = scenario.n_steps
         trace_array = np.full((n, n_steps + 1, _RECORDED) if traces else (1, 1, _RECORDED),
                               np.nan)
@@ -194,8 +200,8 @@ class EpisodeRunner:
         kernel(gains, self.ref_x, self.ref_y, self.ref_theta, self.initial, self.params,
                scenario.control_dt, scenario.sampling.substeps, self.mode, n_steps,
                self.settings, scenario.robot.tau_max, scenario.saturation_limit, self.noise,
-               scenario.delay_steps, scenario.sensing.active, traces, trace_array, sums,
-               diverged_index)
+               scenario.delay_steps, scenario.sensing.active, self.compensate,
+               *scenario.settle_indices, traces, trace_array, sums, diverged_index)
         return episode_batch(scenario, sums, diverged_index, trace_array if traces else None)
 
 

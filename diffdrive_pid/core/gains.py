@@ -13,7 +13,10 @@
 # limitations under the License.
 
 """
-The six gains ``[kp1, ki1, kd1, kp2, ki2, kd2]``: the rule they obey and their files.
+The gains ``[kp1, ki1, kd1, kp2, ki2, kd2]`` (and ``k_lat``): the rule they obey, their files.
+
+A gains vector has 6 entries (the PID pair; ``k_lat`` is then the scenario's
+``controller.lateral_gain``) or 7 (``k_lat`` last, MODEL.md "Converging to the path").
 
 Loop 1 (velocity, ``kp1 ki1 kd1``) acts on ``e_d``, loop 2 (azimuth, ``kp2 ki2 kd2``) on
 ``e_theta``. A gains file is a ROS parameter file of the controller node, keyed ``/**`` so
@@ -24,12 +27,14 @@ renamed node); the other nodes declare none of its parameters, so they ignore it
       ros__parameters:
         velocity: {kp: ..., ki: ..., kd: ...}
         azimuth: {kp: ..., ki: ..., kd: ...}
+        lateral_gain: ...      # k_lat, with the rest of the controller section
 
 Files keyed by the node's name (``controller``, ``/robot1/controller``, ``/**/controller``)
 are read too.
 
-``GAIN_BOUNDS`` is the paper's search space, every gain in [0, 200]: the default bounds of the
-problems, the optimizers' settings, the rule and a scenario set without its own.
+``GAIN_BOUNDS`` is the paper's search space, every PID gain in [0, 200]: the default bounds of
+the problems, the optimizers' settings, the rule and a scenario set without its own;
+``LATERAL_GAIN_BOUNDS`` ``k_lat``'s own, [0, 20] 1/m.
 """
 
 from __future__ import annotations
@@ -38,9 +43,11 @@ import math
 import os
 from typing import Any, Sequence
 
-from diffdrive_pid.core.control import GAIN_NAMES
+from diffdrive_pid.core.control import ALL_GAIN_NAMES, GAIN_NAMES
 from diffdrive_pid.core.errors import UsageError
+from diffdrive_pid.core.parameters import LATERAL_GAIN_BOUNDS  # noqa: F401  (its home here)
 from diffdrive_pid.core.scenario import config_dir, read_yaml
+import numpy as np
 
 GAIN_BOUNDS = (0.0, 200.0)  # the paper's search space: (lower, upper) of every gain
 
@@ -57,11 +64,12 @@ def gain_error(name: str, value: Any) -> str | None:
 
 
 def check_gains(values: Sequence[Any], where: str = 'gains') -> list[float]:
-    """Return six finite, non-negative gains or raise ``UsageError``."""
-    if len(values) != len(GAIN_NAMES):
-        raise UsageError(f'{where}: expected 6 gains ({" ".join(GAIN_NAMES)}), got {len(values)}')
+    """Return 6 or 7 (``k_lat`` last) finite, non-negative gains or raise ``UsageError``."""
+    if len(values) not in (len(GAIN_NAMES), len(ALL_GAIN_NAMES)):
+        raise UsageError(f'{where}: expected 6 gains ({" ".join(GAIN_NAMES)}) or 7 (and '
+                         f'{ALL_GAIN_NAMES[-1]}), got {len(values)}')
     gains = []
-    for name, value in zip(GAIN_NAMES, values):
+    for name, value in zip(ALL_GAIN_NAMES, values):
         try:
             number = float(value)
         except (TypeError, ValueError):
@@ -71,6 +79,20 @@ def check_gains(values: Sequence[Any], where: str = 'gains') -> list[float]:
             raise UsageError(f'{where}: {problem}')
         gains.append(number)
     return gains
+
+
+def gains_matrix(gains: Any, lateral_gain: float = 0.0) -> np.ndarray:
+    """
+    Return gains as the kernels' contiguous (N, 7) array: rows of 6 get ``lateral_gain``.
+
+    Raises ``ValueError`` for any other shape.
+    """
+    matrix = np.atleast_2d(np.asarray(gains, dtype=float))
+    if matrix.ndim != 2 or matrix.shape[1] not in (len(GAIN_NAMES), len(ALL_GAIN_NAMES)):
+        raise ValueError(f'gains must have shape (N, 6) or (N, 7), got {matrix.shape}')
+    if matrix.shape[1] == len(GAIN_NAMES):
+        matrix = np.hstack([matrix, np.full((len(matrix), 1), float(lateral_gain))])
+    return np.ascontiguousarray(matrix)
 
 
 def paper_gains(which: str) -> list[float]:
@@ -86,11 +108,12 @@ GAINS_FILE_KEY = '/**'  # every node: a namespaced or renamed controller too
 
 def gains_from_parameter_file(path: str | os.PathLike) -> list[float]:
     """
-    Read the six gains from a controller parameter file (as the tuner writes it).
+    Read the gains from a controller parameter file (as the tuner writes it).
 
     Takes the first node section (``/**``, ``controller``, ``/robot1/controller``, ...) whose
     ``ros__parameters`` hold ``velocity`` and ``azimuth`` gains, nested (``velocity: {kp:
-    ...}``) or flat (``velocity.kp: ...``).
+    ...}``) or flat (``velocity.kp: ...``): six, and ``lateral_gain`` seventh when the file
+    has it.
     """
     data = read_yaml(path)
     for section in (data.values() if isinstance(data, dict) else ()):
@@ -102,6 +125,8 @@ def gains_from_parameter_file(path: str | os.PathLike) -> list[float]:
                       for term in ('kp', 'ki', 'kd')]
         except (KeyError, TypeError):
             continue
+        if 'lateral_gain' in params:
+            values.append(params['lateral_gain'])
         return check_gains(values, str(path))
     raise UsageError(f'{path}: not a controller parameter file (expected /**: (or controller:) '
                      'ros__parameters: velocity/azimuth: {kp, ki, kd})')
@@ -123,7 +148,9 @@ def gains_parameters(gains: Sequence[float], controller: dict | None = None) -> 
     """
     params: dict[str, Any] = {
         'velocity': dict(zip(('kp', 'ki', 'kd'), map(float, gains[:3]))),
-        'azimuth': dict(zip(('kp', 'ki', 'kd'), map(float, gains[3:]))),
+        'azimuth': dict(zip(('kp', 'ki', 'kd'), map(float, gains[3:6]))),
     }
     params.update(controller or {})
+    if len(gains) > len(GAIN_NAMES):  # k_lat is the controller's lateral_gain
+        params['lateral_gain'] = float(gains[6])
     return {GAINS_FILE_KEY: {'ros__parameters': params}}

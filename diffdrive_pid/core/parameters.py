@@ -24,12 +24,15 @@ written. This module imports no numba, so a scenario is read and checked without
 from __future__ import annotations
 
 from dataclasses import dataclass
+import math
 
 from diffdrive_pid.core.schema import setting
 import numpy as np
 
 DISTANCE_ERROR_MODES = ('signed', 'unsigned', 'along')
 ANTIWINDUP_STRATEGIES = ('none', 'conditional_integration', 'back_calculation')
+DELAY_COMPENSATIONS = ('none', 'reference_time')
+LATERAL_GAIN_BOUNDS = (0.0, 20.0)  # k_lat's own search space [1/m] (MODEL.md)
 INITIAL_STATES = ('matched', 'v1', 'rest')
 MAX_SEED = 2 ** 63 - 1
 _MUJOCO_ONLY = 'mujoco_simulator: '  # how a description of a key only that node reads starts
@@ -124,6 +127,10 @@ class ControllerParams:
     ``torque_limit`` (N m, 0 = none) defaults to ``robot.tau_max`` when a scenario is loaded;
     ``tracking_time_constant`` ``Tt`` (s) 0 means control_toolbox's rule (``sqrt(kd/ki)``, or
     ``kp/ki`` without ``kd``); ``derivative_filter_time_constant`` ``Tf`` (s) 0 means none.
+    ``lateral_gain`` ``k_lat`` (1/m) steers back onto the path: the azimuth loop tracks
+    ``theta_ref = theta_d + atan(k_lat n)`` (0: the paper's ``theta_d``); with
+    ``delay_compensation`` ``reference_time`` a pose ``d`` samples old meets the reference of
+    its own time (MODEL.md, "Converging to the path").
     """
 
     distance_error: str = setting('along', 'distance error e_d of the velocity loop',
@@ -170,12 +177,34 @@ class SensingParams:
 
 @dataclass(frozen=True)
 class CostParams:
-    """Effort terms of the optimizer's cost ``J = MSE + we mean(tau^2) + ws mean(dtau^2)``."""
+    """
+    Effort terms of the optimizer's cost ``J = MSE + we mean(tau^2) + ws mean(dtau^2)``.
+
+    And the rule of an episode's ``outcome`` (``core.metrics``): ``lost`` when the position
+    error passes ``lost_distance`` at a sample with ``t >= settle_time``, ``limit_cycle`` when
+    more than ``max_saturated_fraction`` of the control steps from then on have a wheel at the
+    torque limit.
+    """
 
     effort_weight: float = setting(0.0, "the tuning cost's weight of the mean squared wheel "
                                    'torque', low=0)
     smoothness_weight: float = setting(0.0, "the tuning cost's weight of the mean squared "
                                        'torque change per control step', low=0)
+    settle_time: float = setting(1.0, 'the outcome judges the samples from this time on',
+                                 unit='s', low=0)
+    lost_distance: float = setting(0.2, 'an episode whose position error passes this after '
+                                   'settle_time is lost', unit='m', note=' (> 0)', low=0,
+                                   low_open=True)
+    max_saturated_fraction: float = setting(
+        0.5, 'an episode with more of its control steps after settle_time at the torque limit '
+        'is a limit cycle', low=0, high=1)
+
+
+def settle_indices(settle_time: float, dt: float, control_dt: float) -> tuple[int, int]:
+    """Return the first sample (period ``dt``) and control step with ``t >= settle_time``."""
+    def first(period: float) -> int:
+        return max(0, int(math.ceil(settle_time / period - 1e-9)))
+    return first(dt), first(control_dt)
 
 
 @dataclass(frozen=True)

@@ -21,7 +21,8 @@ continuous). ``ModelPlant`` is the core's RK4 model (what the ``simulator`` node
 ``diffdrive_pid.physics.MujocoPlant`` is MuJoCo. ``PlantEpisodeRunner`` runs the episode of
 ``core.episode`` in Python over such a plant with the batch kernel's own control step
 (``control.controller_step``: errors, sensing, PID pair, mixing, limits), delay line
-(``sensing.delay_line_advance``, through ``PoseSensor``) and metric functions, so a plant the
+(``sensing.delay_line_advance``, through ``PoseSensor``), reference index and per-sample
+scoring (``metrics.score_sample``), so a plant the
 batch kernel cannot call is scored the same way; over ``ModelPlant`` it gives the kernel's
 numbers (tested to 1e-12).
 """
@@ -31,11 +32,11 @@ from __future__ import annotations
 from concurrent.futures import ThreadPoolExecutor
 from typing import Callable, Protocol
 
-from diffdrive_pid.core.control import (controller_step, distance_error_mode, GAIN_NAMES,
+from diffdrive_pid.core.control import (ALL_GAIN_NAMES, controller_step, distance_error_mode,
                                         MEMORY_START)
 from diffdrive_pid.core.episode import _RECORDED, episode_batch, EpisodeBatch
-from diffdrive_pid.core.metrics import (accumulate_distance_error, accumulate_sample,
-                                        accumulate_torques, sample_diverged, SUM_SIZE)
+from diffdrive_pid.core.gains import gains_matrix
+from diffdrive_pid.core.metrics import accumulate_torques, score_sample, SUM_SIZE
 from diffdrive_pid.core.model import rk4_step
 from diffdrive_pid.core.references import reference
 from diffdrive_pid.core.scenario import Scenario
@@ -109,14 +110,17 @@ class PlantEpisodeRunner:
         Run one episode of ``gains`` on ``plant``: ``core.episode._episode`` step for step.
 
         Returns the metric sums and the diverged sample (-1: none); fills ``traces``
-        (``N + 1, len(TRACE_KEYS) - 1``) if given.
+        (``N + 1, len(TRACE_KEYS) - 1``) if given. ``gains`` has 7 entries (``gains_matrix``).
         """
         scenario = self.scenario
-        gains = tuple(float(g) for g in np.asarray(gains, dtype=float).reshape(len(GAIN_NAMES)))
+        gains = tuple(float(g) for g in
+                      np.asarray(gains, dtype=float).reshape(len(ALL_GAIN_NAMES)))
         h, substeps, n_steps, mode = (scenario.control_dt, scenario.sampling.substeps,
                                       scenario.n_steps, self.mode)
         tau_max, saturation_limit = scenario.robot.tau_max, scenario.saturation_limit
-        sensing = scenario.sensing.active
+        settle_sample, settle_step = scenario.settle_indices
+        sensing, compensate = scenario.sensing.active, scenario.compensates_delay
+        delay = scenario.delay_steps
         sensor = PoseSensor(scenario) if sensing else None
         ref_x, ref_y, ref_theta, settings = self.ref_x, self.ref_y, self.ref_theta, self.settings
         memory = MEMORY_START
@@ -127,31 +131,32 @@ class PlantEpisodeRunner:
                 j = k * substeps + s
                 x, y, theta = state[0], state[1], state[2]
                 seen = state if sensor is None else sensor.measure(j, state)
+                r = max(j - delay, 0) if compensate else j
                 (error_x, error_y, error_theta, seen_distance_error, tau_right, tau_left,
                  memory) = controller_step(gains, memory, settings, tau_max, mode, h, x, y,
-                                           theta, sensing, seen[0], seen[1], seen[2],
-                                           ref_x[j], ref_y[j], ref_theta[j])
+                                           theta, sensing or compensate, seen[0], seen[1],
+                                           seen[2], ref_x[j], ref_y[j], ref_theta[j],
+                                           ref_x[r], ref_y[r], ref_theta[r])
                 if s == 0:
                     if traces is not None:
                         traces[k] = (x, y, theta, ref_x[j], ref_y[j], ref_theta[j], error_x,
                                      error_y, error_theta, seen_distance_error, tau_right,
                                      tau_left)
-                    if sample_diverged(error_x, error_y, error_theta):
+                    if score_sample(sums, error_x, error_y, error_theta, theta, ref_theta[j],
+                                    seen_distance_error, k >= settle_sample):
                         return sums, k
-                    accumulate_sample(sums, error_x, error_y, error_theta, theta)
-                    accumulate_distance_error(sums, seen_distance_error)
                     if k == n_steps:
                         return sums, -1
-                accumulate_torques(sums, tau_right, tau_left, saturation_limit)
+                accumulate_torques(sums, tau_right, tau_left, saturation_limit,
+                                   j >= settle_step)
                 state = plant.step(tau_right, tau_left)
         return sums, -1
 
     def run(self, gains, traces: bool = False, parallel: bool | None = None) -> EpisodeBatch:
-        """Run one episode per row of ``gains`` (N, 6); ``parallel`` False: one thread."""
-        gains = np.ascontiguousarray(np.atleast_2d(np.asarray(gains, dtype=float)))
-        if gains.ndim != 2 or gains.shape[1] != len(GAIN_NAMES):
-            raise ValueError(f'gains must have shape (N, 6), got {gains.shape}')
-        n, scenario = gains.shape[0], self.scenario
+        """Run one episode per row of ``gains`` (N, 6 or 7); ``parallel`` False: one thread."""
+        scenario = self.scenario
+        gains = gains_matrix(gains, scenario.controller.lateral_gain)
+        n = gains.shape[0]
         n_steps = scenario.n_steps
         trace_array = np.full((n, n_steps + 1, _RECORDED), np.nan) if traces else None
         sums = np.zeros((n, SUM_SIZE))

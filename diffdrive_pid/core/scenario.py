@@ -22,9 +22,11 @@ optional user file merged over that. Keys::
     trajectory:     {shape, t_end, v, scale}
     sampling:       {dt, substeps}
     controller:     {distance_error, torque_limit, antiwindup_strategy,
-                     tracking_time_constant, derivative_filter_time_constant}
+                     tracking_time_constant, derivative_filter_time_constant,
+                     lateral_gain, delay_compensation}
     sensing:        {pose_noise_stddev, yaw_noise_stddev, delay_samples, seed}
-    cost:           {effort_weight, smoothness_weight}
+    cost:           {effort_weight, smoothness_weight, settle_time, lost_distance,
+                     max_saturated_fraction}
     initial_state:  matched                  # matched | v1 | rest
     initial_offset: {x, y, theta}            # added to the start pose [m, m, rad]
     plant:          {mjcf, timestep, right_actuator, left_actuator, chassis_body}
@@ -49,7 +51,7 @@ from typing import Any
 from diffdrive_pid.core.errors import UsageError
 from diffdrive_pid.core.parameters import (ControllerParams, CostParams, INITIAL_STATES,
                                            InitialOffset, PlantParams, RobotParams,
-                                           SamplingParams, SensingParams)
+                                           SamplingParams, SensingParams, settle_indices)
 from diffdrive_pid.core.parameters import MAX_SEED  # noqa: F401  (the CLI checks seeds by it)
 from diffdrive_pid.core.references import reference, REFERENCES, TrajectoryParams
 from diffdrive_pid.core.schema import entries, kind_of, SECTION, section, SETTING, setting
@@ -232,6 +234,16 @@ class Scenario:
     def delay_steps(self) -> int:
         """Return the sensing delay in control steps: ``delay_samples * substeps``."""
         return self.sensing.delay_samples * self.sampling.substeps
+
+    @property
+    def compensates_delay(self) -> bool:
+        """Tell whether a delayed pose meets the reference of its own time (MODEL.md)."""
+        return self.controller.delay_compensation == 'reference_time' and self.delay_steps > 0
+
+    @property
+    def settle_indices(self) -> tuple[int, int]:
+        """Return the first sample and control step with ``t >= cost.settle_time``."""
+        return settle_indices(self.cost.settle_time, self.sampling.dt, self.control_dt)
 
     @property
     def saturation_limit(self) -> float:

@@ -51,8 +51,8 @@ class Setting:
 
     ``description`` and ``unit`` give the one-line ``text`` ``description [unit]note``;
     ``note`` is the rest of that line (what 0 or '' means, a bound the core checks across keys).
-    The value must be ``>= low`` (``> low`` when ``low_open``) and ``< below``, and one of
-    ``choices``: a tuple of names, or a registry (a mapping, open to names registered later:
+    The value must be ``>= low`` (``> low`` when ``low_open``), ``< below``, ``<= high``, and
+    one of ``choices``: a tuple of names, or a registry (a mapping, open to names registered later:
     checked, but not fixed in a ROS descriptor). ``null``, if given, says what a ``null`` in a
     file means (else ``null`` is refused). ``nodes`` is for a key outside any section
     (``initial_state``).
@@ -64,6 +64,7 @@ class Setting:
     low: float | None = None
     low_open: bool = False
     below: int | None = None
+    high: float | None = None
     choices: tuple[str, ...] | Mapping[str, Any] = ()
     null: str = ''
     nodes: tuple[str, ...] = ()
@@ -100,6 +101,8 @@ class Setting:
                 return f'must be >= {self.low}'
         if self.below is not None and not value < self.below:
             return f'must be < {bound_text(self.below)}'
+        if self.high is not None and not value <= self.high:
+            return f'must be <= {self.high}'
         return None
 
     def values_text(self) -> str:
@@ -109,6 +112,8 @@ class Setting:
             parts.append(f'{">" if self.low_open else ">="} {self.low}')
         if self.below is not None:
             parts.append(f'< {bound_text(self.below)}')
+        if self.high is not None:
+            parts.append(f'<= {self.high}')
         if isinstance(self.choices, Mapping):
             parts.append(f'one registered: {", ".join(self.names)}')
         elif self.names:

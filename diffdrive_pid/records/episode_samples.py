@@ -248,7 +248,8 @@ class EpisodeSamples:
         return metrics_from_traces(errors[:, 0], errors[:, 1], errors[:, 2], theta, self.dt,
                                    self.t_end, distance_error, torques,
                                    scenario.saturation_limit, scenario.cost.effort_weight,
-                                   scenario.cost.smoothness_weight)
+                                   scenario.cost.smoothness_weight, scenario.cost,
+                                   scenario.control_dt)
 
     def record(self, end: dict | None) -> tuple[dict, dict]:
         """Return the metrics object and the traces of the samples used."""

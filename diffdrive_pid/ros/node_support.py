@@ -137,7 +137,7 @@ def schema_limits(entry: Entry) -> tuple | None:
         return None
     if entry.kind == 'int':
         return (found.low, ROS_INTEGER_TOP if found.below is None else found.below - 1)
-    return (float(found.low), FOREVER)
+    return (float(found.low), FOREVER if found.high is None else float(found.high))
 
 
 def parameter_descriptor(name: str, value: Any) -> ParameterDescriptor:
