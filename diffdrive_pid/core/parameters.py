@@ -145,6 +145,12 @@ class ControllerParams:
     derivative_filter_time_constant: float = setting(
         0.0, 'derivative filter Tf of kd s/(Tf s + 1)', unit='s', note='; 0 = unfiltered',
         low=0)
+    lateral_gain: float = setting(
+        0.0, 'k_lat: the azimuth loop tracks theta_d + atan(k_lat n), n the cross-track error',
+        unit='1/m', note="; 0 = the paper's theta_d", low=0)
+    delay_compensation: str = setting(
+        'none', "which reference a delayed pose is compared with: now's, or reference_time: "
+        "the pose's own", choices=DELAY_COMPENSATIONS)
 
     def packed(self) -> np.ndarray:
         """Return the settings as the float64 vector the jitted PID takes (``C_*`` indices)."""
