@@ -61,23 +61,31 @@ def simulate(scenario, gains):
     The sensing (a list of past poses plus the scenario's noise) and the plant's torque limit
     (``np.clip``) are written here again, independently of the kernel.
     """
-    pair = PidPair(gains, h=scenario.control_dt, controller=scenario.controller)
+    pair = PidPair(gains[:6], h=scenario.control_dt, controller=scenario.controller)
+    lateral_gain = gains[6] if len(gains) > 6 else scenario.controller.lateral_gain
     packed = scenario.robot.packed()
     ref = reference(scenario.trajectory, scenario.control_times())
     state = tuple(scenario.initial_state_vector())
     substeps = scenario.sampling.substeps
     noise = scenario.sensing_noise()
     delay = scenario.sensing.delay_samples * substeps
+    compensate = scenario.controller.delay_compensation == 'reference_time'
     tau_max = scenario.robot.tau_max or np.inf
     poses, rows = [], []
     for k in range(scenario.n_steps + 1):
         for s in range(substeps):
             j = k * substeps + s
+            r = max(j - delay, 0) if compensate else j
             x, y, theta = state[:3]
             errors = pair.errors(x, y, theta, ref.x[j], ref.y[j], ref.theta[j])
             poses.append((x, y, theta))
             seen = np.array(poses[max(j - delay, 0)]) + noise[j]
-            seen_errors = pair.errors(*seen, ref.x[j], ref.y[j], ref.theta[j])
+            seen_errors = list(pair.errors(*seen, ref.x[r], ref.y[r], ref.theta[r]))
+            if lateral_gain > 0:  # MODEL.md: line of sight from the path frame of sample r
+                cross = (-seen_errors[0] * np.sin(ref.theta[r])
+                         + seen_errors[1] * np.cos(ref.theta[r]))
+                seen_errors[2] = wrap_angle(ref.theta[r] + np.arctan(lateral_gain * cross)
+                                            - seen[2])
             torques = np.clip(pair.step(seen_errors[3], seen_errors[2]), -tau_max, tau_max)
             if s == 0:
                 rows.append((x, y, theta, ref.x[j], ref.y[j], ref.theta[j], *errors[:3],
@@ -144,10 +152,19 @@ def test_serial_and_parallel_kernels_agree(circle):
                                       {'sensing': {'yaw_noise_stddev': 0.002, 'delay_samples': 2}},
                                       {'sensing': {'delay_samples': 1},
                                        'sampling': {'substeps': 2}},
-                                      {'initial_offset': {'x': 0.03, 'y': -0.02, 'theta': 0.1}}])
+                                      {'initial_offset': {'x': 0.03, 'y': -0.02, 'theta': 0.1}},
+                                      {'controller': {'lateral_gain': 4.0},
+                                       'initial_offset': {'y': 0.05}},
+                                      {'controller': {'lateral_gain': 2.0,
+                                                      'delay_compensation': 'reference_time'},
+                                       'sensing': {'yaw_noise_stddev': 0.002, 'delay_samples': 2},
+                                       'sampling': {'substeps': 2},
+                                       'initial_offset': {'y': -0.04}},
+                                      {'controller': {'delay_compensation': 'reference_time'},
+                                       'sensing': {'delay_samples': 3}}])
 def test_kernel_equals_the_public_scalar_pieces(sections):
     chosen = scenario(**sections)
-    for gains in (STABLE, MODEST, paper_gains('ga')):
+    for gains in (STABLE, MODEST, paper_gains('ga'), np.append(MODEST, 6.0)):
         batch = EpisodeRunner(chosen).run(gains, traces=True)
         expected = simulate(chosen, gains)
         recorded = np.column_stack([batch.traces[key][0] for key in TRACE_KEYS[1:]])
@@ -348,8 +365,9 @@ def test_published_gains_diverge(preset, shape):
 
 def test_bad_gains_shape_and_run_episodes():
     runner = EpisodeRunner(load_scenario())
-    with pytest.raises(ValueError, match='shape'):
-        runner.run(np.zeros((3, 5)))
+    for columns in (5, 8):
+        with pytest.raises(ValueError, match='shape'):
+            runner.run(np.zeros((3, columns)))
     assert_same_metrics(run_episodes(load_scenario(), [STABLE]).metrics,
                         runner.run([STABLE]).metrics)
 
@@ -387,3 +405,41 @@ def test_serial_and_parallel_kernels_keep_their_own_numba_cache_entries(tmp_path
     assert probe_kernels(tmp_path, 'serial', 'parallel') == {'serial': False, 'parallel': True}
     # warm cache: each kernel loads its own entry
     assert probe_kernels(tmp_path, 'serial', 'parallel') == {'serial': False, 'parallel': True}
+
+
+def cross_track_at_the_end(sections: dict, gains) -> float:
+    """Return |n| at the last sample (true pose, reference of now)."""
+    tr = EpisodeRunner(scenario(**sections)).run(gains, traces=True).traces
+    theta_d = tr['theta_d'][0, -1]
+    return abs(-tr['e_x'][0, -1] * np.sin(theta_d) + tr['e_y'][0, -1] * np.cos(theta_d))
+
+
+def test_the_lateral_gain_steers_the_robot_back_onto_the_path():
+    """MODEL.md: without k_lat a 5 cm lateral offset stays; with it the robot converges."""
+    offset = {'initial_offset': {'y': 0.05}}
+    paper = cross_track_at_the_end(offset, MODEST)
+    steered = cross_track_at_the_end(offset, np.append(MODEST, 5.0))
+    assert paper > 0.02  # the paper's loop leaves most of it
+    assert steered < 0.2 * paper
+    # k_lat as the scenario's controller.lateral_gain is the seventh gain
+    in_scenario = cross_track_at_the_end({**offset, 'controller': {'lateral_gain': 5.0}}, MODEST)
+    assert in_scenario == steered
+
+
+def test_the_seventh_gain_zero_is_the_paper_loop():
+    runner = EpisodeRunner(load_scenario())
+    assert_same_metrics(runner.run([np.append(MODEST, 0.0)]).metrics,
+                        runner.run([MODEST]).metrics)
+
+
+def test_reference_time_compensation_removes_the_delay_bias():
+    """A pose d samples old against its own reference: the along-track bias goes."""
+    delayed = {'sensing': {'delay_samples': 3}}
+    none = EpisodeRunner(scenario(**delayed)).run([MODEST]).record(0)
+    compensated = EpisodeRunner(scenario(
+        **delayed, controller={'delay_compensation': 'reference_time'})).run([MODEST]).record(0)
+    assert compensated['mse'] < 0.5 * none['mse']
+    # without a delay there is nothing to compensate: the same episode
+    assert_same_metrics(
+        EpisodeRunner(scenario(controller={'delay_compensation': 'reference_time'})).run(
+            [MODEST]).metrics, EpisodeRunner(load_scenario()).run([MODEST]).metrics)

@@ -19,6 +19,7 @@ import math
 
 from diffdrive_pid.core.metrics import (DIVERGED_COST, DIVERGENCE_DISTANCE, finalize, METRIC_KEYS,
                                         metrics_from_traces, metrics_record, SUM_SIZE)
+from diffdrive_pid.core.parameters import CostParams
 import numpy as np
 import pytest
 
@@ -35,7 +36,8 @@ def random_traces(seed: int = 0, scale: float = 0.1):
 
 
 def test_metric_keys():
-    assert METRIC_KEYS == ('mse_x', 'mse_y', 'mse_theta', 'mse', 'mse_along', 'mse_lateral')
+    assert METRIC_KEYS == ('mse_x', 'mse_y', 'mse_theta', 'mse', 'mse_along', 'mse_lateral',
+                           'cross_track_rms', 'cross_track_max')
 
 
 def test_metrics_from_traces_are_the_means_of_model_md():
@@ -54,6 +56,11 @@ def test_metrics_from_traces_are_the_means_of_model_md():
     lateral = -error_x * np.sin(theta) + error_y * np.cos(theta)
     assert record['mse_along'] == pytest.approx(np.mean(along ** 2), rel=1e-12)
     assert record['mse_lateral'] == pytest.approx(np.mean(lateral ** 2), rel=1e-12)
+    # MODEL.md: n = -e_x sin theta_d + e_y cos theta_d, theta_d = theta + e_theta (mod 2 pi)
+    cross = -error_x * np.sin(theta + error_theta) + error_y * np.cos(theta + error_theta)
+    assert record['cross_track_rms'] == pytest.approx(np.sqrt(np.mean(cross ** 2)), rel=1e-12)
+    assert record['cross_track_max'] == pytest.approx(np.abs(cross).max(), rel=1e-12)
+    assert record['outcome'] == 'tracked'
     json.dumps(record, allow_nan=False)
 
 
@@ -115,3 +122,48 @@ def test_diverged_cost_ranks_below_every_finite_cost_and_earlier_is_worse():
     assert record['diverged'] is True and record['t_diverged'] == pytest.approx(2.5)
     assert record['mse'] is None
     assert metrics_record(metrics, 1)['mse'] == pytest.approx(6e-3 / SAMPLES)
+
+
+def outcome_of(error_x, torques=None, limit: float = 0.0, **cost) -> str:
+    """Return the outcome of an episode with ``error_x`` along x, no other error."""
+    zeros = np.zeros(SAMPLES)
+    return metrics_from_traces(error_x, zeros, zeros, zeros, DT, T_END, zeros, torques, limit,
+                               cost=CostParams(**cost))['outcome']
+
+
+def test_an_episode_far_from_the_path_after_settling_is_lost():
+    error_x = np.full(SAMPLES, 0.05)
+    assert outcome_of(error_x) == 'tracked'
+    error_x[300] = 0.21  # t = 3 s > settle_time, beyond lost_distance 0.2 m
+    assert outcome_of(error_x) == 'lost'
+    assert outcome_of(error_x, lost_distance=0.3) == 'tracked'
+    early = np.full(SAMPLES, 0.05)
+    early[:100] = 0.5  # t < 1 s: the robot may still be getting onto the path
+    assert outcome_of(early) == 'tracked'
+    assert outcome_of(early, settle_time=0.5) == 'lost'
+    early[100] = 0.5  # t = settle_time itself is judged
+    assert outcome_of(early) == 'lost'
+
+
+def test_an_episode_riding_the_torque_limit_after_settling_is_a_limit_cycle():
+    error_x = np.full(SAMPLES, 0.01)
+    torques = np.full((SAMPLES - 1, 2), 0.1)
+    torques[100:351, 0] = 0.25  # 251 of the 400 settled steps at the limit (> 0.5)
+    assert outcome_of(error_x, torques, 0.25) == 'limit_cycle'
+    assert outcome_of(error_x, torques, 0.25, max_saturated_fraction=0.7) == 'tracked'
+    assert outcome_of(error_x, torques, 0.0) == 'tracked'  # no limit: nothing saturates
+    torques[:] = 0.1
+    torques[:100] = -0.25  # before settling: not counted
+    assert outcome_of(error_x, torques, 0.25) == 'tracked'
+    error_x[250] = 0.3  # lost wins over a limit cycle
+    torques[100:351, 1] = -0.25
+    assert outcome_of(error_x, torques, 0.25) == 'lost'
+
+
+def test_a_diverged_episode_has_no_cross_track_metrics():
+    error_x = np.full(SAMPLES, 0.01)
+    error_x[200] = DIVERGENCE_DISTANCE + 1
+    zeros = np.zeros(SAMPLES)
+    record = metrics_from_traces(error_x, zeros, zeros, zeros, DT, T_END)
+    assert record['outcome'] == 'diverged'
+    assert record['cross_track_rms'] is None and record['cross_track_max'] is None

@@ -94,10 +94,13 @@ def test_yaw_is_unwrapped_like_the_model_theta():
     assert theta[-1] - theta[0] > 6.0  # one turn: not folded into (-pi, pi]
 
 
-@pytest.mark.parametrize('preset', ['default', 'realistic'])
-def test_the_plant_loop_is_the_kernel_on_the_model_plant(preset):
+@pytest.mark.parametrize('preset, converging', [
+    ('default', {}), ('realistic', {}),
+    ('realistic', {'lateral_gain': 3.0, 'delay_compensation': 'reference_time'})])
+def test_the_plant_loop_is_the_kernel_on_the_model_plant(preset, converging):
     scenario = scenario_with(preset, 'sine', sampling={'substeps': 2},
-                             controller={'antiwindup_strategy': 'back_calculation'})
+                             controller={'antiwindup_strategy': 'back_calculation',
+                                         **converging}, initial_offset={'y': 0.03})
     gains = np.array([ROBUST, MODEST])
     kernel = EpisodeRunner(scenario).run(gains, traces=True)
     loop = PlantEpisodeRunner(scenario, ModelPlant, threads=2).run(gains, traces=True)
