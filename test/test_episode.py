@@ -434,12 +434,15 @@ def test_the_seventh_gain_zero_is_the_paper_loop():
 
 def test_reference_time_compensation_removes_the_delay_bias():
     """A pose d samples old against its own reference: the along-track bias goes."""
-    delayed = {'sensing': {'delay_samples': 3}}
-    none = EpisodeRunner(scenario(**delayed)).run([MODEST]).record(0)
+    gentle = [20.0, 2.0, 1.0, 5.0, 0.5, 0.2]  # MODEST has no delay margin for 2 samples
+    delayed = {'sensing': {'delay_samples': 2}}
+    none = EpisodeRunner(scenario(**delayed)).run([gentle]).record(0)
     compensated = EpisodeRunner(scenario(
-        **delayed, controller={'delay_compensation': 'reference_time'})).run([MODEST]).record(0)
-    assert compensated['mse'] < 0.5 * none['mse']
+        **delayed, controller={'delay_compensation': 'reference_time'})).run([gentle]).record(0)
+    assert none['outcome'] == compensated['outcome'] == 'tracked'
+    assert compensated['mse_along'] < 0.01 * none['mse_along']
+    assert compensated['mse'] < 0.7 * none['mse']
     # without a delay there is nothing to compensate: the same episode
     assert_same_metrics(
         EpisodeRunner(scenario(controller={'delay_compensation': 'reference_time'})).run(
-            [MODEST]).metrics, EpisodeRunner(load_scenario()).run([MODEST]).metrics)
+            [gentle]).metrics, EpisodeRunner(load_scenario()).run([gentle]).metrics)

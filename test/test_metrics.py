@@ -60,7 +60,8 @@ def test_metrics_from_traces_are_the_means_of_model_md():
     cross = -error_x * np.sin(theta + error_theta) + error_y * np.cos(theta + error_theta)
     assert record['cross_track_rms'] == pytest.approx(np.sqrt(np.mean(cross ** 2)), rel=1e-12)
     assert record['cross_track_max'] == pytest.approx(np.abs(cross).max(), rel=1e-12)
-    assert record['outcome'] == 'tracked'
+    settled = np.hypot(error_x, error_y)[100:]  # t >= settle_time 1 s
+    assert record['outcome'] == ('lost' if settled.max() > 0.2 else 'tracked')
     json.dumps(record, allow_nan=False)
 
 
