@@ -29,7 +29,12 @@ runs, the kernels interleaved so that they see the same machine load:
     wall time and episodes/s, the margins included (ABC's sequential variant asks for one
     candidate at a time: 16 episodes a call, a quarter of one block);
 (e) the largest relative MSE difference to today's kernel, and the goals: >= 200,000
-    episodes/s at batch 1,000 on ``default``, and ``realistic`` >= 80 % of that.
+    episodes/s at batch 1,000 on ``default``, and ``realistic`` >= 80 % of that;
+(f) every switch on (``realistic``: pose and yaw noise, one sample of delay, the torque limit
+    with back-calculation anti-windup, the filtered derivative; and ``reference_time`` delay
+    compensation, the line of sight ``k_lat`` = 2) against every switch off (``default``), the
+    batch of (a), interleaved with (a) and (b) in one process: the ratio of the fast kernel's
+    rates (issue 18's goal: >= 85 %).
 """
 
 from __future__ import annotations
@@ -51,6 +56,8 @@ ROBUST_CANDIDATES = 40
 ROBUST_MASSES = np.linspace(0.8, 1.2, 8)
 EPISODES_PER_SECOND_GOAL = 200_000.0
 SWITCHES_GOAL = 0.8
+ALL_SWITCHES_GOAL = 0.85
+ALL_SWITCHES = {'controller': {'delay_compensation': 'reference_time', 'lateral_gain': 2.0}}
 STABLE_GAINS = np.array([158.51, 30.15, 3.4, 51.19, 196.89, 0.65])
 
 
@@ -58,6 +65,11 @@ def stable_candidates(n: int, seed: int = 0) -> np.ndarray:
     """Return ``n`` gain vectors within +-20 % of a stable set: full 501-sample episodes."""
     rng = np.random.default_rng(seed)
     return STABLE_GAINS * (1.0 + 0.2 * rng.uniform(-1.0, 1.0, (n, 6)))
+
+
+def every_switch_on():
+    """Return ``realistic`` with ``ALL_SWITCHES`` too: (f)'s every switch on."""
+    return scenario_from_dict(merge(load_scenario('realistic').to_dict(), ALL_SWITCHES))
 
 
 def best_rates(functions: dict, episodes: int) -> dict[str, float]:
@@ -151,16 +163,19 @@ def main() -> int:
           f'threads, BLOCK {BLOCK}, load average {load:.2f} at start; best of {ROUNDS} '
           f'interleaved rounds of {REPEATS} runs')
     gains = stable_candidates(BATCH)
-    presets = {'default': '(a) default', 'realistic': '(b) realistic (every switch on)'}
+    presets = {'default': '(a) default', 'realistic': '(b) realistic (every deployable switch on)',
+               'all': '(f) every switch on (realistic, reference_time, k_lat 2)'}
+    chosen = {'default': load_scenario('default'), 'realistic': load_scenario('realistic'),
+              'all': every_switch_on()}
     functions = {}
-    for preset in presets:  # both presets interleaved too: the 80 % compares them
-        for name, function in kernels(load_scenario(preset), gains).items():
+    for preset in presets:  # all interleaved: the 80 % and 85 % compare them
+        for name, function in kernels(chosen[preset], gains).items():
             functions[preset, name] = function
-    both = best_rates(functions, BATCH)
-    rates = {preset: {name: both[preset, name] for _, name in functions if _ == preset}
+    every = best_rates(functions, BATCH)
+    rates = {preset: {name: every[preset, name] for _, name in functions if _ == preset}
              for preset in presets}
     for preset, label in presets.items():
-        diverged = FastRunner(load_scenario(preset)).run(gains)['diverged'].mean()
+        diverged = FastRunner(chosen[preset]).run(gains)['diverged'].mean()
         print_rates(f'{label}, batch of {BATCH:,} stable candidates', rates[preset], diverged)
 
     scenarios = robust_scenarios()
@@ -190,7 +205,19 @@ def main() -> int:
           f'{fast_default:,.0f}')
     print(f'    {verdict(switches >= SWITCHES_GOAL)} realistic >= {SWITCHES_GOAL:.0%} of default '
           f'(fast, threaded): {fast_realistic:,.0f} / {fast_default:,.0f} = {switches:.1%}')
+    print_all_switches(rates['all'], rates['default'])
     return 0
+
+
+def print_all_switches(on: dict[str, float], off: dict[str, float]) -> None:
+    """Print (f): the fast kernel with every switch on against them off, and the verdict."""
+    threaded = on['fast threaded'] / off['fast threaded']
+    serial = on['fast serial'] / off['fast serial']
+    print(f'(f) every switch on / every switch off (fast kernel): threaded '
+          f"{on['fast threaded']:,.0f} / {off['fast threaded']:,.0f} = {threaded:.1%}, serial "
+          f"{on['fast serial']:,.0f} / {off['fast serial']:,.0f} = {serial:.1%}")
+    print(f'    {verdict(threaded >= ALL_SWITCHES_GOAL)} every switch on >= '
+          f'{ALL_SWITCHES_GOAL:.0%} of every switch off (fast, threaded): {threaded:.1%}')
 
 
 if __name__ == '__main__':

@@ -19,11 +19,13 @@ import math
 from pathlib import Path
 
 from diffdrive_pid.core.control import wrap_angle
-from diffdrive_pid.core.episode import EpisodeRunner
-from diffdrive_pid.core.fast_episode import (BLOCK, divide, FastRunner, NEAR, run_batch, sincos,
-                                             SINCOS_LIMIT, turn, wrap)
-from diffdrive_pid.core.gains import paper_gains
-from diffdrive_pid.core.metrics import finalize, SUM_SIZE
+from diffdrive_pid.core.episode import _episodes_serial, EpisodeRunner
+from diffdrive_pid.core.fast_episode import (atan, BLOCK, divide, FastRunner, NEAR, run_batch,
+                                             sincos, SINCOS_LIMIT, turn, wrap)
+from diffdrive_pid.core.gains import gains_matrix, paper_gains
+from diffdrive_pid.core.metrics import (finalize, OUTCOMES, S_APPLIED, S_SATURATED,
+                                        S_SETTLED_SATURATED, S_SETTLED_STEPS, S_SIGN_CHANGES,
+                                        SUM_SIZE)
 from diffdrive_pid.core.scenario import load_scenario, merge, scenario_from_dict
 from numba import njit
 import numpy as np
@@ -61,6 +63,14 @@ def gentle_gains(n: int = 40, seed: int = 0) -> np.ndarray:
     """Return the two gentle gain sets +-20 %: ``n`` rows."""
     rng = np.random.default_rng(seed)
     return np.vstack([base * (1 + 0.2 * rng.uniform(-1, 1, (n // 2, 6))) for base in GENTLE])
+
+
+def with_lateral_gains(gains: np.ndarray, seed: int = 0, high: float = 10.0) -> np.ndarray:
+    """Return ``gains`` (N, 6) and a column ``k_lat``: 0 every third row, else U(0, high)."""
+    rng = np.random.default_rng(seed)
+    lateral = rng.uniform(0.0, high, len(gains))
+    lateral[::3] = 0.0
+    return np.column_stack([gains, lateral])
 
 
 def well_conditioned(chosen, gains, plain: dict) -> np.ndarray:
@@ -131,6 +141,33 @@ CASES = {
     'circle_50_turns': (scenario(trajectory={'scale': 50.0}), gentle_gains),
     'circle_10_turns': (scenario(trajectory={'scale': 10.0}), mixed_gains),
     'delay_only': (scenario(sensing={'delay_samples': 3}), gentle_gains),
+    # converging to the path: the line of sight without and with sensing, reference_time
+    # compensation of 1-3 samples, every switch at once, the outcome's thresholds
+    'lateral_2': (scenario(controller={'lateral_gain': 2.0}, initial_offset={'y': 0.05}),
+                  mixed_gains),
+    'lateral_8_sine': (scenario(controller={'lateral_gain': 8.0}, trajectory={'shape': 'sine'},
+                                initial_offset={'x': 0.03, 'y': -0.05}), gentle_gains),
+    'lateral_8_realistic': (scenario('realistic', controller={'lateral_gain': 8.0},
+                                     initial_offset={'y': 0.05}), gentle_gains),
+    'compensated_1': (scenario(sensing={'delay_samples': 1},
+                               controller={'delay_compensation': 'reference_time'}),
+                      gentle_gains),
+    'compensated_3_signed': (scenario(sensing={'delay_samples': 3}, sampling={'substeps': 2},
+                                      controller={'delay_compensation': 'reference_time',
+                                                  'distance_error': 'signed'}), gentle_gains),
+    'compensated_2_realistic': (scenario('realistic', sensing={'delay_samples': 2},
+                                         controller={'delay_compensation': 'reference_time'}),
+                                gentle_gains),
+    'compensated_2_unsigned': (scenario('realistic', sensing={'delay_samples': 2},
+                                        controller={'delay_compensation': 'reference_time',
+                                                    'distance_error': 'unsigned'}),
+                               gentle_gains),
+    'every_switch': (scenario('realistic', sensing={'delay_samples': 2},
+                              controller={'delay_compensation': 'reference_time',
+                                          'lateral_gain': 4.0},
+                              initial_offset={'x': 0.02, 'y': -0.04}), gentle_gains),
+    'lost': (scenario(controller={'lateral_gain': 1.0}, initial_offset={'y': 0.1},
+                      cost={'settle_time': 0.5, 'lost_distance': 0.03}), gentle_gains),
 }
 
 
@@ -143,7 +180,7 @@ def test_fast_kernel_matches_episode_runner(case):
     plain = EpisodeRunner(chosen).run(gains).metrics
     well = well_conditioned(chosen, gains, plain)
     assert_matches({key: value[:, 0] for key, value in fast.items()}, plain, well)
-    if case in ('paper_literal', 'unsigned', 'realistic_unsigned'):
+    if case in ('paper_literal', 'unsigned', 'realistic_unsigned', 'compensated_2_unsigned'):
         assert plain['diverged'].all()  # eq 11's unsigned e_d cannot brake
     elif case != 'realistic_stable':  # riding the torque limit, most of those are chaotic
         assert well.sum() >= len(gains) // 3
@@ -186,6 +223,109 @@ def test_a_lane_does_not_depend_on_its_block_serial_equals_threaded():
         assert_same({key: value[rows] for key, value in batch.items()}, part)
 
 
+def test_one_call_mixes_lateral_gains_compensation_and_outcome_thresholds():
+    offset = {'x': 0.02, 'y': 0.05}
+    lateral = [scenario(controller={'lateral_gain': k}, initial_offset=offset)
+               for k in (0.0, 2.0, 8.0)]
+    compensated = [scenario('realistic', sensing={'delay_samples': 2},
+                            controller={'delay_compensation': 'reference_time',
+                                        'lateral_gain': k}, initial_offset=offset)
+                   for k in (0.0, 4.0)]
+    delayed = [scenario(sensing={'delay_samples': 2}, controller={'lateral_gain': 3.0}),
+               scenario(controller={'lateral_gain': 2.0}, initial_offset={'y': 0.1},
+                        cost={'settle_time': 0.5, 'lost_distance': 0.03,
+                              'max_saturated_fraction': 0.2})]
+    chosen = lateral + compensated + delayed
+    runner = FastRunner(chosen)
+    assert len(runner.groups) == 4  # the lateral gain is a row, not a group
+    six = np.vstack([mixed_gains(30, seed=14), gentle_gains(30, seed=15)])
+    seven = with_lateral_gains(gentle_gains(60, seed=16), seed=17)
+    rms = {}
+    for gains in (six, seven):
+        fast = runner.run(gains)
+        for s, one in enumerate(chosen):
+            plain = EpisodeRunner(one).run(gains).metrics
+            column = {key: value[:, s] for key, value in fast.items()}
+            assert_matches(column, plain, well_conditioned(one, gains, plain))
+        assert {OUTCOMES[code] for code in fast['outcome'].ravel()} >= {'tracked', 'lost'}
+        rms[gains.shape[1]] = [float(np.nansum(fast['cross_track_rms'][:, s]))
+                               for s in range(len(chosen))]
+    assert len(set(rms[6])) == len(chosen)  # six gains: each scenario's own k_lat
+    # seven: the row's k_lat, whatever the scenario's (the first three differ in it alone)
+    assert rms[7][0] == rms[7][1] == rms[7][2] and rms[7][3] == rms[7][4]
+    assert len(set(rms[7])) == 4
+
+
+def test_lanes_of_any_lateral_gain_do_not_depend_on_their_block():
+    chosen = [scenario(controller={'lateral_gain': 2.0}),
+              scenario('realistic', sensing={'delay_samples': 2},
+                       controller={'delay_compensation': 'reference_time'})]
+    gains = with_lateral_gains(np.vstack([mixed_gains(BLOCK + 5, seed=18),
+                                          gentle_gains(20, seed=19)]), seed=20)
+    runner = FastRunner(chosen)
+    batch = runner.run(gains)
+    assert_same(batch, runner.run(gains, parallel=False))
+    order = np.random.default_rng(21).permutation(len(gains))
+    assert_same({key: value[order] for key, value in batch.items()}, runner.run(gains[order]))
+    for rows in ([0], [1], list(range(3, BLOCK + 4))):  # k_lat 0 alone, > 0 alone, mixed
+        part = runner.run(gains[rows], parallel=len(rows) > 1)
+        assert_same({key: value[rows] for key, value in batch.items()}, part)
+
+
+def test_outcomes_under_every_switch_are_the_plain_kernels_limit_cycles_too():
+    chosen, make_gains = CASES['every_switch']  # the torque limit with its anti-windup
+    gains = make_gains()
+    fast = FastRunner(chosen).run(gains)
+    plain = EpisodeRunner(chosen).run(gains).metrics
+    assert np.array_equal(fast['outcome'][:, 0], plain['outcome'])
+    assert {OUTCOMES[code] for code in plain['outcome']} == {'tracked', 'lost', 'limit_cycle'}
+    for key in ('cross_track_rms', 'cross_track_max'):
+        assert np.allclose(fast[key][:, 0], plain[key], rtol=RELATIVE, atol=0.0), key
+
+
+def plain_sums(chosen, gains) -> tuple[np.ndarray, np.ndarray]:
+    """Return the plain kernel's raw sums and diverged indices (``EpisodeRunner.run``'s call)."""
+    runner = EpisodeRunner(chosen)
+    matrix = gains_matrix(gains, chosen.controller.lateral_gain)
+    sums = np.zeros((len(matrix), SUM_SIZE))
+    diverged_index = np.empty(len(matrix), dtype=np.int64)
+    _episodes_serial(matrix, runner.ref_x, runner.ref_y, runner.ref_theta, runner.initial,
+                     runner.params, chosen.control_dt, chosen.sampling.substeps, runner.mode,
+                     chosen.n_steps, runner.settings, chosen.robot.tau_max,
+                     chosen.saturation_limit, runner.noise, chosen.delay_steps,
+                     chosen.sensing.active, runner.compensate, *chosen.settle_indices, False,
+                     np.full((1, 1, 12), np.nan), sums, diverged_index)
+    return sums, diverged_index
+
+
+def test_every_lane_leaves_the_plain_kernels_sums_diverged_ones_too():
+    counts = [S_APPLIED, S_SETTLED_STEPS]
+    sensed = scenario(sensing={'delay_samples': 2, 'pose_noise_stddev': 0.0005},
+                      sampling={'substeps': 2}, cost={'settle_time': 0.03},
+                      controller={'delay_compensation': 'reference_time', 'lateral_gain': 3.0})
+    limited = ('every_switch', 'conditional')  # a torque limit: nothing diverges
+    for name in ('default', 'lateral_2', 'compensated_1', 'sensed') + limited:
+        chosen = sensed if name == 'sensed' else CASES[name][0]
+        gains = np.vstack([mixed_gains(40, seed=22), gentle_gains(24, seed=23)])
+        fast, fast_index, rerun = FastRunner(chosen).kernel_sums(gains)
+        kept = ~rerun[0]  # runaway angles are the plain kernel's to run
+        assert kept.sum() >= 30, name
+        plain, plain_index = plain_sums(chosen, gains[kept])
+        fast, fast_index, gains = fast[0][kept], fast_index[0][kept], gains[kept]
+        assert np.array_equal(fast_index, plain_index), name
+        assert np.array_equal(fast[:, counts], plain[:, counts]), name
+        steps = np.where(plain_index < 0, chosen.n_steps, plain_index) * chosen.sampling.substeps
+        assert np.array_equal(plain[:, S_APPLIED], steps)
+        assert np.array_equal(plain[:, S_SETTLED_STEPS],
+                              np.maximum(0, steps - chosen.settle_indices[1]))
+        diverged = plain_index >= 0
+        assert diverged.any() or name in limited
+        well = diverged | well_conditioned(chosen, gains, EpisodeRunner(chosen).run(gains).metrics)
+        exact = [S_SATURATED, S_SETTLED_SATURATED, S_SIGN_CHANGES]
+        assert np.array_equal(fast[well][:, exact], plain[well][:, exact]), name
+        assert np.allclose(fast[well], plain[well], rtol=1e-6, atol=0.0), name
+
+
 def test_runaway_angles_and_huge_references_fall_back_to_the_plain_kernel():
     spun = scenario(initial_offset={'theta': 2.0 * SINCOS_LIMIT})  # beyond sincos' range
     far = scenario(trajectory={'scale': 2e11})  # theta_d beyond 1e12 rad
@@ -211,6 +351,10 @@ def test_result_keys_are_finalize_keys_and_bad_input_is_refused():
         FastRunner([])
     with pytest.raises(ValueError):
         FastRunner(scenario()).run(np.ones((3, 5)))
+    with pytest.raises(ValueError):
+        FastRunner(scenario()).run(np.ones((3, 8)))
+    with pytest.raises(ValueError):
+        FastRunner(scenario()).run(np.ones((0, 7)))
 
 
 SAVED_OUTPUTS = Path(__file__).resolve().parent / 'data' / 'fast_episode_outputs.json'
@@ -252,7 +396,9 @@ def test_outputs_are_bitwise_the_saved_ones():
     for name, (scenarios, gains) in cases.items():
         for parallel in (True, False):
             got = encoded(FastRunner(scenarios).run(gains, parallel=parallel))
-            assert got == saved[name], (name, parallel)
+            # the keys saved then (not the cross-track metrics and outcome added since)
+            assert set(saved[name]) < set(got), name
+            assert {key: got[key] for key in saved[name]} == saved[name], (name, parallel)
 
 
 @njit(cache=True)
@@ -350,3 +496,37 @@ def test_wrap_equals_wrap_angle():
                         rng.uniform(-1e12, 1e12, 100_000), rng.uniform(-1e6, 1e6, 100_000),
                         [np.nan, np.inf, -np.inf, 0.0, -0.0]])
     assert np.array_equal(_wrap_many(x), _wrap_angle_many(x), equal_nan=True)
+
+
+@njit(cache=True)
+def _atan_many(x):
+    out = np.empty_like(x)
+    for i in range(x.shape[0]):
+        out[i] = atan(x[i])
+    return out
+
+
+@njit(cache=True)
+def _libm_atan_many(x):
+    out = np.empty_like(x)
+    for i in range(x.shape[0]):
+        out[i] = math.atan(x[i])
+    return out
+
+
+def test_branch_free_atan_is_within_an_ulp_of_libm():
+    rng = np.random.default_rng(12)
+    bounds = np.array([0.4375, 0.6875, 1.1875, 2.4375, 2.0 ** 66])  # fdlibm's intervals
+    x = np.concatenate([np.linspace(-10.0, 10.0, 2_000_001), rng.uniform(-3.0, 3.0, 500_000),
+                        np.geomspace(1e-300, 1e300, 200_001), bounds,
+                        np.nextafter(bounds, 0.0), np.nextafter(bounds, np.inf)])
+    x = np.concatenate([x, -x])
+    got, expected = _atan_many(x), _libm_atan_many(x)
+    assert np.all(np.abs(got - expected) <= np.spacing(np.abs(expected)))
+    assert np.mean(got != expected) < 0.1  # mostly the correctly rounded value
+    tiny = np.array([0.0, -0.0, 5e-324, -5e-324, 1e-300, -1e-20, 2.0 ** -28])
+    got = _atan_many(tiny)
+    assert np.array_equal(got, tiny) and np.array_equal(np.signbit(got), np.signbit(tiny))
+    got = _atan_many(np.array([np.inf, -np.inf, 1e308, -1e308, np.nan]))
+    assert np.array_equal(got[:4], [math.pi / 2, -math.pi / 2, math.pi / 2, -math.pi / 2])
+    assert np.isnan(got[4])

@@ -19,8 +19,9 @@ Every function here compiles to straight-line code (selects, no branches, no lib
 a loop over a block's lanes that calls them is vectorised by LLVM: ``fma`` (one rounding),
 ``divide`` and ``quotient`` (a multiplication corrected to the correctly rounded quotient),
 ``sincos`` (fdlibm's polynomials after a reduction by pi/2), ``turn`` (sin and cos of an angle
-near one whose sin and cos are known), ``wrap`` (``control.wrap_angle``), ``clip``
-(``model.limit_torque``) and ``distance_error`` (``tracking_errors``'s ``e_d``).
+near one whose sin and cos are known), ``atan`` (fdlibm's, its interval reduction by selects:
+the line of sight of ``control.controller_errors``), ``wrap`` (``control.wrap_angle``),
+``clip`` (``model.limit_torque``) and ``distance_error`` (``tracking_errors``'s ``e_d``).
 """
 
 from __future__ import annotations
@@ -64,6 +65,22 @@ _C5 = 2.08757232129817482790e-09
 _C6 = -1.13596475577881948265e-11
 SINCOS_LIMIT = 1.0e6  # rad; 2^20 pi/2 is 1.65e6
 NEAR = 2.0 ** -5  # rad: turn's range
+# atan. libm's atan is a call too (see sincos), so fdlibm's s_atan.c (FreeBSD msun): its
+# intervals of |x| (bounds _ATAN_BOUNDS: 7/16, 11/16, 19/16, 39/16), where atan(|x|) =
+# atan(c) + atan(t) with c = 0, 1/2, 1, 3/2, inf; each reduction t is (p |x| - q) / (r + s |x|)
+# with the interval's p, q, r, s (fdlibm's operations, each rounded as there), atan(c) as the
+# double-double _ATAN_HI + _ATAN_LO, then its odd polynomial in t (the Horner steps fused).
+_ATAN_BOUNDS = (0.4375, 0.6875, 1.1875, 2.4375)
+_ATAN_HI = (4.63647609000806093515e-01, 7.85398163397448278999e-01,
+            9.82793723247329054082e-01, 1.57079632679489655800e+00)
+_ATAN_LO = (2.26987774529616870924e-17, 3.06161699786838301793e-17,
+            1.39033110312309984516e-17, 6.12323399573676603587e-17)
+_AT = (3.33333333333329318027e-01, -1.99999999998764832476e-01, 1.42857142725034663711e-01,
+       -1.11111104054623557880e-01, 9.09088713343650656196e-02, -7.69187620504482999495e-02,
+       6.66107313738753120669e-02, -5.83357013379057348645e-02, 4.97687799461593236017e-02,
+       -3.65315727442169155270e-02, 1.62858201153657823623e-02)
+_ATAN_HUGE = 2.0 ** 66  # fdlibm returns atan(inf) from here on (also for inf, where t is NaN)
+_HALF_PI = _ATAN_HI[3] + _ATAN_LO[3]
 _TWO_PI = 2.0 * math.pi
 _INV_TWO_PI = 1.0 / _TWO_PI
 
@@ -156,6 +173,41 @@ def turn(sin_theta, cos_theta, delta):
     m = z * fma(z, fma(z, fma(z, _C3, _C2), _C1), -0.5)
     return (sin_theta + fma(sin_theta, m, cos_theta * s),
             cos_theta + fma(cos_theta, m, -(sin_theta * s)))
+
+
+@njit(cache=True, error_model='numpy')
+def atan(x):
+    """
+    Return the arctangent within an ulp of libm's: fdlibm's, selects for its branches.
+
+    The five intervals' reductions are one formula ``t = (p a - q) / (r + s a)`` of ``a =
+    |x|``: ``(1, 0, 1, 0)`` gives ``a``, ``(2, 1, 2, 1)`` ``(2a - 1) / (2 + a)``, ``(1, 1, 1,
+    1)`` ``(a - 1) / (1 + a)``, ``(1, 1.5, 1, 1.5)`` ``(a - 1.5) / (1 + 1.5 a)``, ``(0, 1, 0,
+    1)`` ``-1 / a``; with ``atan(c)`` 0 the first interval's ``hi - ((t S - lo) - t)`` is
+    fdlibm's ``t - t S`` exactly. The sign is ``x``'s (``-0`` stays ``-0``); NaN stays NaN.
+    """
+    a = abs(x)
+    first = a < _ATAN_BOUNDS[0]
+    second = a < _ATAN_BOUNDS[1]
+    third = a < _ATAN_BOUNDS[2]
+    fourth = a < _ATAN_BOUNDS[3]
+    p = 1.0 if first else (2.0 if second else (1.0 if fourth else 0.0))
+    q = 0.0 if first else (1.0 if third else (1.5 if fourth else 1.0))
+    r = 1.0 if first else (2.0 if second else (1.0 if fourth else 0.0))
+    s = 0.0 if first else (1.0 if third else (1.5 if fourth else 1.0))
+    hi = 0.0 if first else (_ATAN_HI[0] if second else (
+        _ATAN_HI[1] if third else (_ATAN_HI[2] if fourth else _ATAN_HI[3])))
+    lo = 0.0 if first else (_ATAN_LO[0] if second else (
+        _ATAN_LO[1] if third else (_ATAN_LO[2] if fourth else _ATAN_LO[3])))
+    t = (p * a - q) / (r + s * a)
+    z = t * t
+    w = z * z
+    odd = z * fma(w, fma(w, fma(w, fma(w, fma(w, _AT[10], _AT[8]), _AT[6]), _AT[4]), _AT[2]),
+                  _AT[0])
+    even = w * fma(w, fma(w, fma(w, fma(w, _AT[9], _AT[7]), _AT[5]), _AT[3]), _AT[1])
+    result = hi - ((t * (odd + even) - lo) - t)
+    result = _HALF_PI if a >= _ATAN_HUGE else result
+    return -result if _bits(x) < 0 else result
 
 
 @njit(cache=True, error_model='numpy')

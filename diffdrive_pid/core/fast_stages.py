@@ -18,12 +18,14 @@ The stages of one control step of the SIMD episode kernel (``core.fast_episode``
 A block of ``BLOCK`` lanes keeps each lane's state, PID memory, gains, robot constants,
 reference, noise and metric sums as the rows of one ``(ROWS, BLOCK)`` array ``w`` (the row
 names below), and each stage here is a loop of fixed trip count ``BLOCK`` over the lanes,
-which LLVM turns into SIMD code: the reference and noise fill, the true errors and the delay
-line, the errors the controller sees, the divergence check, the sample sums, the PID loops and
-the clamp per anti-windup strategy, the plant's limit and the torque sums, the RK4 stages. The
-stages are inlined into ``fast_episode._block`` at numba's IR level (``inline='always'``): no
-call, no reference counting, one loop nest for LLVM, as when they were written in one body.
-``BlockInputs`` is the kernel's inputs and outputs, one structure passed whole.
+which LLVM turns into SIMD code: the noise fill, the true errors and the delay line, the errors
+the controller sees, the divergence check, the sample sums (with the cross-track error and the
+outcome's settled sums), the PID loops and the clamp per anti-windup strategy, the plant's
+limit and the torque sums, the RK4 stages; the reference fills and the line of sight are in
+``core.fast_converge``. The stages are inlined into ``fast_episode._block`` at numba's IR
+level (``inline='always'``): no call, no reference counting, one loop nest for LLVM, as when
+they were written in one body. ``BlockInputs`` is the kernel's inputs and outputs, one
+structure passed whole.
 """
 
 from __future__ import annotations
@@ -36,40 +38,47 @@ from diffdrive_pid.core.control import (AW_BACK_CALCULATION, AW_CONDITIONAL, bac
                                         MODE_UNSIGNED)
 from diffdrive_pid.core.fast_math import (clip, distance_error, divide, NEAR, quotient, sincos,
                                           SINCOS_LIMIT, turn, wrap)
-from diffdrive_pid.core.metrics import (DIVERGENCE_DISTANCE, S_APPLIED, S_EFFORT, S_PEAK,
-                                        S_PREVIOUS_DISTANCE, S_PREVIOUS_LEFT, S_PREVIOUS_RIGHT,
-                                        S_SATURATED, S_SIGN_CHANGES, S_SMOOTH, S_VARIATION,
-                                        SUM_SIZE)
+from diffdrive_pid.core.metrics import (DIVERGENCE_DISTANCE, S_APPLIED, S_CROSS_MAX,
+                                        S_CROSS_SQUARED, S_EFFORT, S_PEAK, S_PREVIOUS_DISTANCE,
+                                        S_PREVIOUS_LEFT, S_PREVIOUS_RIGHT, S_SATURATED,
+                                        S_SETTLED_DISTANCE, S_SETTLED_SATURATED, S_SETTLED_STEPS,
+                                        S_SIGN_CHANGES, S_SMOOTH, S_VARIATION, SUM_SIZE)
 from diffdrive_pid.core.model import P_C, P_C0, P_K, P_L, P_M11, P_M12, P_R
 from diffdrive_pid.core.numba_cache import use_source_keyed_numba_cache
 from numba import carray, njit, types
 from numba.extending import intrinsic
 
 BLOCK = 64  # lanes per block: a compile-time trip count, so each stage loop is vectorised
-# Rows of a block's work array: state, PID memory, gains, scratch of one step, sums, flags.
+# Rows of a block's work array: state, PID memory, gains, scratch of one step, sums, flags;
+# the reference of now (``*_D``, with its heading's sin and cos) and the one the controller
+# compares its pose with (``*_R``: step ``max(j - delay, 0)`` under ``reference_time``).
 (X, Y, THETA, OMEGA_RIGHT, OMEGA_LEFT,
  INTEGRAL_V, INTEGRAL_THETA, PREVIOUS_D, PREVIOUS_THETA, DERIVATIVE_V, DERIVATIVE_THETA,
  KP1, KI1, KD1, KP2, KI2, KD2, BACK_V, BACK_THETA,
  COS, SIN, ERROR_X, ERROR_Y, ERROR_THETA, SEEN_D, SEEN_THETA, TAU_RIGHT, TAU_LEFT,
  LARGEST, ALIVE, LEAVING, THETA_STAGE, RIGHT_STAGE, LEFT_STAGE, SIN_STAGE, COS_STAGE,
  U_V, U_THETA, HELD_V, HELD_THETA, RIGHT_NEW, LEFT_NEW,
- X_D, Y_D, THETA_D, NOISE_X, NOISE_Y, NOISE_THETA) = range(48)
-ACC = 48  # rows ACC + 0..4: the RK4 sum of the stages' derivatives
-MODEL = 53  # rows MODEL + 0..9: the lane's robot constants (derivative's model)
-SUMS = 63  # rows SUMS + S_* hold metrics.SUM_SIZE's accumulators
+ X_D, Y_D, THETA_D, SIN_D, COS_D, X_R, Y_R, THETA_R, SIN_R, COS_R,
+ NOISE_X, NOISE_Y, NOISE_THETA, K_LAT) = range(56)
+ACC = 56  # rows ACC + 0..4: the RK4 sum of the stages' derivatives
+MODEL = 61  # rows MODEL + 0..9: the lane's robot constants (derivative's model)
+SUMS = 71  # rows SUMS + S_* hold metrics.SUM_SIZE's accumulators
 ROWS = SUMS + SUM_SIZE
 _GAIN_ROWS = (KP1, KI1, KD1, KP2, KI2, KD2)
 _STATE_ROWS = (X, Y, THETA, OMEGA_RIGHT, OMEGA_LEFT)
 _DIVERGENCE_SQUARED = DIVERGENCE_DISTANCE * DIVERGENCE_DISTANCE
 # The kernel's arrays (and three scalars), one structure: per scenario s the reference ref[s]
-# (3, steps), noise[s] (steps, 3), start state, robot and controller packing, distance-error
-# mode, delay, sensing switch, plant limit and saturation threshold; the gains (N, 6); the
+# (5, steps: x, y, theta and theta's sin and cos), noise[s] (steps, 3), start state, robot and
+# controller packing, distance-error mode, delay, sensing switch, plant limit, saturation
+# threshold, reference_time compensation and settle indices (sample, control step); the gains
+# (N, 6 or 7: columns 0-5 are read) and the k_lat of every pair lateral_gains[s, c]; the
 # (scenario, candidate) pairs and the blocks' first pair and size; the outputs sums[s, c],
 # diverged_index[s, c] and rerun[s, c].
 BlockInputs = namedtuple('BlockInputs', (
     'gains', 'pair_scenario', 'pair_candidate', 'block_start', 'block_size', 'ref', 'noise',
     'initial', 'params', 'settings', 'modes', 'delays', 'sensing', 'tau_max', 'saturation_limit',
-    'h', 'substeps', 'n_steps', 'sums', 'diverged_index', 'rerun'))
+    'compensate', 'settle', 'lateral_gains', 'h', 'substeps', 'n_steps', 'sums',
+    'diverged_index', 'rerun'))
 use_source_keyed_numba_cache()  # before the first cached kernel below is made
 
 
@@ -131,11 +140,12 @@ def derivative_ideal(sin_theta, cos_theta, omega_right, omega_left, tau_right, t
 
 
 @njit(cache=True, error_model='numpy')
-def write_lane(w, i, out_sums, k, substeps):
+def write_lane(w, i, out_sums, k, substeps, settle_step):
     """Copy lane ``i``'s sums into ``out_sums`` as ``_episode`` leaves them at sample ``k``."""
     for f in range(SUM_SIZE):
         out_sums[f] = w[SUMS + f, i]
     out_sums[S_APPLIED] = float(k * substeps)
+    out_sums[S_SETTLED_STEPS] = float(max(0, k * substeps - settle_step))  # from settle_step
     out_sums[S_PREVIOUS_RIGHT] = w[TAU_RIGHT, i]
     out_sums[S_PREVIOUS_LEFT] = w[TAU_LEFT, i]
 
@@ -146,6 +156,7 @@ def retire(w, i, history, start_pose):
     w[ALIVE, i] = 0.0
     for f in range(6):
         w[_GAIN_ROWS[f], i] = 0.0
+    w[K_LAT, i] = 0.0
     for f in range(5):
         w[_STATE_ROWS[f], i] = start_pose[f]
     for f in range(INTEGRAL_V, DERIVATIVE_THETA + 1):
@@ -198,7 +209,7 @@ def block_switches(inputs, scenario):
 
     ``(along_mode, signed, delay, sensed, plant_limit, saturated_at, limit, conditional, back,
     filter_time_constant, filtered, plain_pid, clip_plant, denominator, inverse_denominator,
-    ideal)``.
+    ideal, compensate, settle_sample, settle_step)``.
     """
     mode = inputs.modes[scenario]
     plant_limit = inputs.tau_max[scenario]
@@ -217,18 +228,28 @@ def block_switches(inputs, scenario):
             inputs.sensing[scenario], plant_limit, saturated_at, limit,
             limit > 0.0 and strategy == AW_CONDITIONAL,
             limit > 0.0 and strategy == AW_BACK_CALCULATION, filter_time_constant, filtered,
-            plain_pid, clip_plant, denominator, 1.0 / denominator, ideal)
+            plain_pid, clip_plant, denominator, 1.0 / denominator, ideal,
+            inputs.compensate[scenario], inputs.settle[scenario, 0], inputs.settle[scenario, 1])
 
 
 @njit(error_model='numpy', inline='always')
 def start_lanes(w, inputs, lanes, start, real):
-    """Put each lane's gains, back-calculation gains, start state and robot constants in ``w``."""
+    """
+    Put each lane's gains, back-calculation gains, start state and robot constants in ``w``.
+
+    Returns whether any lane has a line of sight (``k_lat > 0``).
+    """
     h = inputs.h
+    lateral = False
     for i in range(BLOCK):
         s = lanes[i]
-        g = inputs.gains[inputs.pair_candidate[start + min(i, real - 1)]]
+        c = inputs.pair_candidate[start + min(i, real - 1)]
+        g = inputs.gains[c]
         for f in range(6):
             w[_GAIN_ROWS[f], i] = g[f]
+        k_lat = inputs.lateral_gains[s, c]
+        w[K_LAT, i] = k_lat
+        lateral = lateral or k_lat > 0.0
         tracking = inputs.settings[s, C_TRACKING]
         w[BACK_V, i] = back_calculation_gain(g[0], g[1], g[2], tracking, h)
         w[BACK_THETA, i] = back_calculation_gain(g[3], g[4], g[5], tracking, h)
@@ -242,22 +263,7 @@ def start_lanes(w, inputs, lanes, start, real):
         for f in range(10):
             w[MODEL + f, i] = model[f]
         w[ALIVE, i] = 1.0
-
-
-@njit(error_model='numpy', inline='always')
-def fill_reference(w, ref, lanes, scenario, uniform, j):
-    """Put each lane's reference pose of step ``j`` in ``w``."""
-    if uniform:
-        x_d, y_d, theta_d = ref[scenario, 0, j], ref[scenario, 1, j], ref[scenario, 2, j]
-        for i in range(BLOCK):
-            w[X_D, i] = x_d
-            w[Y_D, i] = y_d
-            w[THETA_D, i] = theta_d
-    else:
-        for i in range(BLOCK):
-            w[X_D, i] = ref[lanes[i], 0, j]
-            w[Y_D, i] = ref[lanes[i], 1, j]
-            w[THETA_D, i] = ref[lanes[i], 2, j]
+    return lateral
 
 
 @njit(error_model='numpy', inline='always')
@@ -326,7 +332,8 @@ def sensed_errors(w, seen, along_mode, signed):
     Put ``e_theta`` and ``e_d`` of the pose the controller sees in ``w``.
 
     That pose is the delay line's row ``seen`` (the true pose ``delay`` steps ago, with its
-    sin and cos) plus this step's noise. The sin and cos of the seen angle are the row's
+    sin and cos) plus this step's noise, against the controller's reference (the ``*_R``
+    rows, ``fast_converge.fill_reference``). The sin and cos of the seen angle are the row's
     turned by the yaw noise; a lane with a noise beyond ``NEAR / 2`` calls ``sincos``, lane by
     lane.
     """
@@ -335,9 +342,9 @@ def sensed_errors(w, seen, along_mode, signed):
             theta = seen[2, i] + w[NOISE_THETA, i]
             size = abs(theta)  # no sincos, but wrap needs |theta| < 1e15
             w[LARGEST, i] = size if size > w[LARGEST, i] else w[LARGEST, i]
-            error_x = w[X_D, i] - (seen[0, i] + w[NOISE_X, i])
-            error_y = w[Y_D, i] - (seen[1, i] + w[NOISE_Y, i])
-            w[SEEN_THETA, i] = wrap(w[THETA_D, i] - theta)
+            error_x = w[X_R, i] - (seen[0, i] + w[NOISE_X, i])
+            error_y = w[Y_R, i] - (seen[1, i] + w[NOISE_Y, i])
+            w[SEEN_THETA, i] = wrap(w[THETA_R, i] - theta)
             w[SEEN_D, i] = math.sqrt(error_x * error_x + error_y * error_y)
     else:
         far = 0
@@ -345,17 +352,17 @@ def sensed_errors(w, seen, along_mode, signed):
             noise_theta = w[NOISE_THETA, i]
             theta = seen[2, i] + noise_theta
             sin_theta, cos_theta = turn(seen[3, i], seen[4, i], theta - seen[2, i])
-            error_x = w[X_D, i] - (seen[0, i] + w[NOISE_X, i])
-            error_y = w[Y_D, i] - (seen[1, i] + w[NOISE_Y, i])
-            w[SEEN_THETA, i] = wrap(w[THETA_D, i] - theta)
+            error_x = w[X_R, i] - (seen[0, i] + w[NOISE_X, i])
+            error_y = w[Y_R, i] - (seen[1, i] + w[NOISE_Y, i])
+            w[SEEN_THETA, i] = wrap(w[THETA_R, i] - theta)
             w[SEEN_D, i] = error_x * cos_theta + error_y * sin_theta
             far += 0 if abs(noise_theta) <= NEAR / 2.0 else 1
         if far > 0:
             for i in range(BLOCK):
                 theta = seen[2, i] + w[NOISE_THETA, i]
                 sin_theta, cos_theta = sincos(theta)
-                error_x = w[X_D, i] - (seen[0, i] + w[NOISE_X, i])
-                error_y = w[Y_D, i] - (seen[1, i] + w[NOISE_Y, i])
+                error_x = w[X_R, i] - (seen[0, i] + w[NOISE_X, i])
+                error_y = w[Y_R, i] - (seen[1, i] + w[NOISE_Y, i])
                 near = abs(w[NOISE_THETA, i]) <= NEAR / 2.0
                 along = error_x * cos_theta + error_y * sin_theta
                 w[SEEN_D, i] = w[SEEN_D, i] if near else along
@@ -363,8 +370,8 @@ def sensed_errors(w, seen, along_mode, signed):
                 w[LARGEST, i] = size if size > w[LARGEST, i] else w[LARGEST, i]
         if not along_mode:
             for i in range(BLOCK):
-                error_x = w[X_D, i] - (seen[0, i] + w[NOISE_X, i])
-                error_y = w[Y_D, i] - (seen[1, i] + w[NOISE_Y, i])
+                error_x = w[X_R, i] - (seen[0, i] + w[NOISE_X, i])
+                error_y = w[Y_R, i] - (seen[1, i] + w[NOISE_Y, i])
                 w[SEEN_D, i] = distance_error(error_x, error_y, w[SEEN_D, i], True)
 
 
@@ -387,7 +394,7 @@ def leaving_lanes(w):
 
 
 @njit(error_model='numpy', inline='always')
-def retire_leaving(w, history, inputs, lanes, start, real, k):
+def retire_leaving(w, history, inputs, lanes, start, real, k, settle_step):
     """Copy the leaving lanes' results out (at sample ``k``; a rerun past the sincos range)."""
     for i in range(BLOCK):
         if w[LEAVING, i] != 0.0:
@@ -397,23 +404,23 @@ def retire_leaving(w, history, inputs, lanes, start, real, k):
                 if w[LARGEST, i] > SINCOS_LIMIT:
                     inputs.rerun[s, c] = True
                 inputs.diverged_index[s, c] = k
-                write_lane(w, i, inputs.sums[s, c], k, inputs.substeps)
+                write_lane(w, i, inputs.sums[s, c], k, inputs.substeps, settle_step)
             retire(w, i, history, inputs.initial[lanes[i]])
 
 
 @njit(error_model='numpy', inline='always')
-def write_survivors(w, inputs, start, real):
+def write_survivors(w, inputs, start, real, settle_step):
     """Copy the results of the lanes alive at the end (``real`` of them are pairs)."""
     for i in range(real):
         if w[ALIVE, i] != 0.0:
             s, c = inputs.pair_scenario[start + i], inputs.pair_candidate[start + i]
             inputs.diverged_index[s, c] = -1
-            write_lane(w, i, inputs.sums[s, c], inputs.n_steps, inputs.substeps)
+            write_lane(w, i, inputs.sums[s, c], inputs.n_steps, inputs.substeps, settle_step)
 
 
 @njit(error_model='numpy', inline='always')
-def add_sample(w):
-    """``accumulate_sample`` and ``accumulate_distance_error`` of every lane."""
+def add_sample(w, settled):
+    """``accumulate_sample`` (``settled``: ``k >= settle_sample``) and its distance error."""
     for i in range(BLOCK):
         error_x = w[ERROR_X, i]
         error_y = w[ERROR_Y, i]
@@ -434,6 +441,18 @@ def add_sample(w):
         w[SUMS + S_SIGN_CHANGES, i] = changes + 1.0 if changed else changes
         w[SUMS + S_PREVIOUS_DISTANCE, i] = (distance if distance != 0.0
                                             else previous)
+        cross = -error_x * w[SIN_D, i] + error_y * w[COS_D, i]  # control.cross_track_error
+        w[SUMS + S_CROSS_SQUARED, i] += cross * cross
+        size = abs(cross)
+        largest = w[SUMS + S_CROSS_MAX, i]
+        w[SUMS + S_CROSS_MAX, i] = size if size > largest else largest
+    if settled:
+        for i in range(BLOCK):
+            error_x = w[ERROR_X, i]
+            error_y = w[ERROR_Y, i]
+            distance = error_x * error_x + error_y * error_y
+            largest = w[SUMS + S_SETTLED_DISTANCE, i]
+            w[SUMS + S_SETTLED_DISTANCE, i] = distance if distance > largest else largest
 
 
 @njit(error_model='numpy', inline='always')
@@ -566,7 +585,7 @@ def mix_and_clamp(w, limit, conditional, back):
 
 
 @njit(error_model='numpy', inline='always')
-def apply_torques(w, clip_plant, plant_limit, later, saturated_at):
+def apply_torques(w, clip_plant, plant_limit, later, saturated_at, settled):
     """Apply the plant's limit (if ``clip_plant``) to ``*_NEW``; ``accumulate_torques``."""
     for i in range(BLOCK):
         tau_right = w[RIGHT_NEW, i]
@@ -586,6 +605,8 @@ def apply_torques(w, clip_plant, plant_limit, later, saturated_at):
         w[SUMS + S_PEAK, i] = peak if peak > largest else largest
         if saturated_at > 0.0 and peak >= saturated_at:
             w[SUMS + S_SATURATED, i] += 1.0
+            if settled:
+                w[SUMS + S_SETTLED_SATURATED, i] += 1.0
         w[TAU_RIGHT, i] = tau_right
         w[TAU_LEFT, i] = tau_left
 
