@@ -67,8 +67,8 @@ SINCOS_LIMIT = 1.0e6  # rad; 2^20 pi/2 is 1.65e6
 NEAR = 2.0 ** -5  # rad: turn's range
 # atan. libm's atan is a call too (see sincos), so fdlibm's s_atan.c (FreeBSD msun): its
 # intervals of |x| (bounds _ATAN_BOUNDS: 7/16, 11/16, 19/16, 39/16), where atan(|x|) =
-# atan(c) + atan(t) with c = 0, 1/2, 1, 3/2, inf; each reduction t is (p |x| - q) / (r + s |x|)
-# with the interval's p, q, r, s (fdlibm's operations, each rounded as there), atan(c) as the
+# atan(c) + atan(t) with c = 0, 1/2, 1, 3/2, inf; each reduction t is (p |x| - q) / (p + q |x|)
+# with the interval's p, q (fdlibm's operations, each rounded as there), atan(c) as the
 # double-double _ATAN_HI + _ATAN_LO, then its odd polynomial in t (the Horner steps fused).
 _ATAN_BOUNDS = (0.4375, 0.6875, 1.1875, 2.4375)
 _ATAN_HI = (4.63647609000806093515e-01, 7.85398163397448278999e-01,
@@ -180,11 +180,12 @@ def atan(x):
     """
     Return the arctangent within an ulp of libm's: fdlibm's, selects for its branches.
 
-    The five intervals' reductions are one formula ``t = (p a - q) / (r + s a)`` of ``a =
-    |x|``: ``(1, 0, 1, 0)`` gives ``a``, ``(2, 1, 2, 1)`` ``(2a - 1) / (2 + a)``, ``(1, 1, 1,
-    1)`` ``(a - 1) / (1 + a)``, ``(1, 1.5, 1, 1.5)`` ``(a - 1.5) / (1 + 1.5 a)``, ``(0, 1, 0,
-    1)`` ``-1 / a``; with ``atan(c)`` 0 the first interval's ``hi - ((t S - lo) - t)`` is
-    fdlibm's ``t - t S`` exactly. The sign is ``x``'s (``-0`` stays ``-0``); NaN stays NaN.
+    The five intervals' reductions are one formula ``t = (p a - q) / (p + q a)`` of ``a =
+    |x|`` with selected ``(p, q)``: ``(1, 0)`` gives ``a``, ``(2, 1)`` ``(2a - 1) / (2 + a)``,
+    ``(1, 1)`` ``(a - 1) / (1 + a)``, ``(1, 1.5)`` ``(a - 1.5) / (1 + 1.5 a)``, ``(0, 1)`` ``-1 /
+    a``, each rounded as fdlibm's; with ``atan(c)`` 0 the first interval's ``hi - ((t S - lo) -
+    t)`` is fdlibm's ``t - t S`` exactly. The sign is ``x``'s (``-0`` stays ``-0``); NaN stays
+    NaN.
     """
     a = abs(x)
     first = a < _ATAN_BOUNDS[0]
@@ -193,13 +194,11 @@ def atan(x):
     fourth = a < _ATAN_BOUNDS[3]
     p = 1.0 if first else (2.0 if second else (1.0 if fourth else 0.0))
     q = 0.0 if first else (1.0 if third else (1.5 if fourth else 1.0))
-    r = 1.0 if first else (2.0 if second else (1.0 if fourth else 0.0))
-    s = 0.0 if first else (1.0 if third else (1.5 if fourth else 1.0))
     hi = 0.0 if first else (_ATAN_HI[0] if second else (
         _ATAN_HI[1] if third else (_ATAN_HI[2] if fourth else _ATAN_HI[3])))
     lo = 0.0 if first else (_ATAN_LO[0] if second else (
         _ATAN_LO[1] if third else (_ATAN_LO[2] if fourth else _ATAN_LO[3])))
-    t = (p * a - q) / (r + s * a)
+    t = (p * a - q) / (p + q * a)
     z = t * t
     w = z * z
     odd = z * fma(w, fma(w, fma(w, fma(w, fma(w, _AT[10], _AT[8]), _AT[6]), _AT[4]), _AT[2]),
