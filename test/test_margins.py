@@ -21,8 +21,9 @@ import math
 import control
 from diffdrive_pid.core.model import RobotParams, state_derivative
 from diffdrive_pid.core.scenario import load_scenario, merge, scenario_from_dict
-from diffdrive_pid.tuning.margins import (batch_min_margins, loop_margins, loop_plants, margins_of,
-                                          margins_record, min_margins, PHASE_CROSSOVER_FLOOR,
+from diffdrive_pid.tuning.margins import (batch_min_margins, closed_loop_pole_modulus,
+                                          loop_margins, loop_plants, margins_of, margins_record,
+                                          min_margins, path_speed, PHASE_CROSSOVER_FLOOR,
                                           pid_loop, pid_loop_polynomials, pid_polynomials)
 import numpy as np
 import pytest
@@ -42,15 +43,30 @@ def zoh_plant(b, a, h, z):
     return b * (h / (a * (z - 1.0)) - 1.0 / a ** 2 + (z - 1.0) / (a ** 2 * (z - pole)))
 
 
+def zoh_integrated_plant(b, a, h, z):
+    """
+    ZOH of ``b / (s^2 (s + a))`` at ``z``: ``(1 - 1/z) Z{b / (s^3 (s + a))}`` by partial fractions.
+
+    ``b/(s^3 (s+a)) = b (1/(a s^3) - 1/(a^2 s^2) + 1/(a^3 s) - 1/(a^3 (s+a)))``; with ``a = 0``
+    the ZOH of ``b/s^3``, ``b h^3 (z^2 + 4 z + 1) / (6 (z - 1)^3)``.
+    """
+    if a == 0.0:
+        return b * h ** 3 * (z * z + 4.0 * z + 1.0) / (6.0 * (z - 1.0) ** 3)
+    pole = math.exp(-a * h)
+    return b * (h ** 2 * (z + 1.0) / (2.0 * a * (z - 1.0) ** 2) - h / (a ** 2 * (z - 1.0))
+                + 1.0 / a ** 3 - (z - 1.0) / (a ** 3 * (z - pole)))
+
+
 def pid_response(kp, ki, kd, h, tf, z):
     """Evaluate the core's PID at ``z``: ``kp + ki h z/(z-1) + kd (z-1)/((tf+h) z - tf)``."""
     return kp + ki * h * z / (z - 1.0) + kd * (z - 1.0) / ((tf + h) * z - tf)
 
 
-def loop_response(theta, b, a, kp, ki, kd, h, tf=0.0, delay=0):
-    """``L(e^{j theta})`` in closed form, ``theta = w h``."""
+def loop_response(theta, b, a, kp, ki, kd, h, tf=0.0, delay=0, lateral=0.0):
+    """``L(e^{j theta})`` in closed form, ``theta = w h``; ``lateral``: ``G (1 + lateral/s)``."""
     z = np.exp(1j * np.asarray(theta, dtype=float))
-    return pid_response(kp, ki, kd, h, tf, z) * z ** (-delay) * zoh_plant(b, a, h, z)
+    plant = zoh_plant(b, a, h, z) + lateral * zoh_integrated_plant(b, a, h, z)
+    return pid_response(kp, ki, kd, h, tf, z) * z ** (-delay) * plant
 
 
 def crossings(function, low, high, points=20001):
@@ -62,10 +78,10 @@ def crossings(function, low, high, points=20001):
                      for i in change])
 
 
-def reference_margins(b, a, kp, ki, kd, h, tf=0.0, delay=0):
+def reference_margins(b, a, kp, ki, kd, h, tf=0.0, delay=0, lateral=0.0):
     """Gain and phase margins by brentq on the closed form, python-control's selection rules."""
     def response(theta):
-        return loop_response(theta, b, a, kp, ki, kd, h, tf, delay)
+        return loop_response(theta, b, a, kp, ki, kd, h, tf, delay, lateral)
 
     low, high = PHASE_CROSSOVER_FLOOR * math.pi, math.pi * (1.0 - 1e-9)
     gain_thetas = crossings(lambda t: np.abs(response(t)) - 1.0, 1e-7, high)
@@ -411,3 +427,122 @@ def test_crossover_margins_are_python_controls_stability_margins():
             np.testing.assert_array_equal(ours, np.asarray(theirs, dtype=float))
         checked += len(mine[1])
     assert checked > 20  # loops with gain crossovers were compared
+
+
+# The lateral loop of line of sight (k_lat): the azimuth plant times (1 + k_lat v / s).
+
+def scenario_with(preset='default', shape='circle', **sections):
+    return scenario_from_dict(merge(load_scenario(preset, None, shape).to_dict(), sections))
+
+
+def test_the_lateral_plant_is_the_textbook_zoh_of_the_whole_plant():
+    """ZOH of b (s + c)/(s^2 (s + a)) = ZOH[b/(s (s + a))] + c ZOH[b/(s^2 (s + a))]."""
+    h = 0.01
+    z = np.exp(1j * np.array([0.01, 0.1, 0.7, 2.0, 3.0]))
+    for b, a, lateral in ((121.2, 6.97, 3.0), (2.0, 0.0, 0.5), (14.3, 1.5, 20.0)):
+        num, den = pid_loop_polynomials(b, a, 1.0, 0.0, 0.0, h, lateral=lateral)
+        expected = zoh_plant(b, a, h, z) + lateral * zoh_integrated_plant(b, a, h, z)
+        np.testing.assert_allclose(np.polyval(num, z) / np.polyval(den, z), expected,
+                                   rtol=1e-7)
+        assert len(den) == 4  # three plant poles: two at z = 1, nothing cancelled
+
+
+@pytest.mark.parametrize('b, a, kp, ki, kd, h, tf, delay, lateral', [
+    (121.2, 6.97, 7.919, 47.22, 0.3977, 0.01, 0.0, 0, 3.0),
+    (121.2, 6.97, 7.919, 47.22, 0.3977, 0.01, 0.0, 0, 8.0),
+    (121.2, 6.97, 1.052, 2.288, 0.1164, 0.01, 0.02, 1, 0.8),
+    (2.0, 0.0, 4.0, 0.5, 1.0, 0.05, 0.0, 2, 0.3),
+])
+def test_lateral_margins_match_brentq_on_the_closed_form(b, a, kp, ki, kd, h, tf, delay,
+                                                         lateral):
+    expected = reference_margins(b, a, kp, ki, kd, h, tf, delay, lateral)
+    result = margins_of(pid_loop(b, a, kp, ki, kd, h, tf=tf, delay=delay, lateral=lateral))
+    assert expected['gain_crossings'] == 1
+    for key in ('gain_margin', 'phase_crossover_rad_s', 'phase_margin_deg', 'crossover_rad_s'):
+        assert result[key] == pytest.approx(expected[key], rel=1e-5), key
+    assert result['delay_margin_s'] == pytest.approx(
+        math.radians(expected['phase_margin_deg']) / expected['crossover_rad_s'], rel=1e-5)
+
+
+@pytest.mark.parametrize('preset', ['default', 'realistic'])
+@pytest.mark.parametrize('gains', [SMALL, PAPER_ABC, [3.127, 4.021, 0.8103, 1.052, 2.288, 0.1164]])
+def test_k_lat_zero_gives_todays_margins_exactly(preset, gains):
+    scenario = load_scenario(preset)
+    today = loop_margins(scenario, gains)
+    assert loop_margins(scenario, [*gains, 0.0]) == today
+    assert today['azimuth']['lateral_crossover_rad_s'] == 0.0
+    # six gains take the scenario's lateral_gain; a seventh overrides it
+    steered = scenario_with(preset, controller={'lateral_gain': 2.0})
+    assert loop_margins(steered, [*gains, 0.0]) == today
+    assert loop_margins(steered, gains) == loop_margins(scenario, [*gains, 2.0])
+    assert loop_margins(steered, gains) != today
+    assert closed_loop_pole_modulus(steered, gains) == closed_loop_pole_modulus(
+        scenario, [*gains, 2.0])
+
+
+def test_the_path_speed_is_the_largest_reference_speed():
+    circle = scenario_with(trajectory={'v': 0.7})
+    assert path_speed(circle) == pytest.approx(0.7, rel=1e-12)
+    sine = load_scenario(shape='sine')
+    assert path_speed(sine) == pytest.approx(math.sqrt(1.0 + (2.0 * math.pi / 5.0) ** 2),
+                                             rel=1e-12)  # at t = 0, x_d = t, y_d = sin(.)
+    for scenario, speed in ((circle, 0.7), (sine, path_speed(sine))):
+        b_th, a_th = loop_plants(scenario)['azimuth']
+        azimuth = loop_margins(scenario, [*SMALL, 1.5])['azimuth']
+        expected = margins_of(pid_loop(b_th, a_th, 5.0, 0.0, 0.5, scenario.control_dt,
+                                       lateral=1.5 * speed))
+        assert azimuth['phase_margin_deg'] == pytest.approx(expected['phase_margin_deg'],
+                                                            rel=1e-12)
+        assert azimuth['lateral_crossover_rad_s'] == pytest.approx(1.5 * speed, rel=1e-12)
+        assert loop_margins(scenario, [*SMALL, 1.5])['velocity'] == loop_margins(
+            scenario, SMALL)['velocity']  # the distance loop is unchanged
+
+
+def test_the_lateral_loop_costs_phase_as_k_lat_grows():
+    scenario = load_scenario('default')
+    gains = [41.40, 193.74, 2.948, 7.919, 47.22, 0.3977]  # the rule's PID on the circle
+    phases = [loop_margins(scenario, [*gains, k])['azimuth']['phase_margin_deg']
+              for k in (0.0, 0.5, 2.0, 5.0, 10.0)]
+    assert all(later < earlier for earlier, later in zip(phases, phases[1:]))
+    crossover = loop_margins(scenario, gains)['azimuth']['crossover_rad_s']
+    # at k_lat v well below the crossover the zero costs about atan(k_lat v / w_c) of phase
+    lost = phases[0] - loop_margins(scenario, [*gains, 0.5])['azimuth']['phase_margin_deg']
+    assert lost == pytest.approx(math.degrees(math.atan(0.5 / crossover)), rel=0.3)
+
+
+@pytest.mark.parametrize('lateral_gain', [0.5, 1.0, 2.0, 3.0])
+def test_the_linearised_lateral_mode_is_how_fast_the_episode_returns_to_the_path(lateral_gain):
+    """
+    The slowest pole of the closed azimuth loop with k_lat is the lateral mode, near -k_lat v.
+
+    The model's episode (nonlinear, coupled, RK4) started 2 cm beside the circle returns to
+    it at that rate: the loop the margins are computed on is the one the robot has.
+    """
+    from diffdrive_pid.core.episode import EpisodeRunner
+    from diffdrive_pid.tuning.margins import loop_arguments
+    gains = [41.40, 193.74, 2.948, 7.919, 47.22, 0.3977, lateral_gain]  # the rule's PID
+    scenario = load_scenario('default', shape='circle')
+    b, a, kp, ki, kd, h, tf, delay, lateral = dict(loop_arguments(scenario, gains))['azimuth']
+    assert lateral == pytest.approx(lateral_gain * scenario.trajectory.v)
+    num, den = pid_loop_polynomials(b, a, kp, ki, kd, h, tf, delay, lateral)
+    rates = -np.log(np.abs(np.roots(np.polyadd(den, num)))) / h
+    slowest = float(rates.min())
+    assert slowest == pytest.approx(lateral, rel=0.02)
+    assert np.sort(rates)[1] > 3.0 * slowest  # the azimuth modes are far faster
+    offset = scenario_with(initial_offset={'y': 0.02})
+    traces = EpisodeRunner(offset).run([gains], traces=True).traces
+    cross = (-traces['e_x'][0] * np.sin(traces['theta_d'][0])
+             + traces['e_y'][0] * np.cos(traces['theta_d'][0]))
+    t = traces['t'][0]
+    window = (t > 0.5) & (t < 2.0)
+    decay = -np.polyfit(t[window], np.log(np.abs(cross[window])), 1)[0]
+    assert decay == pytest.approx(slowest, rel=0.05)  # measured: within 0.5 %
+
+
+def test_bad_lateral_gains_are_value_errors():
+    scenario = load_scenario('default')
+    for gains in (SMALL[:5], [*SMALL, 1.0, 1.0], [*SMALL, -1.0], [*SMALL, math.nan]):
+        with pytest.raises(ValueError):
+            loop_margins(scenario, gains)
+    with pytest.raises(ValueError):
+        pid_loop_polynomials(1.0, 0.0, 1.0, 0.0, 0.0, 0.01, lateral=-0.5)

@@ -98,6 +98,14 @@ def test_mujoco_simulator_refuses_a_bad_plant_parameter():
     assert 'Traceback' not in result.stderr
 
 
+def test_mujoco_simulator_has_the_contact_parameter_and_refuses_an_unknown_contact():
+    result = subprocess.run([sys.executable, '-m', 'diffdrive_pid', 'mujoco_simulator',
+                             '--ros-args', '-p', 'plant.contact:=soft'],
+                            capture_output=True, text=True, timeout=60)
+    assert result.returncode == 2
+    assert 'plant.contact' in result.stderr and 'Traceback' not in result.stderr
+
+
 def test_a_running_mujoco_simulator_rejects_a_timestep_that_does_not_divide(client):
     simulator = [n for n in client.executor.get_nodes() if n.get_name() == 'simulator'][0]
     result = simulator.set_parameters([Parameter('plant.timestep', value=0.003)])[0]

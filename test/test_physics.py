@@ -144,6 +144,8 @@ def test_mujoco_writes_no_log_into_the_working_directory(tmp_path, monkeypatch):
     ({'plant': {'mjcf': '/nonexistent/robot.xml'}}, 'no such file'),
     ({'robot': {'m': 3.0}}, 'robot.m = mc + 2 mw'),
     ({'robot': {'centripetal': False}}, 'no MuJoCo counterpart'),
+    ({'plant': {'mjcf': '/nonexistent/robot.xml', 'contact': 'default'}},
+     'is for the generated MJCF'),
 ])
 def test_bad_plants_are_usage_errors(sections, message):
     with pytest.raises(UsageError, match=re.escape(message)):
@@ -177,6 +179,7 @@ def test_a_user_mjcf_is_checked_for_its_names(tmp_path):
     ('plant: {timestep: 0.003}\n', 'plant.timestep (0.003 s) must divide'),
     ('plant: {mjcf: missing.xml}\n', "plant.mjcf: 'missing.xml': no such file"),
     ('plant: {left_actuator: nope}\n', "plant.left_actuator 'nope' is not an actuator"),
+    ('plant: {contact: soft}\n', 'plant.contact'),
 ])
 def test_evaluate_on_a_bad_plant_says_one_line_and_exits_2(tmp_path, config, message):
     path = tmp_path / 'config.yaml'
@@ -209,3 +212,35 @@ def test_evaluate_on_mujoco_prints_the_mujoco_record():
     assert record['mse'] == pytest.approx(expected['mse'], rel=1e-12)
     model = EpisodeRunner(load_scenario()).run([ROBUST]).record(0)
     assert record['mse'] != model['mse']
+
+
+def test_the_default_contact_variant_is_mujocos_own_contact_on_the_same_robot():
+    robot = load_scenario().robot
+    assert robot_mjcf(robot, 0.001) == robot_mjcf(robot, 0.001, 'stiff')
+    stiff = mujoco.MjModel.from_xml_string(robot_mjcf(robot, 0.001, 'stiff'))
+    soft = mujoco.MjModel.from_xml_string(robot_mjcf(robot, 0.001, 'default'))
+    plain = mujoco.MjModel.from_xml_string('<mujoco><worldbody/></mujoco>')  # MuJoCo's own
+    for name in ('impratio', 'cone', 'noslip_iterations'):
+        assert getattr(soft.opt, name) == getattr(plain.opt, name), name
+        assert getattr(stiff.opt, name) != getattr(plain.opt, name), name
+    wheel = mujoco.mj_name2id(soft, mujoco.mjtObj.mjOBJ_GEOM, 'right_wheel_contact')
+    np.testing.assert_allclose(soft.geom_solref[wheel], [0.02, 1.0])
+    np.testing.assert_allclose(soft.geom_solimp[wheel][:3], [0.9, 0.95, 0.001])
+    np.testing.assert_allclose(stiff.geom_solref[wheel], [0.002, 1.0])
+    for name in ('body_mass', 'body_inertia', 'body_pos', 'geom_size', 'geom_friction',
+                 'dof_damping', 'actuator_gear'):
+        np.testing.assert_array_equal(getattr(soft, name), getattr(stiff, name), err_msg=name)
+    assert soft.opt.integrator == stiff.opt.integrator and soft.opt.timestep == 0.001
+    scenario = scenario_with(plant={'contact': 'default'})
+    assert MujocoModel(scenario).model.opt.impratio == plain.opt.impratio
+    with pytest.raises(UsageError, match='unknown plant.contact'):
+        robot_mjcf(robot, 0.001, 'soft')
+
+
+def test_with_default_contact_the_wheels_creep_away_from_the_model():
+    from diffdrive_pid.experiments.validation import open_loop, with_contact
+    scenario = load_scenario('default', None, 'circle')
+    stiff = open_loop(scenario, ROBUST).summary()['final_position_difference_m']
+    soft = open_loop(with_contact(scenario, 'default'), ROBUST).summary()[
+        'final_position_difference_m']
+    assert stiff < 0.01 and soft > 0.05  # issue 10: 90-125 mm in 5 s

@@ -104,7 +104,8 @@ def test_the_rule_is_the_baseline_of_each_path(study):
     for shape in ('circle', 'sine'):
         scenario = load_scenario(shape=shape)
         rule = study.rule[shape]
-        assert rule.best_gains == list(rule_gains([scenario]).gains)
+        # the study searches six gains (k_lat the preset's): the rule's six for that loop
+        assert rule.best_gains == list(rule_gains([scenario], lateral_fraction=None).pid_gains)
         assert rule.stable and rule.evaluations == 1
         assert rule.best_cost == EpisodeRunner(scenario).run([rule.best_gains]).cost[0]
 

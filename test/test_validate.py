@@ -18,9 +18,10 @@ import json
 import subprocess
 import sys
 
+from diffdrive_pid.core.metrics import OUTCOMES
 from diffdrive_pid.core.scenario import load_scenario
 from diffdrive_pid.core.scenario_set import load_scenario_set
-from diffdrive_pid.experiments.validation import open_loop
+from diffdrive_pid.experiments.validation import open_loop, with_contact
 from diffdrive_pid.physics import episode_runner
 import pytest
 
@@ -72,6 +73,49 @@ def test_the_report_holds_what_the_code_computes(validation):
            and r['scenario'] == 'robust_default nominal' and r['path'] == 'sine'][0]
     assert row['mujoco']['mse'] == pytest.approx(mujoco['mse'], rel=1e-12)
     assert f'{row["mujoco"]["mse"]:.3e}' in report
+
+
+def test_both_mujoco_variants_run_every_gain_set_with_and_without_k_lat(validation):
+    _, data = validation
+    rows = {(r['gains_label'], r['scenario'], r['path']): r for r in data['closed_loop']}
+    labels = {r['gains_label'] for r in data['closed_loop']}
+    assert {'rule', 'rule, k_lat 0', 'robust-tuned', 'nominal-tuned'} <= labels
+    assert any(label.startswith('robust-tuned, k_lat') for label in labels)
+    for row in data['closed_loop']:
+        for key in ('model', 'mujoco', 'mujoco_default_contact'):
+            assert row[key]['outcome'] in OUTCOMES
+        ratio = row['mse_ratio_default_contact']
+        if not row['model']['diverged'] and not row['mujoco_default_contact']['diverged']:
+            assert ratio == pytest.approx(row['mujoco_default_contact']['mse'] /
+                                          row['model']['mse'], rel=1e-12)
+        assert row['k_lat'] == (row['gains'][6] if len(row['gains']) > 6 else 0.0)
+    for shape in ('circle', 'sine'):
+        rule, plain = rows[('rule', 'default', shape)], rows[('rule, k_lat 0', 'default', shape)]
+        assert rule['k_lat'] > 0.0 and plain['k_lat'] == 0.0
+        assert rule['gains'][:6] == plain['gains'][:6]
+        # the soft contact's creep, open loop: far more than the stiff contact's
+        soft = data['open_loop_default_contact']['robust-tuned'][shape]
+        stiff = data['open_loop']['robust-tuned'][shape]
+        assert soft['final_position_difference_m'] > 3 * stiff['final_position_difference_m']
+        # closed loop on the creeping plant, lateral feedback holds the path
+        assert (rule['mujoco_default_contact']['cross_track_rms'] <
+                plain['mujoco_default_contact']['cross_track_rms'])
+
+
+def test_the_default_contact_rows_are_what_a_fresh_run_gives(validation):
+    output, data = validation
+    report = (output / 'report.md').read_text()
+    row = [r for r in data['closed_loop'] if r['gains_label'] == 'rule'
+           and r['scenario'] == 'robust_default nominal' and r['path'] == 'circle'][0]
+    scenario = with_contact(load_scenario_set('robust_default').nominal[0], 'default')
+    assert scenario.trajectory.shape == 'circle'
+    record = episode_runner(scenario, 'mujoco', threads=1).run([row['gains']]).record(0)
+    assert row['mujoco_default_contact']['mse'] == pytest.approx(record['mse'], rel=1e-12)
+    assert f'{record["mse"]:.3e} ({row["mse_ratio_default_contact"]:.2f})' in report
+    assert 'MuJoCo default contact' in report
+    for name in ('cross_track_circle.png', 'cross_track_sine.png'):
+        assert (output / name).stat().st_size > 1000
+        assert f']({name})' in report
 
 
 def test_open_loop_refuses_diverging_gains():

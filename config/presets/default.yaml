@@ -49,3 +49,4 @@ plant:                     # the MuJoCo plant, used with --plant mujoco (docs/mu
   right_actuator: right_motor   # the wheel motors and the chassis body (base_link, free joint)
   left_actuator: left_motor     # of the MJCF
   chassis_body: chassis
+  contact: stiff           # generated MJCF: stiff (rolls like the model) | default (MuJoCo's soft)

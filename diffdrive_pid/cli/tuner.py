@@ -459,17 +459,19 @@ def rule_warm_start(settings, scenario, scenario_set, options: dict[str, Any], q
     bounds, with a phase margin of at least ``RULE_PHASE_MARGIN`` and the required margins.
     """
     from diffdrive_pid.tuning.rule import rule_gains, rule_line, RULE_PHASE_MARGIN, set_rule_gains
+    # The search is over the six PID gains with k_lat the scenario's: the rule's six for it.
     if scenario_set is not None:
-        rule = set_rule_gains(scenario_set, settings.lower, settings.upper)
+        rule = set_rule_gains(scenario_set, settings.lower, settings.upper,
+                              lateral_fraction=None)
     else:
         required = required_margins(options)
         rule = rule_gains([scenario], settings.lower, settings.upper,
                           max(RULE_PHASE_MARGIN, required['min_phase_margin']),
-                          required['min_delay_margin'])
+                          required['min_delay_margin'], lateral_fraction=None)
     if not quiet:
-        print(f"warm start: the rule's gains {format_gains(rule.gains)} ({rule_line(rule)})",
-              flush=True)
-    settings = replace(settings, warm_start=tuple(rule.gains))
+        print(f"warm start: the rule's gains {format_gains(rule.pid_gains)} "
+              f'({rule_line(rule)})', flush=True)
+    settings = replace(settings, warm_start=tuple(rule.pid_gains))
     settings.check()
     return settings
 

@@ -19,10 +19,12 @@
 
 Tunes ABC (paper budget, ``--seed``) on each path of the default preset and on the scenario
 set (default ``robust_default``), then runs the published, nominal-tuned and robust-tuned
-gains on both plants: the model's torques replayed open loop on MuJoCo (position and heading
-difference), and each gain vector closed loop (MSE, ratio, peak torque, divergence) on the
-default preset and on the set's nominal scenarios. Writes ``report.md``, ``validation.json``
-and figures into the output folder (default ``runs/<date-time>-validate``).
+gains and the rule's (with its lateral gain k_lat and with k_lat 0) on the model and on
+MuJoCo in two variants, stiff contact and MuJoCo's default soft contact (plant.contact): the
+model's torques replayed open loop on MuJoCo (position and heading difference), and each
+gain vector closed loop (MSE, MuJoCo/model ratio, cross-track RMS, outcome, peak torque,
+margins) on the default preset and on the set's nominal scenarios. Writes ``report.md``,
+``validation.json`` and figures into the output folder (default ``runs/<date-time>-validate``).
 """
 
 from __future__ import annotations

@@ -32,6 +32,7 @@ import numpy as np
 DISTANCE_ERROR_MODES = ('signed', 'unsigned', 'along')
 ANTIWINDUP_STRATEGIES = ('none', 'conditional_integration', 'back_calculation')
 DELAY_COMPENSATIONS = ('none', 'reference_time')
+CONTACT_MODELS = ('stiff', 'default')  # plant.contact: the generated MJCF's (docs/mujoco.md)
 LATERAL_GAIN_BOUNDS = (0.0, 20.0)  # k_lat's own search space [1/m] (MODEL.md)
 INITIAL_STATES = ('matched', 'v1', 'rest')
 MAX_SEED = 2 ** 63 - 1
@@ -230,6 +231,8 @@ class PlantParams:
     ``mjcf`` '' means the robot's MJCF generated from ``robot.*``; a user's file names its two
     wheel motors (``right_actuator``, ``left_actuator``) and the chassis body (its frame is
     ``base_link``, with a free joint). ``timestep`` (s) must divide the control step.
+    ``contact`` is the generated MJCF's: ``stiff`` (nearly rigid, so the wheels roll as the
+    model's do) or ``default`` (MuJoCo's own soft contact, where the wheels creep).
     """
 
     mjcf: str = setting('', f"{_MUJOCO_ONLY}the robot's MJCF file",
@@ -241,3 +244,7 @@ class PlantParams:
     left_actuator: str = setting('left_motor', f'{_MUJOCO_ONLY}the left wheel motor in the MJCF')
     chassis_body: str = setting('chassis',
                                 f'{_MUJOCO_ONLY}the chassis body (base_link, a free joint)')
+    contact: str = setting('stiff', f"{_MUJOCO_ONLY}the generated MJCF's contact: stiff "
+                           "(rolls like the model) or default (MuJoCo's soft contact)",
+                           note='; with plant.mjcf, that file sets its own',
+                           choices=CONTACT_MODELS)

@@ -163,7 +163,7 @@ def _problem_parts(task: StudyTask) -> dict[str, Any]:
         problem = RobustProblem.for_set(scenario_set, task.aggregate)
         nominal = list(scenario_set.nominal)
         checks = {'held-out': scenario_set.holdout} if scenario_set.holdout else {}
-        rule = set_rule_gains(scenario_set)
+        rule = set_rule_gains(scenario_set, lateral_fraction=None)  # the six searched
     else:
         scenario = load_scenario(task.preset, shape=task.problem)
         bounds = None  # the algorithms' own: GAIN_BOUNDS, as in the paper
@@ -175,7 +175,7 @@ def _problem_parts(task: StudyTask) -> dict[str, Any]:
                    if s.trajectory.shape == task.problem]
         if holdout:
             checks[f'{HOLDOUT_SET} held-out'] = holdout
-        rule = rule_gains(nominal)
+        rule = rule_gains(nominal, lateral_fraction=None)  # the six searched, k_lat the preset's
     parts = {'problem': problem, 'nominal': nominal, 'bounds': bounds, 'rule': rule,
              'checks': {label: FastRunner(scenarios) for label, scenarios in checks.items()}}
     _CACHE[key] = parts
@@ -208,7 +208,7 @@ def _margins(nominal, gains) -> tuple[bool, float, float]:
 def run_task(task: StudyTask) -> RunRecord:
     """Run one study task in this process and check its best gains."""
     parts = _problem_parts(task)
-    warm = parts['rule'].gains if task.warm_start_rule else None
+    warm = parts['rule'].pid_gains if task.warm_start_rule else None
     settings = study_settings(task.algorithm, task.evaluations, parts['bounds'], warm)
     run = run_optimizer(task.algorithm, parts['problem'], task.seed, settings, task.problem)
     run.stable, run.phase_margin_deg, run.delay_margin_s = _margins(parts['nominal'],
@@ -220,7 +220,7 @@ def run_task(task: StudyTask) -> RunRecord:
 def rule_run(task: StudyTask) -> RunRecord:
     """Score the rule's gains on a task's problem as a one-episode run (the baseline)."""
     parts = _problem_parts(task)
-    gains = [float(g) for g in parts['rule'].gains]
+    gains = [float(g) for g in parts['rule'].pid_gains]
     parts['problem'].evaluate(np.asarray([gains]))  # loads the compiled kernels: not timed
     start = time.perf_counter()
     cost = float(parts['problem'].evaluate(np.asarray([gains]))[0])

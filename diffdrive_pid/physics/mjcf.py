@@ -35,16 +35,20 @@ model's ideal rolling wheel, each measured (docs/mujoco.md):
 - One load-carrying caster at ``2d`` ahead of the axle (each wheel then carries
   ``g (mw + mc/4)``, 5.4 N by default) and an anti-tip caster behind, 2 mm above the floor:
   with both touching they would share the weight with the wheels in a way the model has not.
-- Stiff, nearly rigid contact: ``solref = (2 timestep, 1)``, ``solimp = (0.99, 0.999,
-  0.001)``, elliptic friction cones with ``impratio 100`` and noslip iterations, so the wheels
-  neither sink nor creep; the ``implicitfast`` integrator. MuJoCo's default soft contact lets
-  the wheels slip by 90-125 mm over 5 s.
+- Stiff, nearly rigid contact (``contact='stiff'``, ``plant.contact``'s default):
+  ``solref = (2 timestep, 1)``, ``solimp = (0.99, 0.999, 0.001)``, elliptic friction cones
+  with ``impratio 100`` and noslip iterations, so the wheels neither sink nor creep; the
+  ``implicitfast`` integrator. ``contact='default'`` leaves these contact settings at MuJoCo's
+  defaults (``solref (0.02, 1)``, ``solimp (0.9, 0.95, 0.001)``, pyramidal cones, ``impratio
+  1``, no noslip iterations) and keeps everything else: the second plant variant, in which
+  the soft contact lets the wheels creep (slip by 90-125 mm over 5 s open loop).
 """
 
 from __future__ import annotations
 
 from diffdrive_pid.core.errors import UsageError
 from diffdrive_pid.core.model import RobotParams
+from diffdrive_pid.core.parameters import CONTACT_MODELS
 
 ANTI_TIP_CLEARANCE = 0.002  # m above the floor: it only touches when the robot tips back
 MIN_YAW_INERTIA = 1e-9  # kg m^2: MuJoCo needs a positive inertia where the model's Ic is 0
@@ -72,8 +76,27 @@ def chassis_yaw_inertia(robot: RobotParams) -> float:
     return robot.inertia - robot.mc * robot.d ** 2 - 2 * robot.mw * robot.L ** 2 - 2 * robot.Im
 
 
-def robot_mjcf(robot: RobotParams, timestep: float) -> str:
-    """Return the MJCF (XML text) of ``robot`` with MuJoCo's ``timestep`` [s]."""
+def contact_xml(timestep: float, contact: str = 'stiff') -> tuple[str, str]:
+    """
+    Return the ``<option>`` attributes after the integrator and the ``<default>`` element.
+
+    ``stiff``: the nearly rigid contact of the module doc; ``default``: MuJoCo's own (nothing
+    set). ``UsageError`` for another name.
+    """
+    if contact not in CONTACT_MODELS:
+        raise UsageError(f'unknown plant.contact {contact!r} (known: {", ".join(CONTACT_MODELS)})')
+    if contact == 'default':
+        return '', ''
+    return (f' cone="elliptic" impratio="100"\n          noslip_iterations="{NOSLIP_ITERATIONS}"',
+            f"""
+  <default>
+    <geom solref="{2 * timestep!r} 1" solimp="0.99 0.999 0.001"/>
+  </default>""")
+
+
+def robot_mjcf(robot: RobotParams, timestep: float, contact: str = 'stiff') -> str:
+    """Return the MJCF (XML text) of ``robot`` with MuJoCo's ``timestep`` [s] and ``contact``."""
+    options, defaults = contact_xml(timestep, contact)
     check_representable(robot)
     R, L, d = robot.R, robot.L, robot.d  # noqa: N806 (the paper's symbols)
     ahead = 1.0 if d >= 0 else -1.0
@@ -102,11 +125,7 @@ def robot_mjcf(robot: RobotParams, timestep: float) -> str:
     wheels = wheel('right', -1.0) + wheel('left', 1.0)
     return f"""<mujoco model="diffdrive_pid">
   <compiler angle="radian"/>
-  <option timestep="{timestep!r}" integrator="implicitfast" cone="elliptic" impratio="100"
-          noslip_iterations="{NOSLIP_ITERATIONS}"/>
-  <default>
-    <geom solref="{2 * timestep!r} 1" solimp="0.99 0.999 0.001"/>
-  </default>
+  <option timestep="{timestep!r}" integrator="implicitfast"{options}/>{defaults}
   <worldbody>
     <geom name="floor" type="plane" size="0 0 1" friction="0 0 0" condim="1"/>
     <body name="chassis" pos="0 0 {R!r}">

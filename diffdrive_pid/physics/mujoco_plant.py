@@ -89,6 +89,9 @@ class MujocoModel:
         self.steps = steps_per_control_step(scenario)
         if settings.mjcf:
             path = settings.mjcf
+            if settings.contact != 'stiff':
+                raise UsageError(f'plant.contact: {settings.contact} is for the generated MJCF; '
+                                 f'plant.mjcf {quote(path)} sets its own contact')
             if not os.path.isfile(path):
                 raise UsageError(f'plant.mjcf: {quote(path)}: no such file')
             try:
@@ -98,8 +101,8 @@ class MujocoModel:
                                  f'{_first_line(error)}') from None
             where = f'plant.mjcf {quote(path)}'
         else:
-            self.model = mujoco.MjModel.from_xml_string(robot_mjcf(scenario.robot,
-                                                                   settings.timestep))
+            self.model = mujoco.MjModel.from_xml_string(robot_mjcf(
+                scenario.robot, settings.timestep, settings.contact))
             where = 'the generated MJCF'
         model = self.model
         model.opt.timestep = settings.timestep

@@ -41,6 +41,36 @@ Each is discretised with a zero-order hold at the control period ``h = scenario.
 ``h``. The open loop is ``L(z) = C(z) z^-(d substeps) G(z)`` and the loop is closed with unit
 negative feedback.
 
+The lateral loop (MODEL.md "Converging to the path"): with ``k_lat > 0`` the azimuth loop's
+error is ``e_theta = wrap(theta_d + atan(k_lat n) - theta)``, ``n = -e_x sin theta_d + e_y cos
+theta_d`` (``core.control``). In the path frame of the reference point let ``y`` be the
+robot's offset to the left of the path and ``psi = theta - theta_d`` its heading error; ``n``
+is the left component of ``(e_x, e_y)``, the reference minus the robot, so ``n = -y``, and
+for small errors::
+
+    e_theta = theta_d - atan(k_lat y) - theta  ~  -(psi + k_lat y)
+    dy/dt   = v sin psi                        ~  v psi
+
+(``v`` the path speed; the curvature terms ``omega_d a`` and ``omega_d y`` that couple ``y``
+with the along-track error ``a`` are dropped with the rest of the cross-coupling, ``a`` being
+the distance loop's). In Laplace terms ``y = (v / s) psi``, so ``-e_theta = (1 + k_lat v / s)
+psi``: the plant from the azimuth torque input ``u_theta`` to what the PID sees becomes::
+
+    G2_lat(s) = G2(s) (1 + k_lat v / s) = b_th (s + k_lat v) / (s^2 (s + a_th))
+
+and the azimuth loop broken at its torque input is ``L(s) = C2(s) G2(s) (1 + k_lat v / s)``
+(times the sensing delay), closed with unit negative feedback as before: the lateral loop
+adds an integrator and a zero at ``-k_lat v`` (its crossover, the look-ahead ``1 / k_lat`` at
+speed ``v``), ``atan(k_lat v / w)`` of phase lag at ``w``. ``theta`` and ``y`` are both
+continuous states behind the torques' zero-order hold, so the whole ``G2_lat`` is ZOH-sampled
+(not ``G2``'s ZOH times a discrete integrator). ``k_lat = 0`` is the loop above, computed by
+the same code: today's margins exactly. The speed is ``path_speed``: the largest ``|v_d|``
+over the episode's samples (the circle's ``trajectory.v``; the sine's ``sqrt(1 + (2 pi /
+t_end)^2)``, its speed at ``t = 0``, where ``loop_plants`` linearises too). The largest speed
+gives the largest ``k_lat v``, the most phase lag at the crossover: the worst case of the path
+for the phase and delay margins. A gains vector has 6 entries (``k_lat`` is then the
+scenario's ``controller.lateral_gain``) or 7 (``k_lat`` last).
+
 Margins (``control.stability_margins``): the gain margin as a ratio, chosen as python-control
 chooses it (the phase crossover whose margin is nearest 1 in log: above 1 the gain may grow by
 that factor, below 1 it is a lower margin); the phase margin in degrees at the gain crossover
@@ -75,7 +105,8 @@ STABILITY_TOLERANCE = 1e-9
 # of that multiple root at z = 1 scatters spurious crossings just above it. A real crossing
 # that low only gives a lower gain margin of about 0 anyway. Gain crossovers are all kept.
 PHASE_CROSSOVER_FLOOR = 1e-3
-GAIN_COUNT = 6
+GAIN_COUNT = 6  # the PID pair's gains; a seventh entry is k_lat
+GAIN_COUNTS = (GAIN_COUNT, GAIN_COUNT + 1)
 
 
 def python_control():
@@ -110,11 +141,41 @@ def loop_plants(scenario) -> dict[str, tuple[float, float]]:
     return {'velocity': (b_v, a_v), 'azimuth': (b_th, a_th)}
 
 
-@lru_cache(maxsize=64)
-def _plant_polynomials(b: float, a: float, h: float) -> tuple[np.ndarray, np.ndarray]:
-    """ZOH discretisation of ``b / (s (s + a))`` at ``h``: ``(num, den)`` in ``z``."""
+@lru_cache(maxsize=256)
+def path_speed(scenario) -> float:
+    """
+    Return the lateral loop's speed ``v``: the largest ``|v_d|`` over the episode's samples.
+
+    The circle's ``trajectory.v``; the sine's ``v_d(0)`` (see the module doc). Memoised per
+    scenario.
+    """
+    return float(np.max(np.abs(reference(scenario.trajectory, scenario.sample_times()).v)))
+
+
+def lateral_gain_of(scenario, gains) -> float:
+    """Return ``k_lat``: the seventh of ``gains``, else the scenario's ``lateral_gain``."""
+    gains = np.asarray(gains, dtype=float).reshape(-1)
+    if gains.size not in GAIN_COUNTS:
+        raise ValueError(f'gains must have {GAIN_COUNT} or {GAIN_COUNT + 1} entries, '
+                         f'got {gains.size}')
+    return float(gains[GAIN_COUNT]) if gains.size > GAIN_COUNT else float(
+        scenario.controller.lateral_gain)
+
+
+@lru_cache(maxsize=4096)
+def _plant_polynomials(b: float, a: float, h: float,
+                       lateral: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """
+    ZOH discretisation at ``h`` of ``b / (s (s + a))`` times ``(1 + lateral / s)``.
+
+    ``(num, den)`` in ``z``; ``lateral`` is ``k_lat v`` (rad/s), 0: the plant alone.
+    """
     control = python_control()
-    sampled = control.sample_system(control.tf([b], [1.0, a, 0.0]), h, method='zoh')
+    if lateral == 0.0:
+        continuous = control.tf([b], [1.0, a, 0.0])
+    else:
+        continuous = control.tf([b, b * lateral], [1.0, a, 0.0, 0.0])
+    sampled = control.sample_system(continuous, h, method='zoh')
     return (np.array(sampled.num[0][0], dtype=float), np.array(sampled.den[0][0], dtype=float))
 
 
@@ -137,7 +198,8 @@ def pid_polynomials(kp: float, ki: float, kd: float, h: float,
 
 
 def pid_loop_polynomials(b: float, a: float, kp: float, ki: float, kd: float, h: float,
-                         tf: float = 0.0, delay: int = 0) -> tuple[np.ndarray, np.ndarray]:
+                         tf: float = 0.0, delay: int = 0,
+                         lateral: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
     """``(num, den)`` in ``z`` of ``pid_loop``'s open loop, ``den`` monic, nothing cancelled."""
     if not h > 0.0:
         raise ValueError(f'h must be > 0, got {h}')
@@ -145,7 +207,9 @@ def pid_loop_polynomials(b: float, a: float, kp: float, ki: float, kd: float, h:
         raise ValueError(f'the derivative filter time constant must be >= 0, got {tf}')
     if int(delay) != delay or delay < 0:
         raise ValueError(f'delay must be a whole number >= 0, got {delay}')
-    plant_num, plant_den = _plant_polynomials(float(b), float(a), float(h))
+    if not (math.isfinite(lateral) and lateral >= 0.0):
+        raise ValueError(f'the lateral crossover k_lat v must be finite and >= 0, got {lateral}')
+    plant_num, plant_den = _plant_polynomials(float(b), float(a), float(h), float(lateral))
     pid_num, pid_den = pid_polynomials(float(kp), float(ki), float(kd), float(h), float(tf))
     num = np.polymul(pid_num, plant_num)
     den = np.polymul(pid_den, plant_den)
@@ -155,13 +219,15 @@ def pid_loop_polynomials(b: float, a: float, kp: float, ki: float, kd: float, h:
 
 
 def pid_loop(b: float, a: float, kp: float, ki: float, kd: float, h: float, tf: float = 0.0,
-             delay: int = 0) -> control.TransferFunction:
+             delay: int = 0, lateral: float = 0.0) -> control.TransferFunction:
     """
     Open loop ``L(z) = C(z) z^-delay G(z)``: the discrete PID on the ZOH of ``b/(s (s+a))``.
 
-    ``delay`` is in steps of ``h``; ``tf`` is the derivative filter time constant (s).
+    ``delay`` is in steps of ``h``; ``tf`` is the derivative filter time constant (s);
+    ``lateral`` > 0 (``k_lat v``, rad/s) makes the plant ``b (s + lateral) / (s^2 (s + a))``
+    (the azimuth loop with line of sight, module doc).
     """
-    num, den = pid_loop_polynomials(b, a, kp, ki, kd, h, tf, delay)
+    num, den = pid_loop_polynomials(b, a, kp, ki, kd, h, tf, delay, lateral)
     return python_control().tf(num, den, h)
 
 
@@ -257,15 +323,18 @@ def margins_of(loop: control.TransferFunction,
 def loop_arguments(scenario, gains, derivative_filter_time_constant: float | None = None,
                    delay_samples: int | None = None) -> list[tuple[str, tuple]]:
     """
-    Return ``[(loop name, (b, a, kp, ki, kd, h, Tf, delay steps)), ...]`` of both loops.
+    Return ``[(loop name, (b, a, kp, ki, kd, h, Tf, delay steps, lateral)), ...]``, both loops.
 
     The arguments of ``single_loop_margins`` and ``single_loop_pole_modulus``: the plants of
-    ``loop_plants``, the loop's three gains, the control period, ``Tf`` and the sensing delay
-    in control steps (the scenario's unless given).
+    ``loop_plants``, the loop's three gains, the control period, ``Tf``, the sensing delay
+    in control steps (the scenario's unless given) and the lateral loop's crossover ``k_lat
+    v`` (``lateral_gain_of`` times ``path_speed``; the azimuth loop's, 0 for the velocity
+    loop).
     """
     gains = np.asarray(gains, dtype=float).reshape(-1)
-    if gains.size != GAIN_COUNT:
-        raise ValueError(f'gains must have {GAIN_COUNT} entries, got {gains.size}')
+    lateral_gain = lateral_gain_of(scenario, gains)
+    if not (math.isfinite(lateral_gain) and lateral_gain >= 0.0):
+        raise ValueError(f'k_lat must be finite and >= 0, got {lateral_gain}')
     if derivative_filter_time_constant is None:
         derivative_filter_time_constant = scenario.controller.derivative_filter_time_constant
     if delay_samples is None:
@@ -276,23 +345,27 @@ def loop_arguments(scenario, gains, derivative_filter_time_constant: float | Non
     steps = int(delay_samples) * int(scenario.sampling.substeps)
     h = float(scenario.control_dt)
     plants = loop_plants(scenario)
+    lateral = {'velocity': 0.0,
+               'azimuth': lateral_gain * path_speed(scenario) if lateral_gain else 0.0}
     return [(name, (*plants[name], *(float(g) for g in gains[3 * index:3 * index + 3]), h,
-                    tf, steps))
+                    tf, steps, lateral[name]))
             for index, name in enumerate(LOOPS)]
 
 
 def loop_margins(scenario, gains, *, derivative_filter_time_constant: float | None = None,
                  delay_samples: int | None = None) -> dict[str, dict[str, Any]]:
     """
-    Margins of the velocity (gains 0-2) and azimuth (gains 3-5) loops of ``scenario``.
+    Margins of the velocity (gains 0-2) and azimuth (gains 3-5, with ``k_lat``) loops.
 
-    ``gains`` is ``[kp1, ki1, kd1, kp2, ki2, kd2]``. ``Tf`` and the sensing delay ``d`` (in
+    ``gains`` is ``[kp1, ki1, kd1, kp2, ki2, kd2]`` or that and ``k_lat`` (with 6, ``k_lat``
+    is the scenario's ``controller.lateral_gain``): the azimuth loop includes the lateral
+    loop of line of sight at ``path_speed`` (module doc). ``Tf`` and the sensing delay ``d`` (in
     samples of ``sampling.dt``) are the scenario's ``controller.derivative_filter_time_constant``
     and ``sensing.delay_samples`` unless given: the loop as it is deployed, so the delay
     margin is the delay it tolerates on top of the modelled one. Loop-at-a-time, linearised
     about ``v_d(0)``, cross-coupling neglected (module doc). Returns
     ``{'velocity': {...}, 'azimuth': {...}}``, each as ``margins_of`` plus the plant's
-    ``plant_gain`` ``b`` and ``plant_pole`` ``a``.
+    ``plant_gain`` ``b``, ``plant_pole`` ``a`` and ``lateral_crossover_rad_s`` ``k_lat v``.
     """
     return {name: dict(single_loop_margins(*arguments)) for name, arguments in loop_arguments(
         scenario, gains, derivative_filter_time_constant, delay_samples)}
@@ -306,26 +379,29 @@ def closed_loop_pole_modulus(scenario, gains) -> float:
 
 @lru_cache(maxsize=65536)
 def single_loop_pole_modulus(b: float, a: float, kp: float, ki: float, kd: float, h: float,
-                             tf: float, delay: int) -> float:
+                             tf: float, delay: int, lateral: float = 0.0) -> float:
     """Return the largest closed-loop pole modulus of one loop, memoised like the margins."""
-    num, den = pid_loop_polynomials(b, a, kp, ki, kd, h, tf=tf, delay=delay)
+    num, den = pid_loop_polynomials(b, a, kp, ki, kd, h, tf=tf, delay=delay, lateral=lateral)
     return float(np.max(np.abs(np.roots(np.polyadd(den, num))), initial=0.0))
 
 
 @lru_cache(maxsize=65536)
 def single_loop_margins(b: float, a: float, kp: float, ki: float, kd: float, h: float,
-                        tf: float, delay: int) -> dict[str, Any]:
+                        tf: float, delay: int, lateral: float = 0.0) -> dict[str, Any]:
     """
-    Return ``margins_of`` one loop (plus ``plant_gain``, ``plant_pole``), memoised.
+    Return ``margins_of`` one loop (and its plant and lateral crossover), memoised.
+
+    The keys added are ``plant_gain``, ``plant_pole`` and ``lateral_crossover_rad_s``.
 
     A tuner asks for the same loop again and again: ABC changes one gain per candidate, so
     one of the two loops is its parent's, and the velocity plant is the same on every path.
     Callers must not change the returned dict (``loop_margins`` copies it).
     """
-    num, den = pid_loop_polynomials(b, a, kp, ki, kd, h, tf=tf, delay=delay)
+    num, den = pid_loop_polynomials(b, a, kp, ki, kd, h, tf=tf, delay=delay, lateral=lateral)
     record = margins_of(python_control().tf(num, den, h), characteristic=np.polyadd(den, num))
     record['plant_gain'] = b
     record['plant_pole'] = a
+    record['lateral_crossover_rad_s'] = float(lateral)
     return record
 
 
@@ -365,7 +441,7 @@ def min_margins(record: Mapping[str, Mapping[str, Any]]) -> tuple[float, float]:
 
 
 def batch_min_margins(scenario, gains_array, **kwargs) -> tuple[np.ndarray, np.ndarray]:
-    """``min_margins`` of each row of ``gains_array`` (N, 6): arrays ``(pm_deg, dm_s)``."""
+    """``min_margins`` of each row of ``gains_array`` (N, 6 or 7): arrays ``(pm_deg, dm_s)``."""
     gains_array = np.atleast_2d(np.asarray(gains_array, dtype=float))
     phase_margins = np.empty(gains_array.shape[0])
     delay_margins = np.empty(gains_array.shape[0])
