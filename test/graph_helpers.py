@@ -47,6 +47,8 @@ def assert_same_metrics(graph_record: dict, core_record: dict) -> None:
             continue
         if value is None:
             assert graph_record[key] is None, key
+        elif isinstance(value, str):  # the outcome: the same word
+            assert graph_record[key] == value, key
         else:
             assert graph_record[key] == pytest.approx(value, rel=1e-9, abs=0.0), key
 
