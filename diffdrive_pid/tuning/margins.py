@@ -63,7 +63,8 @@ and the azimuth loop broken at its torque input is ``L(s) = C2(s) G2(s) (1 + k_l
 adds an integrator and a zero at ``-k_lat v`` (its crossover, the look-ahead ``1 / k_lat`` at
 speed ``v``), ``atan(k_lat v / w)`` of phase lag at ``w``. ``theta`` and ``y`` are both
 continuous states behind the torques' zero-order hold, so the whole ``G2_lat`` is ZOH-sampled
-(not ``G2``'s ZOH times a discrete integrator). ``k_lat = 0`` is the loop above, computed by
+(not ``G2``'s ZOH times a discrete integrator; computed as ``ZOH[G2] + k_lat v ZOH[G2 / s]``,
+the hold being linear). ``k_lat = 0`` is the loop above, computed by
 the same code: today's margins exactly. The speed is ``path_speed``: the largest ``|v_d|``
 over the episode's samples (the circle's ``trajectory.v``; the sine's ``sqrt(1 + (2 pi /
 t_end)^2)``, its speed at ``t = 0``, where ``loop_plants`` linearises too). The largest speed
@@ -162,21 +163,31 @@ def lateral_gain_of(scenario, gains) -> float:
         scenario.controller.lateral_gain)
 
 
-@lru_cache(maxsize=4096)
+@lru_cache(maxsize=256)
+def _zoh_polynomials(b: float, a: float, h: float,
+                     integrators: int) -> tuple[np.ndarray, np.ndarray]:
+    """ZOH discretisation of ``b / (s^integrators (s + a))`` at ``h``: ``(num, den)`` in ``z``."""
+    control = python_control()
+    continuous = control.tf([b], [1.0, a] + [0.0] * integrators)
+    sampled = control.sample_system(continuous, h, method='zoh')
+    return (np.array(sampled.num[0][0], dtype=float), np.array(sampled.den[0][0], dtype=float))
+
+
 def _plant_polynomials(b: float, a: float, h: float,
                        lateral: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
     """
     ZOH discretisation at ``h`` of ``b / (s (s + a))`` times ``(1 + lateral / s)``.
 
-    ``(num, den)`` in ``z``; ``lateral`` is ``k_lat v`` (rad/s), 0: the plant alone.
+    ``(num, den)`` in ``z``; ``lateral`` is ``k_lat v`` (rad/s), 0: the plant alone. The hold
+    is linear in the plant, so the ZOH of ``G (1 + lateral / s)`` is ``ZOH[G] + lateral
+    ZOH[G / s]``: both parts are memoised per plant, and a new ``k_lat`` costs two polynomial
+    operations, not a discretisation (a tuner searching ``k_lat`` asks for thousands).
     """
-    control = python_control()
+    num, den = _zoh_polynomials(b, a, h, 1)
     if lateral == 0.0:
-        continuous = control.tf([b], [1.0, a, 0.0])
-    else:
-        continuous = control.tf([b, b * lateral], [1.0, a, 0.0, 0.0])
-    sampled = control.sample_system(continuous, h, method='zoh')
-    return (np.array(sampled.num[0][0], dtype=float), np.array(sampled.den[0][0], dtype=float))
+        return num, den
+    integrated_num, integrated_den = _zoh_polynomials(b, a, h, 2)  # den (z - 1), monic
+    return np.polyadd(np.polymul(num, [1.0, -1.0]), lateral * integrated_num), integrated_den
 
 
 def pid_polynomials(kp: float, ki: float, kd: float, h: float,
