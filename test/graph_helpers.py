@@ -42,8 +42,9 @@ def assert_same_metrics(graph_record: dict, core_record: dict) -> None:
     """Check the node graph's metrics against the core's: 1e-9 relative, same divergence."""
     assert graph_record['diverged'] == core_record['diverged']
     assert graph_record['t_diverged'] == core_record['t_diverged']
+    assert graph_record['outcome'] == core_record['outcome']
     for key, value in core_record.items():
-        if key in ('diverged', 't_diverged', 'traces'):
+        if key in ('diverged', 't_diverged', 'outcome', 'traces'):
             continue
         if value is None:
             assert graph_record[key] is None, key

@@ -297,6 +297,33 @@ def test_the_client_gives_the_controller_its_gains_back(ros):
         assert list(graph.controller.pair.gains) == GAINS['azimuth_only']
 
 
+def test_the_client_gives_the_controller_its_lateral_gain_back(ros):
+    """Seven gains round-trip when the controller has a lateral gain; six leave the scenario's."""
+    scenario = scenario_from_dict(merge(SHORT.to_dict(), {'controller': {'lateral_gain': 1.5}}))
+    with InProcessGraph(scenario, gains=GAINS['modest'], quiet=True,
+                        namespace='/restore_lateral') as graph:
+        client = graph.client()
+        client.wait_for_graph()
+        lateral_gain = graph.controller.pair.controller
+        client.run(GAINS['tuned'] + [4.0])
+        assert graph.controller.get_parameter('lateral_gain').value == 4.0
+        assert client.controller_gains() == GAINS['tuned'] + [4.0]
+        assert client.restore_gains() == GAINS['modest'] + [1.5]
+        assert list(graph.controller.pair.gains) == GAINS['modest']
+        assert graph.controller.pair.controller == lateral_gain  # lateral_gain 1.5 again
+        assert client.restore_gains(GAINS['azimuth_only'] + [0.5]) == \
+            GAINS['azimuth_only'] + [0.5]
+        assert graph.controller.pair.controller.lateral_gain == 0.5
+        client.restore_gains(GAINS['azimuth_only'])  # six: the scenario's k_lat
+        assert graph.controller.pair.controller.lateral_gain == 1.5
+    with InProcessGraph(SHORT, gains=GAINS['modest'] + [2.5], quiet=True,
+                        namespace='/seven_gains') as graph:
+        assert graph.controller.get_parameter('lateral_gain').value == 2.5
+        client = graph.client()
+        client.wait_for_graph()  # pushes SHORT's lateral_gain, 0: six gains
+        assert client.controller_gains() == GAINS['modest']
+
+
 def controller_gains_of_processes() -> list:
     context = rclpy.Context()
     rclpy.init(context=context)

@@ -47,6 +47,11 @@ def gains_args(name):
     (['simulator', '--trajectory', 'square'], "unknown trajectory 'square'"),
     (['simulator', '--ros-args', '-p', 'sampling.dt:=-0.01'], 'sampling.dt must be > 0'),
     (['controller', '--ros-args', '-p', 'velocity.kp:=-3.0'], 'velocity.kp must be >= 0'),
+    (['controller', '--ros-args', '-p', 'lateral_gain:=-1.0'], 'lateral_gain must be >= 0'),
+    (['controller', '--ros-args', '-p', 'delay_compensation:=predict'],
+     'controller.delay_compensation must be one of none, reference_time'),
+    (['controller', '--gains', '1', '2', '3', '4', '5'], '--gains: expected 6 gains'),
+    (['controller', '--gains', '1', '2', '3', '4', '5', '6', 'nan'], 'k_lat must be finite'),
     (['simulator', '--ros-args', '-p', 'mode:=fast'], 'mode must be one of'),
 ])
 def test_bad_input_is_one_line_and_exit_2(args, message):
@@ -122,6 +127,17 @@ def test_episode_on_processes_then_the_simulator_is_killed(controller_and_trajec
         core = EpisodeRunner(sine).run([GAINS['tuned']]).record(0)
         assert result.stdout.startswith('sine, distance_error=along, 501 samples of 0.01 s')
         assert f'{core["mse"]:.4e}' in result.stdout
+        # seven gains: the seventh is the controller's lateral_gain for that episode only
+        seven = GAINS['modest'] + [3.0]
+        result = run('episode', '--gains', *map(str, seven), '--json')
+        assert result.returncode == 0, result.stderr
+        record = json.loads(result.stdout)
+        assert {'cross_track_rms', 'cross_track_max', 'outcome'} <= set(record)
+        assert_same_metrics(record, EpisodeRunner(sine).run([seven]).record(0))
+        result = run('episode', *gains_args('modest'), '--json')  # k_lat put back: 0
+        assert result.returncode == 0, result.stderr
+        assert_same_metrics(json.loads(result.stdout),
+                            EpisodeRunner(sine).run([GAINS['modest']]).record(0))
 
         config = tmp_path / 'long.yaml'
         config.write_text('trajectory: {t_end: 120.0}\n')

@@ -171,6 +171,11 @@ def test_live_retuning_takes_effect_at_the_next_sample(controller_and_probe):
     ('antiwindup_strategy', 'clamp', 'controller.antiwindup_strategy must be one of'),
     ('tracking_time_constant', -1.0, 'tracking_time_constant'),
     ('derivative_filter_time_constant', math.nan, 'out of range'),
+    ('lateral_gain', -1.0, 'lateral_gain out of range'),
+    ('lateral_gain', math.nan, 'out of range'),
+    ('delay_compensation', 'predict',
+     'controller.delay_compensation must be one of none, reference_time'),
+    ('sensing.delay_samples', 1.5, "expected 'Type.INTEGER' got 'Type.DOUBLE'"),
 ])
 def test_invalid_parameters_are_rejected_with_a_reason(controller_and_probe, name, value,
                                                        reason):
@@ -208,6 +213,97 @@ def test_controller_parameters_have_real_descriptors(controller_and_probe):
     assert descriptor.floating_point_range[0].from_value == 0.0
     assert 'back_calculation' in controller.describe_parameter(
         'antiwindup_strategy').additional_constraints
+
+
+def test_the_schema_rejects_what_the_descriptor_range_lets_through(controller_and_probe):
+    """The on-set callback itself refuses a bad lateral gain with the schema's words."""
+    from rclpy.parameter import Parameter
+    controller, _ = controller_and_probe
+    for value, words in ((-1.0, 'controller.lateral_gain must be >= 0, got -1.0'),
+                         (math.nan, 'controller.lateral_gain must be finite, got nan')):
+        result = controller._on_set_parameters([Parameter('lateral_gain', value=value)])
+        assert not result.successful and words in result.reason, result.reason
+    assert controller._on_set_parameters([Parameter('lateral_gain', value=2.0)]).successful
+
+
+def test_the_controller_declares_the_new_switches_and_the_delay(controller_and_probe):
+    controller, _ = controller_and_probe
+    descriptor = controller.describe_parameter('lateral_gain')
+    assert '1/m' in descriptor.description and 'k_lat' in descriptor.description
+    assert descriptor.floating_point_range[0].from_value == 0.0
+    assert 'reference_time' in controller.describe_parameter(
+        'delay_compensation').additional_constraints
+    assert controller.get_parameter('delay_compensation').value == 'none'
+    assert controller.get_parameter('sensing.delay_samples').value == 0
+
+
+def test_a_gains_file_with_lateral_gain_sets_the_seventh_gain(ros, tmp_path):
+    import yaml
+    from diffdrive_pid.core.gains import gains_from_parameter_file, gains_parameters
+    from diffdrive_pid.ros.controller import ControllerNode, GAIN_PARAMETERS
+    seven = [11.0, 1.5, 0.25, 7.0, 0.5, 0.125, 2.5]
+    path = tmp_path / 'gains.yaml'
+    path.write_text(yaml.safe_dump(gains_parameters(seven, {'distance_error': 'unsigned'})))
+    assert gains_from_parameter_file(path) == seven
+    node = ControllerNode(load_scenario(), cli_args=['--ros-args', '--params-file', str(path)])
+    try:
+        assert [node.get_parameter(p).value for p in GAIN_PARAMETERS] == seven[:6]
+        assert node.get_parameter('lateral_gain').value == 2.5
+        assert node.pair.controller.lateral_gain == 2.5
+    finally:
+        node.destroy_node()
+
+
+def delayed_controller(ros, delay_samples: int, lateral_gain: float, compensation: str):
+    """Return a controller node of such a scenario, its executor and a matched probe."""
+    from diffdrive_pid.ros.controller import ControllerNode
+    data = merge(load_scenario().to_dict(), {
+        'sensing': {'delay_samples': delay_samples},
+        'controller': {'lateral_gain': lateral_gain, 'delay_compensation': compensation}})
+    scenario = scenario_from_dict(data)
+    executor = make_executor()
+    controller = ControllerNode(scenario, gains=STABLE['modest'])
+    executor.add_node(controller)
+    probe = Probe(executor)
+    probe.wait_matched()
+    return scenario, controller, executor, probe
+
+
+@pytest.mark.parametrize('compensation', ['none', 'reference_time'])
+def test_a_delayed_pose_meets_the_reference_of_its_own_step(ros, compensation):
+    """reference_time: step j's pose meets step max(j - D, 0)'s reference, a new episode too."""
+    from diffdrive_pid.core.control import PidPair
+    scenario, controller, executor, probe = delayed_controller(ros, 2, 3.0, compensation)
+    try:
+        expected = PidPair(STABLE['modest'], h=0.01, controller=scenario.controller)
+        lag = 2 if compensation == 'reference_time' else 0
+        poses = [(0.01 * k - 0.02, 0.03 - 0.004 * k, 0.1 - 0.02 * k) for k in range(6)]
+        references = [(0.012 * k, 0.002 * k * k, 0.05 * k) for k in range(6)]
+        # an episode of 6 steps, then a new one whose reference starts elsewhere
+        steps = list(range(6)) + list(range(4))
+        shift = [0.0] * 6 + [0.5] * 4
+        for n, (k, offset) in enumerate(zip(steps, shift)):
+            if k == 0:
+                expected.reset()
+            start = n - k
+            pose = poses[k]
+            reference = tuple(v + offset for v in references[k])
+            compared = tuple(v + shift[start] for v in references[max(k - lag, 0)])
+            stamp = messages.stamp_ns(k, 0.01)
+            got_stamp, torques = probe.sample(stamp, pose, reference)
+            azimuth_error, distance_error = expected.controller_errors(*pose, *compared)
+            assert got_stamp == stamp
+            assert torques == pytest.approx(expected.step(distance_error, azimuth_error),
+                                            rel=1e-12), (n, k)
+            assert probe.spin_until(lambda: probe.errors and probe.errors[-1][0] == stamp)
+            np.testing.assert_allclose(probe.errors[-1][1], expected.errors(*pose, *compared),
+                                       rtol=0, atol=1e-12)
+        assert expected.controller.lateral_gain == 3.0  # the line of sight was on
+    finally:
+        probe.close()
+        executor.remove_node(controller)
+        controller.destroy_node()
+        executor.shutdown()
 
 
 def test_repeated_stamp_is_answered_without_stepping_again(controller_and_probe):

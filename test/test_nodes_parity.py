@@ -62,6 +62,80 @@ def test_graph_metrics_equal_the_core_with_every_switch_on(client, shape, gains)
     assert not core['diverged'] and 0 < core['peak_torque'] <= 0.25
 
 
+# The switches of "Converging to the path" (MODEL.md), over a preset
+PATH_SWITCHES = {
+    'lateral_offset': ('default', {'initial_offset': {'y': 0.05},
+                                   'controller': {'lateral_gain': 2.0}}),
+    'delay_compensated': ('default', {'sampling': {'substeps': 2},
+                                      'sensing': {'delay_samples': 2},
+                                      'controller': {'lateral_gain': 3.0,
+                                                     'delay_compensation': 'reference_time'}}),
+    'realistic_compensated': ('realistic', {'controller': {
+        'lateral_gain': 2.0, 'delay_compensation': 'reference_time'}}),
+}
+SWITCHES_OFF = {'controller': {'lateral_gain': 0.0, 'delay_compensation': 'none'}}
+
+
+def path_scenario(case: str, shape: str = 'circle', extra: dict | None = None):
+    preset, switches = PATH_SWITCHES[case]
+    data = merge(load_scenario(preset, None, shape).to_dict(), switches)
+    return scenario_from_dict(merge(data, extra or {}))
+
+
+@pytest.mark.parametrize('case, gains', [
+    ('lateral_offset', 'modest'), ('lateral_offset', 'tuned'),
+    ('delay_compensated', 'gentle'), ('delay_compensated', 'firm'),
+    ('realistic_compensated', 'gentle'), ('realistic_compensated', 'firm')])
+@pytest.mark.parametrize('shape', ['circle', 'sine'])
+def test_graph_metrics_equal_the_core_with_the_lateral_gain_and_delay_compensation(
+        client, case, gains, shape):
+    """k_lat > 0, and a delay with reference_time: cross-track metrics and outcome too."""
+    scenario = path_scenario(case, shape)
+    vector = GAINS.get(gains) or REALISTIC_GAINS[gains]
+    client.configure(scenario)
+    record = client.run(vector)
+    core = EpisodeRunner(scenario).run([vector]).record(0)
+    assert_same_metrics(record, core)
+    assert not core['diverged'] and core['cross_track_max'] > 0
+    # the switches changed the episode: without them the core gives other metrics
+    plain = EpisodeRunner(path_scenario(case, shape, SWITCHES_OFF)).run([vector]).record(0)
+    assert plain['mse'] != pytest.approx(core['mse'], rel=1e-6)
+    client.configure(load_scenario())
+
+
+def test_outcomes_other_than_tracked_are_the_cores(client):
+    """A robot that never drives (no velocity loop) is lost; the graph says so as the core."""
+    scenario = path_scenario('lateral_offset')
+    vector = STABLE['azimuth_only'] + [2.0]
+    client.configure(scenario)
+    record = client.run(vector)
+    core = EpisodeRunner(scenario).run([vector]).record(0)
+    assert_same_metrics(record, core)
+    assert core['outcome'] == 'lost'
+    client.configure(load_scenario())
+
+
+def test_a_seventh_gain_is_the_lateral_gain_of_that_episode_only(graph, client):
+    scenario = path_scenario('lateral_offset')  # lateral_gain 2.0
+    client.configure(scenario)
+    seven = STABLE['modest'] + [6.0]
+    record = client.run(seven)
+    assert graph.controller.get_parameter('lateral_gain').value == 6.0
+    assert_same_metrics(record, EpisodeRunner(scenario).run([seven]).record(0))
+    assert client.controller_gains() == seven
+    six = client.run(STABLE['modest'])  # the scenario's k_lat again
+    assert graph.controller.get_parameter('lateral_gain').value == 2.0
+    assert_same_metrics(six, EpisodeRunner(scenario).run([STABLE['modest']]).record(0))
+    assert six['cross_track_rms'] != record['cross_track_rms']
+    assert client.controller_gains() == STABLE['modest'] + [2.0]
+    with pytest.raises(ValueError, match='lateral_gain must be >= 0'):
+        client.run(STABLE['modest'] + [-1.0])
+    with pytest.raises(ValueError, match='expected 6 or 7 gains, got 8'):
+        client.run(STABLE['modest'] + [1.0, 1.0])
+    client.configure(load_scenario())
+    assert graph.controller.get_parameter('lateral_gain').value == 0.0
+
+
 def test_traces_follow_the_core_and_substeps_keep_parity(client):
     data = merge(load_scenario('default', None, 'sine').to_dict(),
                  {'sampling': {'substeps': 3}, 'trajectory': {'t_end': 2.0}})

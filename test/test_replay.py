@@ -23,7 +23,7 @@ import time
 
 from diffdrive_pid.core.episode import EpisodeRunner
 from diffdrive_pid.core.gains import paper_gains
-from diffdrive_pid.core.scenario import load_scenario
+from diffdrive_pid.core.scenario import load_scenario, merge, scenario_from_dict
 from diffdrive_pid.ros import messages
 from diffdrive_pid.ros.graph import InProcessGraph
 from diffdrive_pid.ros.mcap_ros2 import McapReader, McapWriter
@@ -44,7 +44,7 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 STABLE = [158.51, 30.15, 3.4, 51.19, 196.89, 0.65]
 OTHER = [50.0, 1.0, 0.5, 30.0, 0.0, 0.5]
 METRIC_KEYS = ('mse_x', 'mse_y', 'mse_theta', 'mse', 'mse_along', 'mse_lateral', 'diverged',
-               't_diverged')
+               't_diverged', 'cross_track_rms', 'cross_track_max', 'outcome')
 
 
 def replay(*args, timeout=120):
@@ -131,6 +131,45 @@ def test_replay_json_equals_the_graph_and_the_core(graph_run):
     assert ours['source'] == str(path)
     assert_metrics_equal(ours, records[1], rel=1e-12)  # what the run itself reported
     assert_metrics_equal(ours, core_traces(STABLE)[1])  # the core's episode
+
+
+def record_graph_episode(scenario, gains, path):
+    """Run one episode of ``gains`` through the node graph, recorded; return its record."""
+    with InProcessGraph(scenario, quiet=True) as graph:
+        node = rclpy.create_node('graph_recorder')
+        graph.add_node(node)
+        recorder = Recorder(node, path, RUN_TOPICS)
+        recorder.add_run_metadata(scenario, gains=list(gains))
+        end = time.monotonic() + 20
+        while not recorder.ready:
+            assert time.monotonic() < end
+            graph.spin_once(0.01)
+        record = graph.client().run(gains)
+        drain(graph.executor, recorder)
+        recorder.close()
+    return record
+
+
+# realistic (noise, delay, torque limit) with the line of sight and the delay compensated
+CONVERGING = {'controller': {'lateral_gain': 2.0, 'delay_compensation': 'reference_time'}}
+
+
+@pytest.mark.parametrize('gains, outcome', [
+    (STABLE, 'limit_cycle'),  # rides the torque limit
+    ([0.0, 0.0, 0.0, 30.0, 0.0, 0.5, 3.0], 'lost')])  # no velocity loop: it never drives
+def test_replay_gives_the_recorded_runs_cross_track_metrics_and_outcome(
+        tmp_path, gains, outcome):
+    scenario = scenario_from_dict(merge(load_scenario('realistic').to_dict(), CONVERGING))
+    path = tmp_path / 'run.mcap'
+    record = record_graph_episode(scenario, gains, path)
+    assert record['outcome'] == outcome and not record['diverged']
+    result = replay(path, '--json')
+    assert result.returncode == 0, result.stderr
+    ours = json.loads(result.stdout)
+    assert ours['samples'] == 501
+    assert_metrics_equal(ours, record, rel=1e-12)  # outcome and cross-track metrics included
+    core = EpisodeRunner(scenario).run([gains]).record(0)
+    assert core['outcome'] == outcome
 
 
 ROS_MODULES = ('rclpy', 'rosidl_runtime_py', 'rpyutils', 'builtin_interfaces', 'std_msgs',

@@ -93,8 +93,9 @@ def test_recorded_run_holds_progress_parameters_and_the_best_episode(tmp_path, n
     assert all(r.returncode == 0 for r in replays.values()), [r.stderr for r in replays.values()]
     replayed = json.loads(replays['json'].stdout)
     assert replayed['diverged'] is False and replayed['samples'] == 501
-    for key in METRIC_KEYS:
+    for key in METRIC_KEYS:  # the cross-track metrics included
         assert replayed[key] == pytest.approx(summary['metrics'][key], rel=1e-9, abs=0.0), key
+    assert replayed['outcome'] == summary['metrics']['outcome']
     figures = {path.name: path.read_bytes() for path in (tmp_path / 'plots').glob('*.png')}
     assert {'convergence.png', 'path.png', 'error_x.png', 'error_y.png', 'error_theta.png',
             'wheel_torques.png'} <= set(figures)

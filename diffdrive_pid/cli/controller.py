@@ -16,6 +16,7 @@
 
 from diffdrive_pid.cli.common import ArgumentParser
 from diffdrive_pid.cli.node_runner import node_parser, run_node
+from diffdrive_pid.core.gains import check_gains
 from diffdrive_pid.ros import controller as node_module
 from diffdrive_pid.ros.controller import ControllerNode, DEFAULT_GAINS
 
@@ -23,14 +24,16 @@ from diffdrive_pid.ros.controller import ControllerNode, DEFAULT_GAINS
 def build_parser() -> ArgumentParser:
     """Return the command-line parser of ``controller``."""
     parser = node_parser('controller', node_module)
-    parser.add_argument('--gains', nargs=6, metavar='K', type=float,
-                        help='initial gains kp1 ki1 kd1 kp2 ki2 kd2 (default: '
-                             f'{" ".join(f"{g:g}" for g in DEFAULT_GAINS)}); a gains file '
-                             'loads with --ros-args --params-file FILE')
+    parser.add_argument('--gains', nargs='+', metavar='K', type=float,
+                        help='initial gains kp1 ki1 kd1 kp2 ki2 kd2 [k_lat] (default: '
+                             f'{" ".join(f"{g:g}" for g in DEFAULT_GAINS)}; k_lat, when given, '
+                             'is the default of lateral_gain); a gains file loads with '
+                             '--ros-args --params-file FILE')
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``controller``."""
     return run_node(lambda args, scenario: ControllerNode(
-        scenario, gains=args.gains or DEFAULT_GAINS), build_parser(), argv)
+        scenario, gains=check_gains(args.gains, '--gains') if args.gains else DEFAULT_GAINS),
+        build_parser(), argv)

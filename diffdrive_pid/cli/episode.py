@@ -15,12 +15,14 @@
 """
 ``episode``: one episode on the running node graph, printed as ``evaluate`` prints it.
 
-    episode --gains KP1 KI1 KD1 KP2 KI2 KD2 | --paper-gains ga|abc | --gains-file FILE
+    episode --gains KP1 KI1 KD1 KP2 KI2 KD2 [K_LAT] | --paper-gains ga|abc | --gains-file FILE
             [--trajectory circle|sine] [--config FILE] [--preset NAME] [--json]
             [--timeout S] [--wait S] [--keep-gains] [--ros-args ...]
 
-Sets the controller's gains through its parameter service, resets the controller and then
+Sets the controller's gains through its parameter service (a seventh, K_LAT, is its
+lateral_gain for this episode; with six it has the scenario's), resets the controller and then
 the simulator, and collects /tracking_error until the episode is complete or has diverged.
+The record (--json) carries the MSEs, cross_track_rms, cross_track_max and the outcome.
 Without --preset, --config and --trajectory it uses the scenario the running simulator has;
 with any of them it pushes that scenario to the three nodes first. Afterwards the controller
 gets the gains it had back (--keep-gains leaves the episode's gains on it).

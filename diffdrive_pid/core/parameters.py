@@ -172,7 +172,8 @@ class SensingParams:
                                        low=0)
     yaw_noise_stddev: float = setting(0.0, 'Gaussian noise on the yaw of /odom', unit='rad',
                                       low=0)
-    delay_samples: int = setting(0, '/odom reports the pose of this many samples ago', low=0)
+    delay_samples: int = setting(0, '/odom reports the pose of this many samples ago (the '
+                                 'controller: for delay_compensation)', low=0)
     seed: int = setting(0, 'seed of the fixed /odom noise sequence', low=0, below=MAX_SEED + 1)
 
     @property

@@ -218,7 +218,8 @@ class Scenario:
     sampling: SamplingParams = section(SamplingParams, ROBOT_NODES + ('controller', 'trajectory'))
     # the controller node's parameters are this section's keys without ``controller.``
     controller: ControllerParams = section(ControllerParams, ('controller',), prefixed=False)
-    sensing: SensingParams = section(SensingParams, ROBOT_NODES)
+    # the controller reads delay_samples (delay_compensation); it takes the whole section
+    sensing: SensingParams = section(SensingParams, ROBOT_NODES + ('controller',))
     cost: CostParams = section(CostParams, ())  # the tuner's cost: no node's parameter
     initial_state: str = setting('matched', 'initial state of the robot', choices=INITIAL_STATES,
                                  nodes=ROBOT_NODES)

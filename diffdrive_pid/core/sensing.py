@@ -46,6 +46,17 @@ def delay_line_advance(slot: int, step: int, delay: int) -> tuple[int, int]:
     return next_slot, (next_slot if step >= delay else 0)
 
 
+def sensed_step(step: int, delay: int) -> int:
+    """
+    Return the step whose true state the controller sees at ``step``: ``max(step - delay, 0)``.
+
+    With ``controller.delay_compensation: reference_time`` it is also the step whose reference
+    that pose is compared with (MODEL.md, "Converging to the path"); the controller node picks
+    its ``/reference`` by this rule.
+    """
+    return max(step - delay, 0)
+
+
 class PoseSensor:
     """The delay line of true states (``delay_line_advance``) plus the fixed noise sequence."""
 

@@ -19,7 +19,8 @@ Samples are placed by their stamps (``records.stamps.step_index``), never by the
 arrived in: the true pose and the reference of each sample give the errors the metrics use
 (``core.control.tracking_errors``); the controller's ``e_d`` (``/tracking_error``) gives the
 distance-error sign changes; the torques the plant applied over each control step (the
-``/joint_states`` efforts) the effort metrics. ``core.metrics.metrics_from_traces`` scores them.
+``/joint_states`` efforts) the effort metrics. ``core.metrics.metrics_from_traces`` scores them,
+the cross-track metrics and the ``outcome`` (the scenario's ``cost.*`` thresholds) included.
 """
 
 from __future__ import annotations
@@ -249,7 +250,7 @@ class EpisodeSamples:
                                    self.t_end, distance_error, torques,
                                    scenario.saturation_limit, scenario.cost.effort_weight,
                                    scenario.cost.smoothness_weight, scenario.cost,
-                                   scenario.control_dt)
+                                   self.control_dt)
 
     def record(self, end: dict | None) -> tuple[dict, dict]:
         """Return the metrics object and the traces of the samples used."""

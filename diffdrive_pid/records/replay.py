@@ -24,9 +24,11 @@ when recorded, else ``/odom``, which with sensing noise or delay is what the con
 the applied torques (``/joint_states`` efforts, else ``/wheel_torques`` clipped to the
 scenario's ``robot.tau_max``) and the sign changes from the controller's ``e_d``
 (``/tracking_error``, else the recomputed one); without a complete torque record they are
-``null``. ``dt``, ``t_end`` and the
-distance-error mode come from the ``diffdrive_pid.run`` metadata's scenario when the file has
-one; otherwise ``dt`` is the stamp spacing and ``t_end`` the last stamp of the longest episode.
+``null``. ``cross_track_rms``, ``cross_track_max`` and the ``outcome`` come from the same
+true poses, references and applied torques, with the scenario's ``cost.*`` thresholds.
+``dt``, ``t_end``, the distance-error mode and those thresholds come from the
+``diffdrive_pid.run`` metadata's scenario when the file has one; otherwise ``dt`` is the stamp
+spacing, ``t_end`` the last stamp of the longest episode and the thresholds the defaults.
 
 Episodes: ``/odom`` stamps restarting (going back, to 0 after a reset) start a new episode. The
 LAST complete episode is used: every sample from 0 to ``t_end`` (or up to the diverged sample),

@@ -15,32 +15,44 @@
 """
 ``controller``: the core's PID pair between ``/odom`` + ``/reference`` and ``/wheel_torques``.
 
-    controller [--preset NAME] [--config FILE] [--trajectory SHAPE] [--gains K x 6]
+    controller [--preset NAME] [--config FILE] [--trajectory SHAPE] [--gains K x 6 or 7]
                [--ros-args --params-file gains.yaml ...]
 
-Once it holds an ``/odom`` and a ``/reference`` with the same stamp it computes the errors
-(eqs 10, 11), steps both PIDs once and publishes ``/wheel_torques`` with that stamp, and, at the
-sample times (every ``substeps``-th step), ``/tracking_error``. A stamp it has already answered
-is answered again with the same message, without stepping the PIDs. A step stamped 0 starts an
-episode: the integrators and previous errors are cleared, as ``/controller/reset`` does.
-Non-finite input is logged and answered with zero torque (and NaN errors).
+Once it holds an ``/odom`` and a ``/reference`` with the same stamp ``j`` it compares the pose
+with a reference (that of step ``j``; with ``delay_compensation: reference_time``, that of step
+``max(j - D, 0)``, ``D = sensing.delay_samples * substeps``: the step of the pose ``/odom``
+carries, taken from the references it kept by stamp), computes the errors the PIDs act on
+(``core.control.controller_errors``: eqs 10, 11, the heading error by line of sight with
+``lateral_gain``), steps both PIDs once and publishes ``/wheel_torques`` with that stamp, and,
+at the sample times (every ``substeps``-th step), ``/tracking_error``: ``[ex, ey, etheta, ed]``
+of eqs 10, 11 for that pose and reference (``ed`` is loop 1's input; ``etheta`` is
+``wrap(theta_d - theta)``, not the line-of-sight error loop 2 acts on when ``lateral_gain`` >
+0). A stamp it has already answered is answered again with the same message, without stepping
+the PIDs. A step stamped 0 starts an episode: the integrators and previous errors are cleared,
+as ``/controller/reset`` does. Non-finite input is logged and answered with zero torque (and
+NaN errors).
 
 Parameters, all changeable at any time and validated: ``velocity.kp/ki/kd`` (loop 1, on
 ``e_d``), ``azimuth.kp/ki/kd`` (loop 2, on ``e_theta``) (finite, >= 0), ``distance_error``
 (``along`` | ``signed`` | ``unsigned``), ``torque_limit`` (N m per wheel, 0 = none),
 ``antiwindup_strategy`` (``none`` | ``conditional_integration`` | ``back_calculation``),
 ``tracking_time_constant`` (s, 0 = control_toolbox's rule), ``derivative_filter_time_constant``
-(s, 0 = none), ``sampling.dt``, ``sampling.substeps``.
+(s, 0 = none), ``lateral_gain`` (``k_lat``, 1/m, >= 0, the seventh gain), ``delay_compensation``
+(``none`` | ``reference_time``), ``sampling.dt``, ``sampling.substeps``, ``sensing.*`` (only
+``delay_samples`` is used; the simulator must have the same).
 """
 
 from __future__ import annotations
 
+from collections import deque
+from dataclasses import replace
 import math
 
-from diffdrive_pid.core.control import PidPair
+from diffdrive_pid.core.control import GAIN_NAMES, PidPair
 from diffdrive_pid.core.errors import UsageError
 from diffdrive_pid.core.gains import check_gains, gain_error, gains_from_parameter_file
 from diffdrive_pid.core.scenario import config_dir, Scenario
+from diffdrive_pid.core.sensing import sensed_step
 from diffdrive_pid.ros import messages
 from diffdrive_pid.ros.node_support import (CONTROLLER_SECTIONS, declare, describe, NON_NEGATIVE,
                                             ScenarioParameters)
@@ -51,6 +63,7 @@ from std_srvs.srv import Trigger
 
 GAIN_PARAMETERS = ('velocity.kp', 'velocity.ki', 'velocity.kd',
                    'azimuth.kp', 'azimuth.ki', 'azimuth.kd')  # the order of GAIN_NAMES
+LATERAL_GAIN_PARAMETER = 'lateral_gain'  # k_lat, the seventh gain: a controller-section key
 DEFAULT_GAINS = tuple(gains_from_parameter_file(config_dir() / 'controller.yaml'))
 NAN_ERRORS = (math.nan,) * 4
 GAIN_TERMS = {'kp': 'proportional', 'ki': 'integral', 'kd': 'derivative'}
@@ -65,15 +78,56 @@ def gain_descriptor(parameter: str, value: float):
                     f'({GAIN_LOOPS[loop]}); finite', NON_NEGATIVE)
 
 
+class ReferenceHistory:
+    """The last ``size`` references received, ``(stamp, x_d, y_d, theta_d)``, by stamp."""
+
+    def __init__(self, size: int = 1) -> None:
+        self.entries: deque = deque(maxlen=max(1, size))
+
+    def resize(self, size: int) -> None:
+        """Keep at most ``size`` (>= 1) references from now on (the newest of those held)."""
+        self.entries = deque(self.entries, maxlen=max(1, size))
+
+    def clear(self) -> None:
+        """Forget every reference (a new episode)."""
+        self.entries.clear()
+
+    def add(self, reference: tuple) -> None:
+        """
+        Keep ``reference``; it replaces those stamped at or after it.
+
+        A repeated stamp is the trajectory node's retry; an earlier one a new episode.
+        """
+        while self.entries and self.entries[-1][0] >= reference[0]:
+            self.entries.pop()
+        self.entries.append(reference)
+
+    def at(self, stamp: int) -> tuple | None:
+        """Return the newest reference stamped at or before ``stamp`` (else the oldest held)."""
+        for entry in reversed(self.entries):
+            if entry[0] <= stamp:
+                return entry
+        return self.entries[0] if self.entries else None
+
+
 class ControllerNode(Node):
-    """The velocity and azimuth PIDs of ``core.control.PidPair`` as a node."""
+    """
+    The velocity and azimuth PIDs of ``core.control.PidPair`` as a node.
+
+    ``gains`` has 6 entries, or 7: the seventh is the default of ``lateral_gain`` (``k_lat``)
+    in place of the scenario's.
+    """
 
     def __init__(self, scenario: Scenario | None = None, gains=DEFAULT_GAINS,
                  name: str = 'controller', **kwargs) -> None:
         super().__init__(name, **kwargs)
-        self.scenario_parameters = ScenarioParameters(self, scenario or Scenario(),
-                                                      CONTROLLER_SECTIONS)
-        for parameter, value in zip(GAIN_PARAMETERS, check_gains(list(gains))):
+        gains = check_gains(list(gains))
+        scenario = scenario or Scenario()
+        if len(gains) > len(GAIN_NAMES):
+            scenario = replace(scenario, controller=replace(scenario.controller,
+                                                            lateral_gain=gains[-1]))
+        self.scenario_parameters = ScenarioParameters(self, scenario, CONTROLLER_SECTIONS)
+        for parameter, value in zip(GAIN_PARAMETERS, gains):
             declare(self, parameter, value, gain_descriptor(parameter, value))
         values = [self.get_parameter(p).value for p in GAIN_PARAMETERS]
         for parameter, value in zip(GAIN_PARAMETERS, values):
@@ -82,9 +136,11 @@ class ControllerNode(Node):
                 raise UsageError(f'{name}: {problem}')
         scenario = self.scenario_parameters.scenario
         self.pair = PidPair(values, h=scenario.control_dt, controller=scenario.controller)
+        self.references = ReferenceHistory()
         self._take_sampling(scenario)
         warm_up = PidPair(values)  # compile the jitted calls now, not at the first sample
         warm_up.errors(0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+        warm_up.controller_errors(0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
         warm_up.step(0.0, 0.0)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.add_post_set_parameters_callback(self._on_parameters_set)
@@ -109,6 +165,9 @@ class ControllerNode(Node):
         self.substeps = scenario.sampling.substeps
         self.pair.h = scenario.control_dt
         self.pair.configure(scenario.controller)
+        self.delay_steps = scenario.delay_steps
+        self.compensates_delay = scenario.compensates_delay
+        self.references.resize(self.delay_steps + 1)  # steps j - D to j
 
     # --- parameters -------------------------------------------------------------------------
 
@@ -131,6 +190,7 @@ class ControllerNode(Node):
 
     def _on_reset(self, request, response):
         self.pair.reset()
+        self.references.clear()
         self.pose = self.reference = self.answered = None
         response.success = True
         response.message = 'controller reset'
@@ -143,6 +203,7 @@ class ControllerNode(Node):
 
     def _on_reference(self, msg) -> None:
         self.reference = messages.read_pose(msg)
+        self.references.add(self.reference)
         if self.pose is not None and self.pose[0] == self.reference[0]:
             self._answer(resend=False)
 
@@ -164,9 +225,25 @@ class ControllerNode(Node):
         if index is None or index % self.substeps == 0:
             self.error_publisher.publish(self.error_writer.message(errors, stamp))
 
+    def compared_reference(self, stamp: int) -> tuple:
+        """
+        Return the reference the pose stamped ``stamp`` is compared with: ``(stamp, x_d, ...)``.
+
+        The one stamped ``stamp``; with ``delay_compensation: reference_time`` that of step
+        ``max(j - D, 0)`` (``core.sensing.sensed_step``), the newest held at or before it.
+        """
+        if not self.compensates_delay:
+            return self.reference
+        step = messages.step_index(stamp, self.control_dt)
+        if step is None:  # off the control grid: D steps of time earlier
+            target = max(stamp - messages.stamp_ns(self.delay_steps, self.control_dt), 0)
+        else:
+            target = messages.stamp_ns(sensed_step(step, self.delay_steps), self.control_dt)
+        return self.references.at(target) or self.reference
+
     def _control(self, stamp: int) -> tuple[tuple, tuple]:
         _, x, y, theta = self.pose
-        _, x_d, y_d, theta_d = self.reference
+        _, x_d, y_d, theta_d = self.compared_reference(stamp)
         if not all(map(math.isfinite, (x, y, theta, x_d, y_d, theta_d))):
             self.get_logger().warning(
                 f'non-finite input at t = {stamp * 1e-9:.4f} s (pose {x}, {y}, {theta}; '
@@ -175,5 +252,7 @@ class ControllerNode(Node):
             return (0.0, 0.0), NAN_ERRORS
         if stamp == 0:
             self.pair.reset()
-        errors = self.pair.errors(x, y, theta, x_d, y_d, theta_d)
-        return self.pair.step(errors[3], errors[2]), errors
+        errors = self.pair.errors(x, y, theta, x_d, y_d, theta_d)  # /tracking_error's
+        azimuth_error, distance_error = self.pair.controller_errors(x, y, theta, x_d, y_d,
+                                                                    theta_d)
+        return self.pair.step(distance_error, azimuth_error), errors

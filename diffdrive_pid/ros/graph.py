@@ -35,12 +35,14 @@ from __future__ import annotations
 import time
 from typing import Callable, Sequence
 
+from diffdrive_pid.core.control import ALL_GAIN_NAMES, GAIN_NAMES
 from diffdrive_pid.core.errors import RunFailure
 from diffdrive_pid.core.gains import gain_error
 from diffdrive_pid.core.scenario import quote, Scenario
 from diffdrive_pid.records.episode_samples import EpisodeSamples, late_note
 from diffdrive_pid.ros import messages
-from diffdrive_pid.ros.controller import ControllerNode, DEFAULT_GAINS, GAIN_PARAMETERS
+from diffdrive_pid.ros.controller import (ControllerNode, DEFAULT_GAINS, GAIN_PARAMETERS,
+                                          LATERAL_GAIN_PARAMETER)
 from diffdrive_pid.ros.node_support import (CONTROLLER_SECTIONS, make_executor,
                                             scenario_parameters, scenario_with_parameters,
                                             SIMULATOR_SECTIONS, TRAJECTORY_SECTIONS)
@@ -236,6 +238,7 @@ class EpisodeClient:
         self._ready = False
         self.ignored_ends = 0  # malformed /simulator/episode_end messages ignored
         self.original_gains: list[float] | None = None  # the controller's, before our first
+        self._has_lateral_gain = False  # the controller has a lateral_gain parameter
         self.last_traces: dict | None = None
         self.last_episode: dict | None = None
 
@@ -456,10 +459,20 @@ class EpisodeClient:
     # --- episodes ---------------------------------------------------------------------------
 
     def controller_gains(self) -> list[float]:
-        """Return the controller's six gains as it has them now."""
-        result = self._result(self._parameters['controller'].get_parameters(
-            list(GAIN_PARAMETERS)), f'reading the gains of {self._full("controller")}')
-        return [float(parameter_value_to_python(value)) for value in result.values]
+        """
+        Return the controller's gains as it has them now: six, and ``k_lat`` if it has one.
+
+        ``k_lat`` (its ``lateral_gain``) is the seventh when it is > 0; at 0 (the paper's
+        loop) or on a controller without that parameter (an older node) there are six.
+        """
+        names = list(GAIN_PARAMETERS) + [LATERAL_GAIN_PARAMETER]
+        result = self._result(self._parameters['controller'].get_parameters(names),
+                              f'reading the gains of {self._full("controller")}')
+        values = [parameter_value_to_python(value) for value in result.values]
+        lateral_gain = values.pop()
+        self._has_lateral_gain = lateral_gain is not None
+        return [float(value) for value in values] + ([float(lateral_gain)] if lateral_gain
+                                                     else [])
 
     def restore_gains(self, gains: Sequence[float] | None = None) -> list[float] | None:
         """
@@ -479,17 +492,30 @@ class EpisodeClient:
         return target
 
     def set_gains(self, gains: Sequence[float]) -> None:
-        """Set the controller's six gains ``[kp1, ki1, kd1, kp2, ki2, kd2]``."""
+        """
+        Set the controller's gains ``[kp1, ki1, kd1, kp2, ki2, kd2]`` (and ``k_lat``).
+
+        Seven set ``lateral_gain`` too; six set it to the scenario's (undoing an earlier
+        seventh), on a controller that has it.
+        """
         if self.original_gains is None:  # what restore_gains puts back
             self.original_gains = self.controller_gains()
         gains = [float(g) for g in gains]
-        if len(gains) != len(GAIN_PARAMETERS):
-            raise ValueError(f'expected 6 gains, got {len(gains)}')
-        for name, value in zip(GAIN_PARAMETERS, gains):
+        if len(gains) not in (len(GAIN_NAMES), len(ALL_GAIN_NAMES)):
+            raise ValueError(f'expected 6 or 7 gains, got {len(gains)}')
+        names = list(GAIN_PARAMETERS)
+        if self._has_lateral_gain:
+            names.append(LATERAL_GAIN_PARAMETER)
+            if len(gains) == len(GAIN_NAMES) and self.scenario is not None:
+                gains.append(float(self.scenario.controller.lateral_gain))
+        elif len(gains) > len(GAIN_NAMES):
+            raise GraphError(f'{self._full("controller")} has no {LATERAL_GAIN_PARAMETER} '
+                             'parameter for the seventh gain')
+        for name, value in zip(names, gains):
             problem = gain_error(name, value)
             if problem:
                 raise ValueError(problem)
-        parameters = [Parameter(name, value=value) for name, value in zip(GAIN_PARAMETERS, gains)]
+        parameters = [Parameter(name, value=value) for name, value in zip(names, gains)]
         result = self._result(self._parameters['controller'].set_parameters_atomically(
             parameters), f'setting the gains of {self._full("controller")}')
         if not result.result.successful:
@@ -507,6 +533,8 @@ class EpisodeClient:
         """
         Run one episode with ``gains``; returns the ``evaluate --json`` object.
 
+        ``gains`` has 6 entries, or 7 with ``k_lat`` last (``set_gains``). The object holds
+        the core's metrics, ``cross_track_rms``, ``cross_track_max`` and ``outcome`` included.
         With ``traces`` the object also holds ``'traces'``: arrays ``t, e_x, e_y, e_theta,
         e_d, theta`` of the samples used (``last_traces`` always holds them). The client stops
         at the first diverged sample without waiting for the episode's end.

@@ -54,6 +54,9 @@ class GraphProblem:
     """
     Scores gain vectors ``[kp1, ki1, kd1, kp2, ki2, kd2]`` by episodes on node graphs.
 
+    A candidate may have a seventh gain, ``k_lat`` (the controller's ``lateral_gain``,
+    ``EpisodeClient.set_gains``); with six the scenario's is used.
+
     One graph by default: the running one (root names), or with ``inprocess`` one started
     here. ``namespaces`` names several running graphs (each under its own namespace, its
     ``/clock`` remapped there, or on its own machine: DDS carries it), and ``inprocess`` with

@@ -18,7 +18,8 @@ What the three graph nodes share: scenario parameters, the executor, the ``main`
 A node's scenario is a set of ROS parameters named after the scenario YAML (``robot.R``,
 ``trajectory.shape``, ``sampling.dt``, ``sensing.delay_samples``, ``initial_state``; the
 ``controller`` section's keys without the prefix: ``distance_error``, ``torque_limit``,
-``antiwindup_strategy``, ``tracking_time_constant``, ``derivative_filter_time_constant``);
+``antiwindup_strategy``, ``tracking_time_constant``, ``derivative_filter_time_constant``,
+``lateral_gain``, ``delay_compensation``);
 ``robot.I = 0.0`` means "computed from the parts". Each has a descriptor of its own with its
 meaning, unit, fixed type and range, made from the scenario's schema (``core.schema``:
 ``parameter_descriptor``, ``describe``). The command
@@ -46,7 +47,9 @@ from rclpy.parameter import Parameter
 SIMULATOR_SECTIONS = ('robot', 'trajectory', 'sampling', 'sensing', 'initial_state',
                       'initial_offset')
 TRAJECTORY_SECTIONS = ('trajectory', 'sampling')
-CONTROLLER_SECTIONS = ('controller', 'trajectory', 'sampling')  # t_end/dt is checked whole
+# the controller: trajectory for the check that t_end/dt is whole, sensing for delay_samples
+# (delay_compensation; the noise keys it declares and ignores)
+CONTROLLER_SECTIONS = ('controller', 'trajectory', 'sampling', 'sensing')
 EXECUTOR_ENV = 'DIFFDRIVE_PID_EXECUTOR'  # 'events' (default) or 'single'
 FOREVER = float('inf')
 # A range for rclpy (inclusive), only where it is exactly the core's check (a closed lower
