@@ -64,6 +64,21 @@ def test_separate_processes_give_the_core_metrics_with_every_switch_on(client, s
     assert not core['diverged'] and 0 < core['peak_torque'] <= 0.25
 
 
+@pytest.mark.parametrize('gains', sorted(REALISTIC_GAINS))
+def test_separate_processes_give_the_core_metrics_with_the_delay_compensated(client, gains):
+    """The realistic preset with k_lat and reference_time: the delay reaches the controller."""
+    from diffdrive_pid.core.episode import EpisodeRunner
+    from diffdrive_pid.core.scenario import merge, scenario_from_dict
+    from graph_helpers import assert_same_metrics
+    scenario = scenario_from_dict(merge(load_scenario('realistic').to_dict(), {'controller': {
+        'lateral_gain': 2.0, 'delay_compensation': 'reference_time'}}))
+    client.configure(scenario)
+    record = client.run(REALISTIC_GAINS[gains] + [3.0])  # k_lat 3 for this episode
+    assert_same_metrics(record, EpisodeRunner(scenario).run(
+        [REALISTIC_GAINS[gains] + [3.0]]).record(0))
+    client.configure(load_scenario())
+
+
 def test_the_nodes_stop_cleanly_on_sigint(ros):
     """
     Three processes of their own (a namespace apart from the module's graph), so the test repeats.
