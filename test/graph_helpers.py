@@ -39,14 +39,14 @@ REALISTIC_GAINS = {'gentle': [3.0, 0.3, 0.3, 2.0, 0.1, 0.1],
 
 
 def assert_same_metrics(graph_record: dict, core_record: dict) -> None:
-    """Check the node graph's metrics against the core's: 1e-9 relative, same divergence."""
+    """Check the node graph's metrics against the core's: 1e-9 relative, same outcome."""
     assert graph_record['diverged'] == core_record['diverged']
     assert graph_record['t_diverged'] == core_record['t_diverged']
     for key, value in core_record.items():
         if key in ('diverged', 't_diverged', 'traces'):
             continue
-        if value is None:
-            assert graph_record[key] is None, key
+        if value is None or isinstance(value, str):  # the outcome is a name
+            assert graph_record[key] == value, key
         else:
             assert graph_record[key] == pytest.approx(value, rel=1e-9, abs=0.0), key
 

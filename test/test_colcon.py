@@ -260,7 +260,7 @@ def test_ros2_run_tuner_abc_writes_its_outputs(colcon_install):
     gains = yaml.safe_load((output / 'gains.yaml').read_text())
     parameters = gains['/**']['ros__parameters']
     best = [parameters[loop][k] for loop in ('velocity', 'azimuth') for k in ('kp', 'ki', 'kd')]
-    assert best == summary['best_gains']
+    assert best + [parameters['lateral_gain']] == summary['best_gains']  # k_lat: 7th
     assert summary['metrics'] == expected_record(best)
     assert f'results: {output}' in result.stdout
 

@@ -51,7 +51,8 @@ def test_json_is_the_core_record(capsys):
     assert set(record) == {'mse_x', 'mse_y', 'mse_theta', 'mse', 'mse_along', 'mse_lateral',
                            'diverged', 't_diverged', 'effort_cost', 'peak_torque', 'rms_torque',
                            'torque_total_variation', 'saturated_fraction',
-                           'distance_error_sign_changes'}
+                           'distance_error_sign_changes', 'cross_track_rms', 'cross_track_max',
+                           'outcome'}
 
 
 def test_table_reports_the_effort_and_the_switches(capsys):
@@ -105,7 +106,7 @@ def test_paper_gains_are_tables_3_and_5():
 
 @pytest.mark.parametrize('args, files, message', [
     (['--gains', '1', '2', '3'], {}, 'expected 6 gains'),
-    (['--gains', '1', '2', '3', '4', '5', '6', '7'], {}, 'expected 6 gains'),
+    (['--gains', '1', '2', '3', '4', '5', '6', '7', '8'], {}, 'expected 6 gains'),
     (['--gains', '1', '2', '3', '4', '5', 'nan'], {}, 'kd2 must be finite'),
     (['--gains', '1', '2', '3', '4', '5', 'inf'], {}, 'kd2 must be finite'),
     (['--gains', '1', '-2', '3', '4', '5', '6'], {}, 'ki1 must be >= 0'),
@@ -157,7 +158,7 @@ def test_the_real_process_prints_no_traceback():
                             capture_output=True, text=True, timeout=120, env=os.environ.copy())
     assert result.returncode == 2
     assert result.stderr.strip() == ('diffdrive_pid evaluate: error: --gains: expected 6 gains '
-                                     '(kp1 ki1 kd1 kp2 ki2 kd2), got 1')
+                                     '(kp1 ki1 kd1 kp2 ki2 kd2) or 7 (and k_lat), got 1')
 
 
 def test_unknown_executable_is_named(capsys):

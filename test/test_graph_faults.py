@@ -334,14 +334,14 @@ def test_tuner_and_episode_on_a_running_graph_put_the_gains_back(tmp_path):
                                 timeout=120)
         assert result.returncode == 0, result.stderr
         best = json.loads((tmp_path / 'b' / 'summary.json').read_text())['best_gains']
-        assert controller_gains_of_processes() == best
+        assert controller_gains_of_processes() == best[:6]  # best_gains: k_lat 7th
 
         episode = [sys.executable, '-m', 'diffdrive_pid', 'episode', '--gains',
                    *map(str, GAINS['tuned'])]
         result = subprocess.run(episode, env=os.environ.copy(), capture_output=True, text=True,
                                 timeout=60)
         assert result.returncode == 0, result.stderr
-        assert controller_gains_of_processes() == best
+        assert controller_gains_of_processes() == best[:6]  # best_gains: k_lat 7th
         result = subprocess.run(episode + ['--keep-gains'], env=os.environ.copy(),
                                 capture_output=True, text=True, timeout=60)
         assert result.returncode == 0, result.stderr

@@ -458,10 +458,17 @@ def test_holdout_summary_numbers():
         {'diverged': False, 'mse': 0.3, 'peak_torque': 0.15},
     ]
     summary = holdout_summary(records)
+    outcomes = {'tracked': 0, 'lost': 0, 'limit_cycle': 0, 'diverged': 1, 'unknown': 5}
+    assert summary.pop('outcomes') == outcomes  # no outcome in these records: unknown
+    assert summary.pop('outcome_fractions') == pytest.approx(
+        {key: count / 6 for key, count in outcomes.items()})
     assert summary == pytest.approx({
         'scenarios': 6, 'diverged_fraction': 1 / 6, 'mse_median': 0.3,
         'mse_p90': 0.46,  # 0.9 * (5 - 1) = 3.6: 0.4 + 0.6 (0.5 - 0.4)
-        'mse_worst': 0.5, 'peak_torque_max': 0.25})
+        'mse_worst': 0.5, 'peak_torque_max': 0.25, 'cross_track_rms_median': None,
+        'cross_track_rms_p90': None, 'cross_track_max_worst': None, 'failed': 6,
+        'failed_fraction': 1.0, 'passed': False})
+    summary = holdout_summary(records)
     json.dumps(summary)
     line = holdout_line(summary)
     assert '\n' not in line
@@ -474,8 +481,14 @@ def test_holdout_summary_numbers():
 def test_holdout_summary_all_diverged_and_empty():
     summary = holdout_summary([{'diverged': True, 'mse': None, 'peak_torque': 1.0}] * 4)
     assert summary == {'scenarios': 4, 'diverged_fraction': 1.0, 'mse_median': None,
-                       'mse_p90': None, 'mse_worst': None, 'peak_torque_max': None}
-    assert holdout_line(summary) == 'holdout: 4 scenarios, 100 % diverged'
+                       'mse_p90': None, 'mse_worst': None, 'peak_torque_max': None,
+                       'cross_track_rms_median': None, 'cross_track_rms_p90': None,
+                       'cross_track_max_worst': None,
+                       'outcomes': {'tracked': 0, 'lost': 0, 'limit_cycle': 0, 'diverged': 4},
+                       'outcome_fractions': {'tracked': 0.0, 'lost': 0.0, 'limit_cycle': 0.0,
+                                             'diverged': 1.0},
+                       'failed': 4, 'failed_fraction': 1.0, 'passed': False}
+    assert holdout_line(summary) == 'holdout: 4 scenarios, 0 % tracked, 100 % diverged'
     empty = holdout_summary([])
     assert empty['scenarios'] == 0 and empty['diverged_fraction'] is None
     assert '\n' not in holdout_line(empty)

@@ -65,7 +65,7 @@ def test_outputs_are_consistent(tmp_path):
     names = set(parameters['/**']['ros__parameters'])
     assert names == {'velocity', 'azimuth', 'distance_error', 'torque_limit',
                      'antiwindup_strategy', 'tracking_time_constant',
-                     'derivative_filter_time_constant'}
+                     'derivative_filter_time_constant', 'lateral_gain', 'delay_compensation'}
     assert not [p for p in out.iterdir() if p.name.startswith('.')]  # no temporary files
 
 
@@ -161,7 +161,7 @@ def test_gains_file_loads_into_the_controller_node(tmp_path):
             assert time.monotonic() < deadline, 'no answer from the controller'
             rclpy.spin_once(node, timeout_sec=0.1)
         values = [value.double_value for value in future.result().values]
-        assert values[:6] == best
+        assert values[:6] == best[:6]  # best_gains: the seven, k_lat last
         controller_values = future.result().values[6:]
         assert controller_values[0].string_value == 'along'  # the tuned controller, whole
         assert controller_values[1].double_value == 0.25

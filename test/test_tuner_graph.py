@@ -300,7 +300,7 @@ def test_killed_simulator_fails_the_run_with_the_best_so_far(tmp_path):
     assert 'simulator' in summary['message'], summary['message']
     assert summary['metrics'] is None
     assert summary['evaluations'] >= 20 and summary['best_gains'] is not None
-    assert len(summary['best_gains']) == 6
+    assert len(summary['best_gains']) == 7  # the six and the scenario's k_lat
     assert gains_from_parameter_file(out / 'gains.yaml') == summary['best_gains']
     stderr = ''.join(tuner.stderr)
     assert f'tuner: error: {summary["message"]}' in stderr, stderr

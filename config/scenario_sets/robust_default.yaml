@@ -7,6 +7,9 @@
 name: robust_default
 base:
   preset: realistic
+  # A delayed pose meets the reference of its own time (MODEL.md, "Converging to the path"):
+  # the sensing delay of realistic then leaves no bias that no gain removes.
+  overrides: {controller.delay_compensation: reference_time}
 sample:
   size: 8
   seed: 0
@@ -25,8 +28,9 @@ holdout:
   seed: 1
 # The problem this set poses: the gains that hold here are small (with yaw noise, one sample of
 # delay and a 0.25 N m limit, kp2 above ~10 rides the limit), so the search box is [0, 10], and
-# both linearised loops must keep 30 deg of phase and one more sample (0.01 s) of delay.
-bounds: {lower: 0.0, upper: 10.0}
+# both linearised loops must keep 30 deg of phase and one more sample (0.01 s) of delay. The
+# lateral gain k_lat (1/m) is searched too, in its own box: it steers back onto the path.
+bounds: {lower: 0.0, upper: 10.0, lateral_gain: [0.0, 20.0]}
 constraints:
   min_phase_margin: 30.0
   min_delay_margin: 0.01

@@ -15,10 +15,11 @@
 """
 ``episode``: one episode on the running node graph, printed as ``evaluate`` prints it.
 
-    episode --gains KP1 KI1 KD1 KP2 KI2 KD2 | --paper-gains ga|abc | --gains-file FILE
+    episode --gains KP1 KI1 KD1 KP2 KI2 KD2 [K_LAT] | --paper-gains ga|abc | --gains-file FILE
             [--trajectory circle|sine] [--config FILE] [--preset NAME] [--json]
             [--timeout S] [--wait S] [--keep-gains] [--ros-args ...]
 
+A seventh gain (or a gains file's ``lateral_gain``) is the controller's lateral gain ``k_lat``.
 Sets the controller's gains through its parameter service, resets the controller and then
 the simulator, and collects /tracking_error until the episode is complete or has diverged.
 Without --preset, --config and --trajectory it uses the scenario the running simulator has;

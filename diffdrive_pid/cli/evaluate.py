@@ -15,17 +15,21 @@
 """
 ``evaluate``: one closed-loop episode on the core model, as a table or one JSON object.
 
-    evaluate --gains KP1 KI1 KD1 KP2 KI2 KD2 [--trajectory circle|sine]
+    evaluate --gains KP1 KI1 KD1 KP2 KI2 KD2 [K_LAT] [--trajectory circle|sine]
              [--config FILE] [--preset NAME] [--plant model|mujoco] [--json]
     evaluate --paper-gains ga|abc ...     # Table 3 / Table 5
     evaluate --gains-file gains.yaml ...  # a controller parameter file (tuner output)
     evaluate --rule-gains ...             # the no-search rule of core.rule (margin-based)
     evaluate ... --scenarios SET.yaml [--holdout] [--aggregate mean|worst|cvar:ALPHA]
 
-One episode prints the MSE and effort tables and the margins of both linearised loops
+A seventh gain is the lateral gain ``k_lat`` (1/m; MODEL.md, "Converging to the path"); with
+six, ``k_lat`` is the scenario's ``controller.lateral_gain`` (a gains file with
+``lateral_gain`` gives seven). One episode prints the MSE, cross-track and effort tables, its
+outcome (``tracked | lost | limit_cycle | diverged``) and the margins of both linearised loops
 (``core.margins``; in ``--json`` under ``margins``). With ``--scenarios`` every training
 scenario of the set (or, with ``--holdout``, every held-out one) is run: one row each, then
-the aggregate and the held-out style summary (diverged fraction, MSE quantiles, peak torque);
+the aggregate and the held-out style summary (outcome fractions, MSE and cross-track
+quantiles, peak torque);
 ``--cluster ray`` runs them as Ray tasks, one per scenario (the same records).
 ``--plant mujoco`` runs the episodes on MuJoCo (``diffdrive_pid.physics``) instead of the
 core's model; the margins are always the model's linearised loops.
@@ -46,6 +50,8 @@ from diffdrive_pid.core.gains import check_gains, gains_from_parameter_file, pap
 from diffdrive_pid.core.report_format import format_gains, format_metrics_table
 from diffdrive_pid.core.scenario import load_scenario
 
+LATERAL_GAIN_INDEX = 6  # k_lat, the seventh entry of a gains vector
+
 
 def add_scenario_arguments(parser: argparse.ArgumentParser) -> None:
     """Add ``--trajectory``, ``--config`` and ``--preset``."""
@@ -60,7 +66,9 @@ def add_gains_arguments(parser: argparse.ArgumentParser, rule: bool = False) -> 
     """Add the exclusive ``--gains``, ``--paper-gains``, ``--gains-file`` (``--rule-gains``)."""
     group = parser.add_mutually_exclusive_group(required=True)
     group.add_argument('--gains', nargs='+', metavar='K',
-                       help='six gains: kp1 ki1 kd1 kp2 ki2 kd2 (velocity, then azimuth)')
+                       help='six gains: kp1 ki1 kd1 kp2 ki2 kd2 (velocity, then azimuth), '
+                            "and optionally k_lat (1/m; default: the scenario's "
+                            'controller.lateral_gain)')
     group.add_argument('--paper-gains', choices=('ga', 'abc'),
                        help='the published gains of Table 3 (ga) or Table 5 (abc)')
     group.add_argument('--gains-file', metavar='FILE',
@@ -72,7 +80,7 @@ def add_gains_arguments(parser: argparse.ArgumentParser, rule: bool = False) -> 
 
 
 def gains_from_arguments(args: argparse.Namespace) -> list[float]:
-    """Return the six gains named by ``--gains``, ``--paper-gains`` or ``--gains-file``."""
+    """Return the 6 or 7 gains of ``--gains``, ``--paper-gains`` or ``--gains-file``."""
     if args.paper_gains:
         return paper_gains(args.paper_gains)
     if args.gains_file:
@@ -97,6 +105,10 @@ def switches_line(scenario) -> str:
         parts.append(controller.antiwindup_strategy)
     if controller.derivative_filter_time_constant:
         parts.append(f'Tf {controller.derivative_filter_time_constant:g} s')
+    if controller.lateral_gain:
+        parts.append(f'lateral_gain {controller.lateral_gain:g} 1/m')
+    if controller.delay_compensation != 'none':
+        parts.append(f'delay_compensation {controller.delay_compensation}')
     if sensing.pose_noise_stddev or sensing.yaw_noise_stddev:
         parts.append(f'noise {sensing.pose_noise_stddev:g} m / {sensing.yaw_noise_stddev:g} rad '
                      f'(seed {sensing.seed})')
@@ -110,12 +122,20 @@ def switches_line(scenario) -> str:
 
 
 def episode_report(scenario, gains, record: dict, plant: str = 'model') -> str:
-    """Return the table ``evaluate`` and ``episode`` print (``plant`` named unless the model)."""
+    """
+    Return the table ``evaluate`` and ``episode`` print (``plant`` named unless the model).
+
+    The gains line shows ``k_lat`` when there is one: a seventh gain, or the scenario's
+    ``controller.lateral_gain`` when it is not 0.
+    """
     on = '' if plant == 'model' else f' on {plant}'
+    shown = list(gains)
+    if len(shown) == LATERAL_GAIN_INDEX and scenario.controller.lateral_gain:
+        shown.append(scenario.controller.lateral_gain)
     title = (f'{scenario.trajectory.shape}{on}, distance_error={scenario.distance_error}, '
              f'{scenario.n_steps + 1} samples of {scenario.sampling.dt:g} s\n'
              f'  {switches_line(scenario)}\n'
-             f'  gains: {format_gains(gains)}')
+             f'  gains: {format_gains(shown)}')
     return format_metrics_table(record, title)
 
 
@@ -248,15 +268,22 @@ def evaluate_set(args: argparse.Namespace) -> int:
 
 
 def format_set_table(labels, records) -> str:
-    """Return one row per scenario: MSE or divergence, peak torque, TV, saturation."""
+    """
+    Return one row per scenario: MSE or divergence, cross-track RMS, outcome, effort.
+
+    The effort columns are the peak torque, the torque total variation and the saturated
+    fraction.
+    """
     width = max([len('scenario')] + [len(label) for label in labels])
-    lines = [f'  {"#":>3}  {"scenario":<{width}}  {"MSE":>11}  {"peak [N m]":>10}  '
-             f'{"TV [N m]":>9}  {"saturated":>9}']
+    lines = [f'  {"#":>3}  {"scenario":<{width}}  {"MSE":>11}  {"XT RMS [mm]":>11}  '
+             f'{"outcome":>11}  {"peak [N m]":>10}  {"TV [N m]":>9}  {"saturated":>9}']
     for index, (label, record) in enumerate(zip(labels, records)):
         mse = (f'div {record["t_diverged"]:.2f} s' if record['diverged']
                else f'{record["mse"]:.4e}')
-        peak = record['peak_torque']
+        peak, cross = record['peak_torque'], record.get('cross_track_rms')
         lines.append(f'  {index:>3}  {label:<{width}}  {mse:>11}  '
+                     f'{"n/a" if cross is None else format(1e3 * cross, ".4g"):>11}  '
+                     f'{record.get("outcome") or "n/a":>11}  '
                      f'{"n/a" if peak is None else format(peak, ".4f"):>10}  '
                      f'{record["torque_total_variation"]:>9.3g}  '
                      f'{record["saturated_fraction"] or 0.0:>9.3f}')
@@ -279,7 +306,12 @@ def format_margins_table(margins: dict) -> str:
 
 
 def print_record(record: dict, scenario, gains, as_json: bool, plant: str = 'model') -> None:
-    """Print an episode's metrics: one JSON object, or the table."""
+    """
+    Print an episode's metrics: one JSON object, or the table.
+
+    Both carry ``cross_track_rms``, ``cross_track_max`` and ``outcome`` beside the MSEs (the
+    record's own keys); the table's gains line shows ``k_lat`` when there is one.
+    """
     print(json.dumps(record) if as_json else episode_report(scenario, gains, record, plant))
 
 

@@ -13,7 +13,7 @@
 # limitations under the License.
 
 """
-``tuner``: tuning of the six PID gains by resetting and scoring episodes (GA, ABC, ...).
+``tuner``: tuning of the six PID gains (and ``k_lat``) by scoring episodes (GA, ABC, ...).
 
     tuner --algo ga|abc|cmaes|de|pso|neldermead|random [--trajectory circle|sine]
           [--config FILE] [--preset NAME] [--algo-config FILE]
@@ -22,7 +22,8 @@
           [--seed N] [--backend model|graph [--graph inprocess | --set-best]]
           [--graphs NS,...|K] [--plant model|mujoco]
           [--cluster none|ray [--ray-address auto|HOST:PORT]] [--iterations N]
-          [--population N] [--evaluations N] [--warm-start K K K K K K | rule]
+          [--population N] [--evaluations N] [--warm-start K K K K K K [K_LAT] | rule]
+          [--tune-lateral | --no-tune-lateral]
           [--output DIR [--overwrite]] [--record | --no-record] [--ros-args ...]
 
 GA (Table 2) and ABC (Table 4) run the paper's iteration budgets unless ``--evaluations N``
@@ -33,10 +34,17 @@ first member or sample, the CMA-ES mean, the Nelder-Mead start); ``--warm-start 
 from the no-search rule of ``core.rule`` (pole placement on the linearised loops, within the
 bounds and the required margins).
 
+``--tune-lateral`` searches the lateral gain ``k_lat`` (MODEL.md, "Converging to the path") as
+a seventh variable in its own bounds, [0, 20] 1/m (or a set's ``bounds.lateral_gain``, which
+turns the search on by default; ``--no-tune-lateral`` turns it off); otherwise ``k_lat`` is
+the scenario's ``controller.lateral_gain``. A warm start of seven gains needs the search.
+
 With ``--scenarios`` the cost is the aggregate over the set's training scenarios, and the best
 gains are checked on its held-out sample at the end (``holdout`` in summary.json, always on
-the tuning's plant). ``--plant mujoco`` scores every episode on MuJoCo instead of the core's
-model (``diffdrive_pid.physics``; with ``--backend graph --graph inprocess`` the graph's
+the tuning's plant): the check passes (``holdout.passed``) only when every held-out episode is
+``tracked``, and the tuner says in one line how many were not and how they ended.
+``--plant mujoco`` scores every episode on MuJoCo instead of the core's model
+(``diffdrive_pid.physics``; with ``--backend graph --graph inprocess`` the graph's
 simulator is ``mujoco_simulator``). ``--cluster ray`` scores each batch as Ray tasks (a local
 Ray instance sized to this machine, or the cluster at ``--ray-address``); the results are the
 same bit for bit. ``--min-phase-margin`` / ``--min-delay-margin`` rank
@@ -46,7 +54,9 @@ On a running graph (``--backend graph`` without ``--graph inprocess``) the contr
 the gains it had back at the end, or the best ones with ``--set-best``.
 
 Every option is also a ROS parameter of the ``tuner`` node (``--ros-args -p seed:=3``).
-Writes ``gains.yaml`` (a controller parameter file), ``summary.json`` and, with
+Writes ``gains.yaml`` (a controller parameter file, ``lateral_gain`` included),
+``summary.json`` (``best_gains``: the seven gains ``gain_names``, ``search``: the variables
+and their bounds; the best record with its ``outcome``) and, with
 ``--record``, ``run.mcap`` into the output folder (default
 ``runs/<date-time>-<algo>-<shape>-seed<N>``). A folder that already holds a run's files is
 refused unless ``--overwrite``, which removes them before the run starts.
@@ -64,27 +74,28 @@ import sys
 from typing import Any
 
 from diffdrive_pid.cli.common import ArgumentParser, fail, print_error, ros_args_split, run_main
+from diffdrive_pid.cli.tuner_output import (ProgressPrinter, report, report_checks,
+                                            required_margins, result_has_gains, robust_results,
+                                            start_line)
 from diffdrive_pid.core.errors import RunFailure, UsageError
-from diffdrive_pid.core.metrics import DIVERGED_COST
-from diffdrive_pid.core.report_format import format_gains, format_metrics_table
+from diffdrive_pid.core.report_format import format_gains
 from diffdrive_pid.core.scenario import load_scenario, MAX_SEED, quote
-from diffdrive_pid.core.scenario_set import (holdout_line, holdout_summary, load_scenario_set,
-                                             parse_aggregate)
-from diffdrive_pid.physics import check_plant, episode_runner, runner_factory
+from diffdrive_pid.core.scenario_set import load_scenario_set, parse_aggregate
+from diffdrive_pid.physics import check_plant, episode_runner
 from diffdrive_pid.tuning.backends import Backend
 from diffdrive_pid.tuning.cluster import add_cluster_arguments, check_cluster
 from diffdrive_pid.tuning.margins import python_control
 from diffdrive_pid.tuning.optimizers import ALGORITHMS, StopOptimization
-from diffdrive_pid.tuning.robust import CONSTRAINED_COST
 from diffdrive_pid.tuning.runs import (algorithm_settings, BACKENDS, default_output_dir,
                                        ITERATION_KEYS, prepare_run_dir, summary, TuningRun,
                                        write_results)
+from diffdrive_pid.tuning.search import (fit_warm_start, full_gains, lateral_search,
+                                         SearchSpace)
 from diffdrive_pid.tuning.stop import StopSignals
-import numpy as np
 
 EXIT_FAILED = 1
 MAX_GRAPHS = 64
-PRINT_EVERY = 10
+TUNE_LATERAL = {None: -1, False: 0, True: 1}  # --[no-]tune-lateral -> the tune_lateral parameter
 # The warm_start parameter when there is none: a double array (an empty list would be a byte
 # array to rclpy, which no -p warm_start:=[...] could then set); -1 as for the other options.
 NO_WARM_START = (-1.0,)
@@ -129,8 +140,11 @@ def build_parser() -> ArgumentParser:
                              "file's; 0: the algorithm's default, the table's iterations for "
                              'ga and abc, 4120 for the others)')
     parser.add_argument('--warm-start', nargs='+', default=None, metavar='K',
-                        help="start point kp1 ki1 kd1 kp2 ki2 kd2, or 'rule': the gains of the "
-                             'linearised-loop rule (core.rule) (default: none)')
+                        help="start point kp1 ki1 kd1 kp2 ki2 kd2 [k_lat], or 'rule': the gains "
+                             'of the linearised-loop rule (core.rule) (default: none)')
+    parser.add_argument('--tune-lateral', action=argparse.BooleanOptionalAction, default=None,
+                        help='search k_lat too (a 7th variable, bounds [0, 20] 1/m or the '
+                             "set's bounds.lateral_gain) (default: as the set says, else no)")
     parser.add_argument('--output', default='', metavar='DIR',
                         help='output folder (default: '
                              'runs/<date-time>-<algo>-<trajectory>-seed<N>)')
@@ -173,25 +187,27 @@ def parameter_defaults(args: argparse.Namespace) -> dict[str, Any]:
             'set_best': args.set_best,
             'scenarios': args.scenarios, 'aggregate': args.aggregate,
             'min_phase_margin': args.min_phase_margin,
-            'min_delay_margin': args.min_delay_margin}
+            'min_delay_margin': args.min_delay_margin,
+            'tune_lateral': TUNE_LATERAL[args.tune_lateral]}
 
 
 def warm_start_gains(words: list[str] | None) -> list[float]:
     """
     Return the ``warm_start`` parameter of ``--warm-start`` (``NO_WARM_START`` if none or rule).
 
-    Raises ``UsageError`` unless ``words`` is six numbers or ``rule``.
+    Raises ``UsageError`` unless ``words`` is six or seven numbers (``k_lat`` last) or
+    ``rule``.
     """
     if words is None or words == [RULE_WARM_START]:
         return list(NO_WARM_START)
-    if len(words) != 6:
+    if len(words) not in (6, 7):
         raise UsageError(f'argument --warm-start: expected 6 arguments (kp1 ki1 kd1 kp2 ki2 '
-                         f'kd2) or {RULE_WARM_START}, got {len(words)}')
+                         f'kd2) or 7 (and k_lat) or {RULE_WARM_START}, got {len(words)}')
     try:
         return [float(word) for word in words]
     except ValueError:
-        raise UsageError(f'argument --warm-start: expected six numbers or {RULE_WARM_START}, '
-                         f'got {" ".join(words)[:60]}') from None
+        raise UsageError(f'argument --warm-start: expected six numbers or {RULE_WARM_START} '
+                         f'(or seven, k_lat last), got {" ".join(words)[:60]}') from None
 
 
 def check_options(options: dict[str, Any]) -> None:
@@ -222,10 +238,15 @@ def check_options(options: dict[str, Any]) -> None:
         raise UsageError("--evaluations must be >= 0 (or -1: the settings file's), got "
                          f'{options["evaluations"]}')
     warm = list(options['warm_start'])
-    if warm != list(NO_WARM_START) and (len(warm) != 6 or not all(
+    if warm != list(NO_WARM_START) and (len(warm) not in (6, 7) or not all(
             isinstance(g, (int, float)) and math.isfinite(g) for g in warm)):
-        raise UsageError(f'--warm-start needs six finite gains (kp1 ki1 kd1 kp2 ki2 kd2), '
-                         f'got {warm}')
+        raise UsageError(f'--warm-start needs six finite gains (kp1 ki1 kd1 kp2 ki2 kd2) or '
+                         f'seven (and k_lat), got {warm}'[:200])
+    if len(warm) == 7 and warm[6] < 0:
+        raise UsageError(f'--warm-start: k_lat must be >= 0, got {warm[6]:g}')
+    if options['tune_lateral'] not in (-1, 0, 1) or isinstance(options['tune_lateral'], bool):
+        raise UsageError('tune_lateral must be -1 (as the set says), 0 (no) or 1 (search k_lat), '
+                         f'got {options["tune_lateral"]!r}'[:200])
     parse_aggregate(options['aggregate'])
     for name in ('min_phase_margin', 'min_delay_margin'):
         value = options[name]
@@ -237,55 +258,6 @@ def check_options(options: dict[str, Any]) -> None:
         raise UsageError('--trajectory and --scenarios do not mix: the set names its paths')
     if options['warm_start_rule'] and warm != list(NO_WARM_START):
         raise UsageError('warm_start and warm_start_rule do not mix: give six gains or rule')
-
-
-class ProgressPrinter:
-    """Print a progress line every ``PRINT_EVERY`` iterations and at the last one."""
-
-    def __init__(self, total_iterations: int, episodes_per_evaluation: int = 1,
-                 budget: int = 0) -> None:
-        self.total = total_iterations
-        self.episodes_per_evaluation = episodes_per_evaluation  # scenarios in a set
-        self.budget = budget  # evaluations; 0: the iterations end the run
-        self.next_line = 0  # with a budget: the evaluations due for the next line
-        self.last = (0, 0.0)  # evaluations and elapsed seconds at the previous line
-
-    def due(self, record) -> bool:
-        """
-        Return True if ``record`` gets a line.
-
-        Every ``PRINT_EVERY``-th iteration and the last; with a budget, the first iteration
-        and each tenth of the budget instead (iterations differ in size between algorithms).
-        """
-        if not self.budget:
-            return not record.iteration % PRINT_EVERY or record.iteration == self.total
-        if record.evaluations < self.next_line and record.evaluations < self.budget:
-            return False
-        step = max(1, self.budget // PRINT_EVERY)
-        self.next_line = (record.evaluations // step + 1) * step
-        return True
-
-    def __call__(self, record, best_x, elapsed: float) -> None:
-        """Print the line of ``record`` if it is due; the rate is since the previous line."""
-        if not self.due(record):
-            return
-        evaluations, seconds = record.evaluations - self.last[0], elapsed - self.last[1]
-        self.last = (record.evaluations, elapsed)
-        rate = (evaluations * self.episodes_per_evaluation / seconds if seconds > 0
-                else float('nan'))
-        if record.best_cost >= CONSTRAINED_COST:
-            best = '(margins not met)'
-        elif record.best_cost >= DIVERGED_COST:
-            best = '   (all diverged)'
-        else:
-            best = f'{record.best_cost:.4e}'
-        if self.budget:
-            where = (f'iteration {record.iteration:4d}  evaluations '
-                     f'{record.evaluations:6d}/{self.budget}')
-        else:
-            where = (f'iteration {record.iteration:4d}/{self.total}  evaluations '
-                     f'{record.evaluations:6d}')
-        print(f'{where}  best cost {best}  {rate:8.0f} episodes/s', flush=True)
 
 
 def tune(argv: list[str]) -> int:
@@ -315,20 +287,25 @@ def tune(argv: list[str]) -> int:
                 rclpy.shutdown()
 
 
-def build_backend(options: dict[str, Any], scenario, settings, node, stop: StopSignals,
-                  scenario_set=None) -> Backend:
-    """Return the chosen backend over its problem: one scenario, or a set (``RobustProblem``)."""
+def build_backend(options: dict[str, Any], scenario, space: SearchSpace, node,
+                  stop: StopSignals, scenario_set=None) -> Backend:
+    """
+    Return the chosen backend over its problem: one scenario, or a set (``RobustProblem``).
+
+    ``space`` gives the problem's per-dimension bounds (six gains, or seven with ``k_lat``).
+    """
     from diffdrive_pid.tuning.robust import MarginConstraints
     constraints = MarginConstraints(**required_margins(options, scenario_set))
     single = scenario_set is None and not constraints.active
+    lower, upper = space.bounds()
     if options['backend'] == 'graph':
         from diffdrive_pid.ros.graph_problem import GraphBackend, GraphProblem
         namespaces, count = graph_list(options)
-        graph = GraphProblem(node, scenario, settings.lower, settings.upper, stop=stop,
+        graph = GraphProblem(node, scenario, lower, upper, stop=stop,
                              inprocess=options['graph'] == 'inprocess', plant=options['plant'],
                              namespaces=namespaces, count=count)
         problem = graph if single else robust_problem(
-            options, scenario, settings, scenario_set, constraints, graph.views(
+            options, scenario, space, scenario_set, constraints, graph.views(
                 scenario_set.training if scenario_set is not None else [scenario]))
         return GraphBackend(problem, graph)
     remote = None
@@ -339,29 +316,29 @@ def build_backend(options: dict[str, Any], scenario, settings, node, stop: StopS
         vectorised = options['plant'] == 'model' and fast_runner(scenarios) is not None
         remote = RayEvaluator(RayCluster(options['ray_address']), scenarios, options['plant'],
                               vectorised=vectorised, stop=stop)
-    return Backend(model_problem(options, scenario, settings, scenario_set, constraints, remote),
+    return Backend(model_problem(options, scenario, space, scenario_set, constraints, remote),
                    cluster=remote)
 
 
-def model_problem(options: dict[str, Any], scenario, settings, scenario_set, constraints,
-                  remote):
+def model_problem(options: dict[str, Any], scenario, space: SearchSpace, scenario_set,
+                  constraints, remote):
     """Return the in-process (or Ray) problem: one scenario's, or a set's robust one."""
     from diffdrive_pid.tuning.problem import TrackingProblem
     plant = options['plant']
     single = scenario_set is None and not constraints.active
+    lower, upper = space.bounds()
     if single and remote is not None:
-        return TrackingProblem(scenario, settings.lower, settings.upper, remote.runner(0))
+        return TrackingProblem(scenario, lower, upper, remote.runner(0))
     scenarios = scenario_set.training if scenario_set is not None else [scenario]
-    problems = [TrackingProblem(s, settings.lower, settings.upper, episode_runner(s, plant))
-                for s in scenarios]
+    problems = [TrackingProblem(s, lower, upper, episode_runner(s, plant)) for s in scenarios]
     if single:
         return problems[0]
-    return robust_problem(options, scenario, settings, scenario_set, constraints, problems,
+    return robust_problem(options, scenario, space, scenario_set, constraints, problems,
                           remote)
 
 
-def robust_problem(options: dict[str, Any], scenario, settings, scenario_set, constraints,
-                   problems, remote=None):
+def robust_problem(options: dict[str, Any], scenario, space: SearchSpace, scenario_set,
+                   constraints, problems, remote=None):
     """Return the ``RobustProblem`` over per-scenario ``problems`` (a set, or margins)."""
     from diffdrive_pid.tuning.robust import fast_runner, RobustProblem
     labels = scenario_set.training_labels if scenario_set is not None else [
@@ -370,8 +347,9 @@ def robust_problem(options: dict[str, Any], scenario, settings, scenario_set, co
     scenarios = scenario_set.training if scenario_set is not None else [scenario]
     local = options['backend'] == 'model' and options['plant'] == 'model' and remote is None
     fast = fast_runner(scenarios) if local else None
-    return RobustProblem(problems, labels, options['aggregate'], settings.lower, settings.upper,
-                         constraints, nominal, fast, remote)
+    lower, upper = space.bounds()
+    return RobustProblem(problems, labels, options['aggregate'], lower, upper, constraints,
+                         nominal, fast, remote)
 
 
 def graph_list(options: dict[str, Any]) -> tuple[list[str], int]:
@@ -406,13 +384,6 @@ def _ros_name(token: str) -> bool:
         c.isalnum() or c == '_' for c in token) and token.isascii()
 
 
-def required_margins(options: dict[str, Any], scenario_set=None) -> dict[str, float]:
-    """Return the margin constraints: the options', or (for -1) the set's, else none."""
-    given = scenario_set.constraints if scenario_set is not None else {}
-    return {name: float(given.get(name, 0.0) if options[name] == -1 else options[name])
-            for name in ('min_phase_margin', 'min_delay_margin')}
-
-
 def tune_with_node(node, options: dict[str, Any], quiet: bool = False,
                    stop: StopSignals | None = None) -> int:
     """Run the tuning described by the node's parameters (``stop``: the caller's signals)."""
@@ -437,26 +408,35 @@ def tune_with_node(node, options: dict[str, Any], quiet: bool = False,
     else:
         scenario = load_scenario(options['preset'], options['config'] or None,
                                  options['trajectory'] or None)
+    space = SearchSpace(settings.lower, settings.upper, lateral_search(
+        options['tune_lateral'], scenario_set.lateral_bounds if scenario_set else None))
     if options['warm_start_rule']:
-        settings = rule_warm_start(settings, scenario, scenario_set, options, quiet)
+        settings = rule_warm_start(settings, space, scenario, scenario_set, options, quiet)
+    elif settings.warm_start:
+        settings = replace(settings, warm_start=fit_warm_start(
+            settings.warm_start, space, scenario.controller.lateral_gain, '--warm-start'))
     name = scenario_set.name if scenario_set is not None else scenario.trajectory.shape
     output = prepare_run_dir(options['output']
                              or default_output_dir(algorithm, name, f'seed{options["seed"]}'),
                              options['overwrite'])
     if stop is not None:
-        return run_tuning(node, options, algorithm, settings, scenario, output, stop, quiet,
-                          scenario_set)
+        return run_tuning(node, options, algorithm, (settings, space), scenario, output, stop,
+                          quiet, scenario_set)
     with StopSignals() as stop:
-        return run_tuning(node, options, algorithm, settings, scenario, output, stop, quiet,
-                          scenario_set)
+        return run_tuning(node, options, algorithm, (settings, space), scenario, output, stop,
+                          quiet, scenario_set)
 
 
-def rule_warm_start(settings, scenario, scenario_set, options: dict[str, Any], quiet: bool):
+def rule_warm_start(settings, space: SearchSpace, scenario, scenario_set,
+                    options: dict[str, Any], quiet: bool):
     """
     Return ``settings`` warm-started at the gains of ``core.rule``.
 
     On the set's nominal paths (``set_rule_gains``) or the one scenario, within the settings'
-    bounds, with a phase margin of at least ``RULE_PHASE_MARGIN`` and the required margins.
+    bounds, with a phase margin of at least ``RULE_PHASE_MARGIN`` and the required margins;
+    fitted to ``space`` (``search.fit_warm_start``: with ``k_lat`` searched and a rule of six
+    gains, the scenario's ``k_lat`` is the start's; a rule's ``k_lat`` is dropped when
+    ``k_lat`` is not searched).
     """
     from diffdrive_pid.tuning.rule import rule_gains, rule_line, RULE_PHASE_MARGIN, set_rule_gains
     if scenario_set is not None:
@@ -469,76 +449,77 @@ def rule_warm_start(settings, scenario, scenario_set, options: dict[str, Any], q
     if not quiet:
         print(f"warm start: the rule's gains {format_gains(rule.gains)} ({rule_line(rule)})",
               flush=True)
-    settings = replace(settings, warm_start=tuple(rule.gains))
+    settings = replace(settings, warm_start=fit_warm_start(
+        rule.gains, space, scenario.controller.lateral_gain, "the rule's warm start",
+        drop_lateral=True))
     settings.check()
     return settings
 
 
-def run_tuning(node, options: dict[str, Any], algorithm: str, settings, scenario, output: Path,
+def run_tuning(node, options: dict[str, Any], algorithm: str, search, scenario, output: Path,
                stop: StopSignals, quiet: bool, scenario_set=None) -> int:
-    """Search, write the results, report; ``stop`` is set by SIGINT or SIGTERM."""
+    """
+    Search, write the results, report; ``stop`` is set by SIGINT or SIGTERM.
+
+    ``search`` is ``(settings, space)``: the algorithm's settings and the ``SearchSpace``.
+    Progress, ``summary.json``, ``gains.yaml`` and the recording carry the seven gains the
+    controller runs with (``search.full_gains``).
+    """
+    settings, space = search
     try:
-        backend = build_backend(options, scenario, settings, node, stop, scenario_set)
+        backend = build_backend(options, scenario, space, node, stop, scenario_set)
     except StopOptimization as stopped:  # a signal before the graph was up: no result at all
         print(f'tuner: {stopped.message} before the search started: nothing written',
               file=sys.stderr, flush=True)
         return stop.exit_status
-    problem = backend.problem
     python_control()  # now, not in the margins after a signal (2 s on a quiet machine)
-    recording = None
-    result = None
+    lateral = scenario.controller.lateral_gain  # k_lat when it is not searched
+    recording = result = None
     try:
-        run = TuningRun(algorithm, settings, options['seed'], problem, stop)
+        run = TuningRun(algorithm, settings, options['seed'], backend.problem, stop)
         if options['record']:
             from diffdrive_pid.ros.run_recording import RunRecording
             recording = RunRecording(node, output / 'run.mcap', scenario, algorithm=algorithm,
                                      settings=asdict(settings), seed=run.seed,
                                      backend=options['backend'])
-        budget = run.optimizer.budget
-        total = getattr(settings, ITERATION_KEYS.get(algorithm, ''), 0)
 
         def progress(record, best_x, elapsed) -> None:
-            message = node.publish_progress(record, best_x, elapsed)
+            gains = None if best_x is None else full_gains(best_x, lateral)
+            message = node.publish_progress(record, gains, elapsed)
             if recording is not None:
                 recording.progress(message)
 
         run.progress.append(progress)
         if not quiet:
-            print(start_line(options, algorithm, scenario, scenario_set, budget, total),
-                  flush=True)
+            total = getattr(settings, ITERATION_KEYS.get(algorithm, ''), 0)
+            print(start_line(options, algorithm, scenario, scenario_set, run.optimizer.budget,
+                             total, space), flush=True)
             scenarios = len(scenario_set.training) if scenario_set is not None else 1
-            run.progress.append(ProgressPrinter(total, scenarios, budget))
+            run.progress.append(ProgressPrinter(total, scenarios, run.optimizer.budget))
         result = run.run()
+        best = full_gains(result.best_x, lateral)
         metrics = final_metrics(backend, result, recording, scenario, options['plant'])
-        mcap_file = None
-        if recording is not None:  # finished first: summary.json names it only if it is whole
-            try:
-                recording.close(result.best_x if result_has_gains(result) else None,
-                                result.status)
-                mcap_file = recording.path.name
-            except RunFailure as error:
-                print(f'tuner: warning: {error}', file=sys.stderr, flush=True)
-                recording = None
+        if recording is not None and not close_recording(
+                recording, best if result_has_gains(result) else None, result.status):
+            recording = None  # finished first: summary.json names it only if it is whole
         extra = {'plant': options['plant'],
                  'gains_file': 'gains.yaml' if result_has_gains(result) else None,
-                 'mcap_file': mcap_file, **backend.summary()}
+                 'mcap_file': recording.path.name if recording is not None else None,
+                 **backend.summary()}
         if result_has_gains(result) and result.status != 'failed':
             extra.update(robust_results(backend, result.best_x, scenario, scenario_set,
                                         options))
         data = summary(run, result, scenario, options['backend'], metrics, extra)
-        write_results(output, result.best_x, data, scenario.to_dict()['controller'])
+        write_results(output, best, data, scenario.to_dict()['controller'])
     finally:
         finished = result is not None and result_has_gains(result)
         if recording is not None:  # after a failure: finish it, a write error only warns
-            try:
-                recording.close(result.best_x if finished else None,
-                                result.status if result is not None else 'failed')
-            except RunFailure as error:
-                print(f'tuner: warning: {error}', file=sys.stderr, flush=True)
+            close_recording(recording, full_gains(result.best_x, lateral) if finished else None,
+                            result.status if result is not None else 'failed')
         if options['set_best'] and finished:
             backend.put_back(result.best_x)
         backend.close()
-    report(output, result, metrics, quiet, recording)
+    report(output, result, metrics, quiet, recording, best)
     report_checks(data)
     if result.status == 'interrupted':
         return stop.exit_status
@@ -548,90 +529,14 @@ def run_tuning(node, options: dict[str, Any], algorithm: str, settings, scenario
     return 0
 
 
-def start_line(options: dict[str, Any], algorithm: str, scenario, scenario_set,
-               budget: int, total: int) -> str:
-    """Return the line the tuner prints as the search starts: what, with what, how long."""
-    what = (f'scenario set {scenario_set.name} ({len(scenario_set.training)} training '
-            f'scenarios, aggregate {options["aggregate"]})' if scenario_set is not None
-            else scenario.trajectory.shape)
-    length = f'{budget} evaluations' if budget else f'{total} iterations'
-    on = '' if options['plant'] == 'model' else f', {options["plant"]} plant'
-    if options['cluster'] != 'none':
-        on += f', {options["cluster"]} cluster'
-    return (f'tuning {what} with {algorithm} ({options["backend"]} '
-            f'backend{on}), seed {options["seed"]}, {length}')
-
-
-def report_checks(data: dict) -> None:
-    """Print what ``summary.json`` says beyond the gains: graph notes, held-out, margins."""
-    notes = data.get('graph_notes')
-    if notes:
-        print(f'tuner: warning: {notes["episodes"]} episode notes from the graph (summary.json '
-              f'graph_notes), first: {notes["notes"][0]}', file=sys.stderr, flush=True)
-    if data.get('holdout') is not None:
-        print(f'held-out check: {holdout_line(data["holdout"])}', flush=True)
-    if data.get('margins') is not None:
-        print(f'margins: {margins_line(data["margins"])}', flush=True)
-
-
-def robust_results(backend: Backend, gains, scenario, scenario_set,
-                   options: dict[str, Any]) -> dict:
-    """
-    Return the summary's robust-tuning keys for the best ``gains``.
-
-    ``margins``: both loops' margins about each nominal path (``core.margins``); with a set,
-    ``scenario_set``, ``aggregate``, ``training`` (the record on each training scenario, from
-    the problem's backend) and ``holdout`` (the records on the held-out sample, on the core's
-    model or with ``--plant mujoco`` on MuJoCo, with their ``holdout_summary``).
-    """
-    from diffdrive_pid.tuning.margins import loop_margins, margins_record
-    from diffdrive_pid.tuning.robust import evaluate_scenarios, labelled_results
-    nominal = scenario_set.nominal if scenario_set is not None else [scenario]
-    out: dict[str, Any] = {
-        'margins': {s.trajectory.shape: margins_record(loop_margins(s, gains)) for s in nominal},
-        'constraints': required_margins(options, scenario_set)}
-    if scenario_set is None:
-        return out
-    problem = backend.problem
-    training = problem.scenario_records(gains)
-    remote = backend.cluster
-    if remote is not None and scenario_set.holdout:
-        from diffdrive_pid.tuning.cluster import RayEvaluator
-        holdout = RayEvaluator(remote.cluster, scenario_set.holdout, options['plant']).records(
-            gains)
-    else:
-        holdout = evaluate_scenarios(scenario_set.holdout, gains,
-                                     runner_factory(options['plant']))
-    out.update({
-        'scenario_set': {'name': scenario_set.name, 'source': scenario_set.source,
-                         'preset': scenario_set.preset},
-        'aggregate': str(problem.aggregate),
-        'training': labelled_results(scenario_set.training_labels,
-                                     scenario_set.training_overrides, training),
-        'training_summary': holdout_summary(training),
-        'holdout': None if not holdout else dict(
-            holdout_summary(holdout), backend=options['plant'],
-            results=labelled_results(scenario_set.holdout_labels,
-                                     scenario_set.holdout_overrides, holdout))})
-    return out
-
-
-def margins_line(margins: dict) -> str:
-    """Return one line of the worst phase and delay margin per nominal path."""
-    from diffdrive_pid.tuning.margins import min_margins
-    parts = []
-    for shape, record in margins.items():
-        phase, delay = min_margins(record)
-        if phase == -math.inf:
-            parts.append(f'{shape}: a linearised loop is unstable')
-        else:
-            parts.append(f'{shape}: phase {phase:.1f} deg, delay {delay * 1e3:.1f} ms')
-    return '; '.join(parts) + ' (worse loop, linearised)'
-
-
-def result_has_gains(result) -> bool:
-    """Return True if the run scored at least one candidate."""
-    return bool(np.all(np.isfinite(result.best_x)))
+def close_recording(recording, gains, status: str) -> bool:
+    """Close the run's recording with its best ``gains``; False (and a warning) if it failed."""
+    try:
+        recording.close(gains, status)
+        return True
+    except RunFailure as error:
+        print(f'tuner: warning: {error}', file=sys.stderr, flush=True)
+        return False
 
 
 def final_metrics(backend: Backend, result, recording, scenario,
@@ -666,28 +571,6 @@ def final_metrics(backend: Backend, result, recording, scenario,
     except Exception as error:  # a graph fault after the search still writes the results
         result.status, result.message = 'failed', f'final episode: {error}'
         return None
-
-
-def report(output: Path, result, metrics: dict | None, quiet: bool, recording=None) -> None:
-    """Print the best gains, their metrics and where the files went."""
-    if result.status == 'interrupted':
-        print(f'{result.message}: keeping the best of {result.evaluations} evaluations',
-              flush=True)
-    files = [f'{output}/summary.json']
-    if result_has_gains(result):
-        print(f'best gains after {result.evaluations} evaluations: '
-              f'{format_gains(result.best_x)}')
-        if metrics is not None:
-            print(format_metrics_table(metrics))
-            if metrics['diverged']:
-                print('warning: every candidate diverged; gains.yaml holds the least bad '
-                      'ones. The stable region is small (see docs/model.md): try more '
-                      'iterations, another seed or narrower bounds (lower/upper in the '
-                      'algorithm settings).', flush=True)
-        files.insert(0, f'{output}/gains.yaml')
-    if recording is not None:
-        files.append(str(recording.path))
-    print(f'results: {", ".join(files)}', flush=True)
 
 
 def main() -> int:

@@ -38,7 +38,10 @@ A set is one YAML file (examples in ``config/scenario_sets/``)::
     holdout:                        # optional, only with a sample
       size: 32                      # LHS points, default 64
       seed: 1                       # default sample.seed + 1; must differ from sample.seed
-    bounds: {lower: 0, upper: 10}   # optional: the search box of every gain for this problem
+    bounds:                         # optional: the search box of this problem
+      lower: 0                      # every PID gain's, default 0
+      upper: 10                     # default 200
+      lateral_gain: [0, 20]         # optional: search k_lat too, in [low, high] (1/m)
     constraints:                    # optional: required margins of the linearised loops
       min_phase_margin: 30          # degrees
       min_delay_margin: 0.01        # seconds, on top of the modelled sensing delay
@@ -46,6 +49,10 @@ A set is one YAML file (examples in ``config/scenario_sets/``)::
 ``bounds`` and ``constraints`` describe the tuning problem the set poses (pymoo keeps bounds
 with the problem, not the algorithm): the tuner uses them unless told otherwise
 (``--algo-config`` with ``lower``/``upper``, ``--min-phase-margin``, ``--min-delay-margin``).
+``bounds.lateral_gain`` makes the lateral gain ``k_lat`` (MODEL.md, "Converging to the path")
+a seventh searched variable in its own box (``0 <= low < high``; the tuner's
+``--no-tune-lateral`` keeps it at the scenarios' ``controller.lateral_gain`` instead); without
+it the six PID gains are searched (``--tune-lateral`` adds ``k_lat`` in ``[0, 20]``).
 
 The data of a scenario is ``default.yaml``, the preset merged over it, ``base.overrides``, the
 ``config_file`` given to :func:`load_scenario_set` (like a preset given there, it wins over
@@ -72,7 +79,8 @@ sum, ``RobotParams.inertia``. At both ends of every range the scenario is valida
 
 Every bad input is a ``UsageError`` with a one-line message that names the set file and the
 key. :func:`aggregate` folds a candidates x scenarios cost matrix into one cost per candidate;
-:func:`holdout_summary` and :func:`holdout_line` summarize held-out metrics.
+``core.holdout``'s :func:`holdout_summary` and :func:`holdout_line` (imported here too)
+summarize held-out metrics.
 """
 
 from __future__ import annotations
@@ -86,13 +94,15 @@ import re
 from typing import Any
 
 from diffdrive_pid.core.errors import UsageError
-from diffdrive_pid.core.gains import GAIN_BOUNDS
+from diffdrive_pid.core.gains import GAIN_BOUNDS, LATERAL_GAIN_BOUNDS
+from diffdrive_pid.core.holdout import holdout_line, holdout_summary  # noqa: F401 (their home)
 from diffdrive_pid.core.scenario import (config_dir, merge, numeric, presets, quote, read_yaml,
                                          Scenario, scenario_from_dict)
 import numpy as np
 
 SET_KEYS = ('name', 'base', 'scenarios', 'sample', 'holdout', 'bounds', 'constraints')
-BOUNDS_KEYS = ('lower', 'upper')
+BOUNDS_KEYS = ('lower', 'upper', 'lateral_gain')
+LATERAL_KEY = 'lateral_gain'  # bounds.lateral_gain: k_lat is searched, in this box
 CONSTRAINT_KEYS = ('min_phase_margin', 'min_delay_margin')
 BASE_KEYS = ('preset', 'overrides')
 SAMPLE_KEYS = ('size', 'seed', 'paths', 'ranges')
@@ -225,16 +235,32 @@ def _number_at_least_zero(value: Any, where: str) -> float:
     return float(value)
 
 
-def _search_bounds(raw: dict, where: str) -> tuple[float, float] | None:
+def _search_bounds(raw: dict, where: str) -> tuple[tuple[float, float] | None,
+                                                   tuple[float, float] | None]:
+    """Return the set's bounds of the PID gains and of ``k_lat`` (``None``: not given)."""
     if raw.get('bounds') is None:
-        return None
+        return None, None
     spec = _mapping(raw['bounds'], f'{where}: bounds', BOUNDS_KEYS)
     lower = _number_at_least_zero(spec.get('lower', GAIN_BOUNDS[0]), f'{where}: bounds.lower')
     upper = _number_at_least_zero(spec.get('upper', GAIN_BOUNDS[1]), f'{where}: bounds.upper')
     if not lower < upper:
         raise UsageError(f'{where}: bounds.lower ({lower:g}) must be below bounds.upper '
                          f'({upper:g})')
-    return lower, upper
+    return (lower, upper), _lateral_bounds(spec.get(LATERAL_KEY), where)
+
+
+def _lateral_bounds(value: Any, where: str) -> tuple[float, float] | None:
+    """Return ``bounds.lateral_gain`` as ``(low, high)`` with ``0 <= low < high``, or None."""
+    if value is None:
+        return None
+    where = f'{where}: bounds.{LATERAL_KEY}'
+    if not isinstance(value, (list, tuple)) or len(value) != 2:
+        raise UsageError(f'{where} must be a list [low, high] of k_lat (1/m), like '
+                         f'{list(LATERAL_GAIN_BOUNDS)}, got {quote(value)}')
+    low, high = (_number_at_least_zero(bound, where) for bound in value)
+    if not low < high:
+        raise UsageError(f'{where}: low ({low:g}) must be below high ({high:g})')
+    return low, high
 
 
 def _constraints(raw: dict, where: str) -> dict:
@@ -451,8 +477,9 @@ class ScenarioSet:
     base_overrides: dict = field(default_factory=dict)
     source: str = ''
     nominal: list[Scenario] = field(default_factory=list)  # the base on each path of the set
-    bounds: tuple[float, float] | None = None  # (lower, upper) of every gain, if the set says
+    bounds: tuple[float, float] | None = None  # (lower, upper) of every PID gain, if given
     constraints: dict = field(default_factory=dict)  # min_phase_margin, min_delay_margin
+    lateral_bounds: tuple[float, float] | None = None  # k_lat's box when the set searches it
 
     def to_dict(self) -> dict:
         """Return the set as a JSON-ready structure (labels and overrides, not scenarios)."""
@@ -549,12 +576,13 @@ def load_scenario_set(path: str | os.PathLike, preset: str | None = None,
     shapes = list(dict.fromkeys(scenario.trajectory.shape for scenario in scenarios))
     nominal = build([({SHAPE_KEY: shape}, shape, f'{where}: base on {shape}')
                      for shape in shapes])
+    bounds, lateral_bounds = _search_bounds(raw, where)
     return ScenarioSet(name, scenarios, build(holdout),
                        [text for _, text, _ in training], [text for _, text, _ in holdout],
                        [overrides for overrides, _, _ in training],
                        [overrides for overrides, _, _ in holdout],
-                       preset, base_overrides, where, nominal, _search_bounds(raw, where),
-                       _constraints(raw, where))
+                       preset, base_overrides, where, nominal, bounds,
+                       _constraints(raw, where), lateral_bounds)
 
 
 @dataclass(frozen=True)
@@ -624,46 +652,3 @@ def aggregate(costs: Any, how: str | Aggregate) -> np.ndarray:
     more divergences cost more.
     """
     return parse_aggregate(how)(costs)
-
-
-def _value(record: dict, key: str) -> float | None:
-    value = record.get(key)
-    return None if value is None else float(value)
-
-
-def holdout_summary(records: list[dict]) -> dict:
-    """
-    Summarize held-out metric records (``diverged``, ``mse``, optional ``peak_torque``).
-
-    The MSE statistics (median, 90th percentile by linear interpolation, worst) and the
-    largest peak torque are over the episodes that did not diverge, ``None`` when there are
-    none; a missing or ``None`` value is left out.
-    """
-    n = len(records)
-    kept = [record for record in records if not record.get('diverged')]
-    mse = [v for v in (_value(record, 'mse') for record in kept) if v is not None]
-    torque = [v for v in (_value(record, 'peak_torque') for record in kept) if v is not None]
-    return {
-        'scenarios': n,
-        'diverged_fraction': (n - len(kept)) / n if n else None,
-        'mse_median': float(np.median(mse)) if mse else None,
-        'mse_p90': float(np.percentile(mse, 90)) if mse else None,
-        'mse_worst': float(max(mse)) if mse else None,
-        'peak_torque_max': float(max(torque)) if torque else None,
-    }
-
-
-def holdout_line(summary: dict) -> str:
-    """Return a one-line human summary of ``holdout_summary``."""
-    def number(key):
-        value = summary.get(key)
-        return 'n/a' if value is None else f'{value:.4g}'
-    fraction = summary.get('diverged_fraction')
-    parts = [f'holdout: {summary.get("scenarios", 0)} scenarios',
-             'diverged n/a' if fraction is None else f'{100 * fraction:.3g} % diverged']
-    if summary.get('mse_median') is not None:
-        parts.append(f'MSE median {number("mse_median")} p90 {number("mse_p90")} '
-                     f'worst {number("mse_worst")}')
-    if summary.get('peak_torque_max') is not None:
-        parts.append(f'peak torque {number("peak_torque_max")} N m')
-    return ', '.join(parts)

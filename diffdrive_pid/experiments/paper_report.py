@@ -17,7 +17,9 @@ The paper's experiment as one report: GA and ABC on the circle and the sine over
 
 ``run_experiment`` tunes with the paper's budgets (Tables 2 and 4) on the core model and
 evaluates the published gains under both presets; it also tunes ABC on the ``realistic``
-preset and scores both sets of gains on perturbed plants (the robustness table);
+preset and scores both sets of gains on perturbed plants (the robustness table, with each
+episode's cross-track RMS and outcome; a set's held-out sample is summarised by its outcome
+counts);
 ``write_report`` turns that into ``report.md`` with figures. Every number in the report is
 computed here.
 """
@@ -32,6 +34,7 @@ from typing import Callable
 from diffdrive_pid.core.control import GAIN_NAMES
 from diffdrive_pid.core.episode import EpisodeRunner
 from diffdrive_pid.core.gains import GAIN_BOUNDS, paper_gains
+from diffdrive_pid.core.holdout import outcome_counts
 from diffdrive_pid.core.metrics import DIVERGED_COST, DIVERGENCE_DISTANCE
 from diffdrive_pid.core.scenario import config_dir, load_scenario, read_yaml
 from diffdrive_pid.experiments.runner import NAMES, run_optimizer, RunRecord, scaled_masses, SHAPES
@@ -80,6 +83,7 @@ class RobustComparison:
     nominal: dict[str, dict[str, dict]]  # gains label -> shape -> record
     holdout: dict[str, list[dict]]  # gains label -> records
     margins: dict[str, dict[str, tuple[float, float]]]  # gains label -> shape -> (pm, dm)
+    lateral_bounds: tuple[float, float] | None = None  # k_lat's box if the set searches it
 
 
 def robust_comparison(path, aggregate: str = 'mean', seed: int = 0,
@@ -88,9 +92,9 @@ def robust_comparison(path, aggregate: str = 'mean', seed: int = 0,
     Tune ABC (paper budget, ``seed``) on the set's first nominal scenario and on the whole set.
 
     The nominal tuning has the paper's problem (``GAIN_BOUNDS``, [0, 200], no constraint);
-    the robust tuning the set's (its bounds and margin constraints, ``aggregate`` over its
-    training scenarios). Both are scored by the core on each nominal path and on the held-out
-    sample.
+    the robust tuning the set's (its bounds, ``k_lat`` too when the set has
+    ``bounds.lateral_gain``, and margin constraints, ``aggregate`` over its training
+    scenarios). Both are scored by the core on each nominal path and on the held-out sample.
     """
     from diffdrive_pid.tuning.margins import loop_margins, min_margins
     from diffdrive_pid.tuning.robust import evaluate_scenarios, RobustProblem
@@ -102,7 +106,7 @@ def robust_comparison(path, aggregate: str = 'mean', seed: int = 0,
                                  RobustProblem.for_set(scenario_set, aggregate))}
     out = RobustComparison(scenario_set.name, len(scenario_set.training), aggregate,
                            scenario_set.bounds or GAIN_BOUNDS, dict(scenario_set.constraints),
-                           {}, {}, {}, {}, {}, {})
+                           {}, {}, {}, {}, {}, {}, scenario_set.lateral_bounds)
     for label, (name, problem) in problems.items():
         run = run_optimizer('abc', problem, seed, problem_name=name)
         gains = run.best_gains
@@ -210,7 +214,15 @@ def _mse_table(experiment: Experiment, shape: str, paper: dict) -> list[str]:
                      f'{paper["abc"][paper_key]:.4e} | {_e(ours["abc"][key])} |')
     for label, key in (('along-track', 'mse_along'), ('lateral', 'mse_lateral')):
         lines.append(f'| {label} | | {_e(ours["ga"][key])} | | {_e(ours["abc"][key])} |')
+    lines.append(f'| cross-track RMS | | {_mm(ours["ga"].get("cross_track_rms"))} | | '
+                 f'{_mm(ours["abc"].get("cross_track_rms"))} |')
+    lines.append(f'| outcome | | {ours["ga"].get("outcome", "n/a")} | | '
+                 f'{ours["abc"].get("outcome", "n/a")} |')
     return lines
+
+
+def _mm(value: float | None) -> str:
+    return 'n/a' if value is None else f'{1e3 * value:.3g} mm'
 
 
 def _comparison(experiment: Experiment, shape: str) -> list[str]:
@@ -298,7 +310,8 @@ def _robust_cell(record: dict) -> str:
     if record['diverged']:
         return head
     return (f'{head}; peak {record["peak_torque"]:.3g} N m; TV '
-            f'{record["torque_total_variation"]:.3g} N m')
+            f'{record["torque_total_variation"]:.3g} N m; cross-track RMS '
+            f'{_mm(record.get("cross_track_rms"))}; {record.get("outcome", "n/a")}')
 
 
 def robustness_section(experiment: Experiment) -> list[str]:
@@ -311,7 +324,9 @@ def robustness_section(experiment: Experiment) -> list[str]:
              'filter 0.02 s, pose noise 0.5 mm, yaw noise 0.002 rad, one sample of delay), then '
              'scored on each plant; "masses 0.8x" scales every mass and inertia of the robot. '
              'MSE is eq 12; peak is the largest applied wheel torque and TV the torque total '
-             'variation (the sum of |tau_k - tau_k-1| over both wheels), both in N m.', '']
+             'variation (the sum of |tau_k - tau_k-1| over both wheels), both in N m; then the '
+             'cross-track RMS (the RMS distance from the path) and the outcome (tracked, lost, '
+             'limit_cycle or diverged).', '']
     for shape in SHAPES:
         lines += [f'### {shape.capitalize()}', '', '| plant | ' + ' | '.join(
             f'tuned on `{preset}`' for preset in ROBUSTNESS_PRESETS) + ' |',
@@ -335,6 +350,20 @@ def _spread(records: list[dict]) -> str:
     return (f'{np.median(mse):.3e} / {np.quantile(mse, 0.9):.3e} / {mse.max():.3e}')
 
 
+def _cross_track(records: list[dict]) -> str:
+    values = np.array([r['cross_track_rms'] for r in records
+                       if not r['diverged'] and r.get('cross_track_rms') is not None])
+    if not values.size:
+        return 'n/a'
+    return ' / '.join(f'{1e3 * v:.3g}' for v in (np.median(values), np.quantile(values, 0.9),
+                                                 values.max())) + ' mm'
+
+
+def _outcomes(records: list[dict]) -> str:
+    return ', '.join(f'{count} {name}' for name, count in outcome_counts(records).items()
+                     if count or name == 'tracked')
+
+
 def _effort(records: list[dict], key: str, form: str = '.3g') -> str:
     values = [r[key] for r in records if not r['diverged'] and r[key] is not None]
     return format(float(np.median(values)), form) if values else 'n/a'
@@ -352,14 +381,18 @@ def robust_set_section(comparison: RobustComparison, output: Path) -> list[str]:
         title=f'{comparison.name}: MSE on the {len(holdout[labels[0]])} held-out scenarios',
         diverged={label: sum(r['diverged'] for r in holdout[label]) for label in labels})
     constraints = ', '.join(f'{key} {value:g}' for key, value in comparison.constraints.items())
+    lateral = ('' if comparison.lateral_bounds is None else
+               f' and k_lat in [{comparison.lateral_bounds[0]:g}, '
+               f'{comparison.lateral_bounds[1]:g}] 1/m')
     lines = [f'## Robust tuning on the scenario set `{comparison.name}`', '',
              'ABC, paper budget, seed 0. *nominal-tuned*: on the first nominal scenario of the '
              f'set (bounds [{GAIN_BOUNDS[0]:g}, {GAIN_BOUNDS[1]:g}] of the paper, no '
              'constraint). *robust-tuned*: the '
              f'{comparison.aggregate} cost over the {comparison.training} training scenarios, '
-             f'bounds [{comparison.bounds[0]:g}, {comparison.bounds[1]:g}], constraints: '
-             f'{constraints or "none"}. Both are then scored on each nominal path and on the '
-             f'{len(holdout[labels[0]])} held-out scenarios (same ranges, their own seed).', '',
+             f'bounds [{comparison.bounds[0]:g}, {comparison.bounds[1]:g}]{lateral}, '
+             f'constraints: {constraints or "none"}. Both are then scored on each nominal path '
+             f'and on the {len(holdout[labels[0]])} held-out scenarios (same ranges, their own '
+             'seed).', '',
              '| | ' + ' | '.join(labels) + ' |', '|---|' + '---|' * len(labels)]
     rows = [('gains', lambda label: '[' + ', '.join(f'{g:.4g}' for g in
                                                     comparison.gains[label]) + ']'),
@@ -374,9 +407,12 @@ def robust_set_section(comparison: RobustComparison, output: Path) -> list[str]:
             f'{comparison.margins[label][shape][0]:.1f} deg, '
             f'{comparison.margins[label][shape][1] * 1e3:.1f} ms')))
     rows += [
+        ('held-out outcomes', lambda label: _outcomes(holdout[label])),
         ('held-out diverged', lambda label: f'{sum(r["diverged"] for r in holdout[label])} of '
                                             f'{len(holdout[label])}'),
         ('held-out MSE median / p90 / worst', lambda label: _spread(holdout[label])),
+        ('held-out cross-track RMS median / p90 / worst',
+         lambda label: _cross_track(holdout[label])),
         ('held-out peak torque (max)', lambda label: format(max(
             (r['peak_torque'] or 0.0) for r in holdout[label]), '.3g') + ' N m'),
         ('held-out torque TV (median)', lambda label: _effort(holdout[label],

@@ -41,10 +41,13 @@ class RunRecord:
     """
     One tuning run: its best gains and cost, the budget used, wall time and history.
 
-    The study adds its checks of the best gains: ``stable`` (both linearised loops stable on
-    every nominal scenario of the problem), the worse loop's ``phase_margin_deg`` (-inf:
-    unstable) and ``delay_margin_s`` over those scenarios, ``checks`` (per perturbed or held-out
-    sample) and ``node``; the paper's report leaves them unset (``None``, empty).
+    ``best_gains`` are the searched variables: six, or seven when the problem searches
+    ``k_lat`` (``search.SearchSpace``). The study adds its checks of the best gains:
+    ``stable`` (both linearised loops stable on every nominal scenario of the problem), the
+    worse loop's ``phase_margin_deg`` (-inf: unstable) and ``delay_margin_s`` over those
+    scenarios, ``checks`` (per perturbed or held-out sample: outcome counts, diverged
+    fraction, median MSE and cross-track RMS) and ``node``; the paper's report leaves them
+    unset (``None``, empty).
     """
 
     algorithm: str
@@ -59,7 +62,7 @@ class RunRecord:
     stable: bool | None = None
     phase_margin_deg: float | None = None
     delay_margin_s: float | None = None
-    checks: dict[str, dict[str, float]] = field(default_factory=dict)
+    checks: dict[str, dict[str, Any]] = field(default_factory=dict)
     node: str = ''  # the Ray node the run ran on (``--cluster ray``), else ''
 
 

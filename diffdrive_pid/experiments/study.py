@@ -24,8 +24,10 @@ nominal paths of a preset (eq 12 on the core model), or one scenario set's robus
 constraints). Each run's best gains are also checked: their linearised loops' margins
 (``core.margins``) on the problem's nominal scenarios, and their episodes on perturbed
 scenarios (masses and inertias 0.8x and 1.2x, and the held-out sample of ``robust_default``
-on the same path; for a set, its own held-out sample). The rule of ``core.rule`` is scored
-beside them as the no-search baseline.
+on the same path; for a set, its own held-out sample): the count of each outcome (``tracked``,
+``lost``, ``limit_cycle``, ``diverged``), the median MSE and the median cross-track RMS. A
+set with ``bounds.lateral_gain`` searches ``k_lat`` too (seven gains). The rule of
+``core.rule`` is scored beside them as the no-search baseline.
 
 ``write_study_report`` writes ``report.md`` (tables, the Friedman test with Holm-corrected
 pairwise Wilcoxon signed-rank tests of ``seed_statistics``, the ranking it finds),
@@ -46,7 +48,7 @@ from typing import Any, Callable, Sequence
 
 from diffdrive_pid.core.errors import UsageError
 from diffdrive_pid.core.gains import GAIN_BOUNDS
-from diffdrive_pid.core.metrics import DIVERGED_COST
+from diffdrive_pid.core.metrics import DIVERGED_COST, OUTCOMES
 from diffdrive_pid.experiments.runner import (NAMES, run_optimizer, RunRecord, scaled_masses,
                                               SHAPES)
 from diffdrive_pid.experiments.seed_statistics import (ALPHA, best_after, cost_quantile,
@@ -55,6 +57,7 @@ from diffdrive_pid.experiments.seed_statistics import (ALPHA, best_after, cost_q
 from diffdrive_pid.tuning.optimizers import ALGORITHMS
 from diffdrive_pid.tuning.robust import CONSTRAINED_COST
 from diffdrive_pid.tuning.runs import algorithm_settings
+from diffdrive_pid.tuning.search import fit_warm_start, SearchSpace
 import numpy as np
 
 STUDY_ALGORITHMS = ('ga', 'abc', 'cmaes', 'de', 'pso', 'random')
@@ -182,16 +185,27 @@ def _problem_parts(task: StudyTask) -> dict[str, Any]:
     return parts
 
 
-def check_results(parts: dict[str, Any], gains: Sequence[float]) -> dict[str, dict[str, float]]:
-    """Return, per check, the diverged fraction and the median MSE (NaN if all diverged)."""
+def check_results(parts: dict[str, Any], gains: Sequence[float]) -> dict[str, dict[str, Any]]:
+    """
+    Return, per check, the outcome counts, the diverged fraction and the medians.
+
+    ``outcomes`` counts each of ``OUTCOMES``; ``mse_median`` and ``cross_track_rms_median``
+    (m) are over the episodes that did not diverge (NaN if all diverged).
+    """
     out = {}
     for label, runner in parts['checks'].items():
         metrics = runner.run(np.asarray([gains], dtype=float), parallel=False)
         diverged = np.asarray(metrics['diverged'][0], dtype=bool)
         mse = np.asarray(metrics['mse'][0], dtype=float)[~diverged]
+        cross = np.asarray(metrics['cross_track_rms'][0], dtype=float)[~diverged]
+        codes = np.asarray(metrics['outcome'][0], dtype=int)
         out[label] = {'scenarios': int(diverged.size),
                       'diverged_fraction': float(diverged.mean()),
-                      'mse_median': float(np.median(mse)) if mse.size else math.nan}
+                      'mse_median': float(np.median(mse)) if mse.size else math.nan,
+                      'cross_track_rms_median': (float(np.median(cross)) if cross.size
+                                                 else math.nan),
+                      'outcomes': {name: int(np.sum(codes == code))
+                                   for code, name in enumerate(OUTCOMES)}}
     return out
 
 
@@ -208,7 +222,11 @@ def _margins(nominal, gains) -> tuple[bool, float, float]:
 def run_task(task: StudyTask) -> RunRecord:
     """Run one study task in this process and check its best gains."""
     parts = _problem_parts(task)
-    warm = parts['rule'].gains if task.warm_start_rule else None
+    warm = None
+    if task.warm_start_rule:  # fitted to the problem: k_lat appended or dropped
+        warm = fit_warm_start(parts['rule'].gains, SearchSpace.of_problem(parts['problem']),
+                              parts['nominal'][0].controller.lateral_gain,
+                              "the rule's warm start", drop_lateral=True)
     settings = study_settings(task.algorithm, task.evaluations, parts['bounds'], warm)
     run = run_optimizer(task.algorithm, parts['problem'], task.seed, settings, task.problem)
     run.stable, run.phase_margin_deg, run.delay_margin_s = _margins(parts['nominal'],
@@ -459,21 +477,36 @@ def ranking_sentence(test: RankTest) -> str:
     return ' '.join(parts)
 
 
+def outcome_cell(checks: Sequence[dict[str, Any]]) -> str:
+    """Return the outcomes of some runs' checks, summed: ``'60 tracked, 4 lost'``."""
+    totals = {name: sum(check['outcomes'][name] for check in checks) for name in OUTCOMES}
+    return ', '.join(f'{count} {name}' for name, count in totals.items()
+                     if count or name == 'tracked')
+
+
 def checks_table(study: Study, problem: str) -> list[str]:
-    """Return what the runs' best gains do on the perturbed and held-out scenarios."""
+    """
+    Return what the runs' best gains do on the perturbed and held-out scenarios.
+
+    Per check: the outcome counts over every run's episodes, the diverged fraction, and the
+    medians over the runs of each run's median MSE and cross-track RMS.
+    """
     labels = study.check_labels[problem]
     lines = ['| algorithm | tuned cost (median) | ' + ' | '.join(
-        f'{label}: diverged, MSE (median)' for label in labels) + ' |',
-        '|---|---|' + '---|' * len(labels)]
+        f'{label}: outcomes; diverged, MSE, cross-track RMS (median)' for label in labels)
+        + ' |', '|---|---|' + '---|' * len(labels)]
     for algorithm in study.algorithms + ['rule']:
         runs = study.select(algorithm, problem) if algorithm != 'rule' else [study.rule[problem]]
         cells = [_cost(cost_quantile([r.best_cost for r in runs], 0.5))]
         for label in labels:
             diverged = np.mean([r.checks[label]['diverged_fraction'] for r in runs])
             mse = np.array([r.checks[label]['mse_median'] for r in runs])
-            finite = mse[np.isfinite(mse)]
-            cells.append(f'{100 * diverged:.0f} %, '
-                         + (f'{np.median(finite):.3e}' if finite.size else 'all diverged'))
+            cross = np.array([r.checks[label]['cross_track_rms_median'] for r in runs])
+            finite, cross = mse[np.isfinite(mse)], cross[np.isfinite(cross)]
+            cells.append(f'{outcome_cell([r.checks[label] for r in runs])}; '
+                         f'{100 * diverged:.0f} %, '
+                         + (f'{np.median(finite):.3e}, {1e3 * np.median(cross):.3g} mm'
+                            if finite.size else 'all diverged'))
         lines.append(f'| {_name(algorithm)} | ' + ' | '.join(cells) + ' |')
     return lines
 
@@ -482,15 +515,18 @@ def check_note(study: Study) -> str:
     """Return the paragraph that says what the checks are."""
     if study.scenarios:
         return ("Each run's best gains on the set's held-out scenarios (its own Latin hypercube, "
-                'never seen by the tuner): the fraction of those episodes that diverged, and '
-                "the median over the runs of each run's median held-out MSE.")
+                'never seen by the tuner): how those episodes ended (outcome counts over all '
+                'runs: tracked, lost, limit_cycle, diverged), the fraction that diverged, and '
+                "the medians over the runs of each run's median held-out MSE and cross-track "
+                'RMS.')
     return ("Each run's best gains on perturbed plants of the same path: every mass and inertia "
             f'scaled by {" and ".join(f"{f:g}" for f in MASS_FACTORS)} (preset '
             f'`{study.preset}` otherwise), and the held-out sample of `{HOLDOUT_SET}` on the '
             'same path (the `realistic` loop: 0.25 N m torque limit, anti-windup, derivative '
-            'filter, noise, one sample of delay, masses 0.8-1.2x, start offsets). Cells: the '
-            'fraction of those episodes that diverged over all runs, and the median over the '
-            "runs of each run's median MSE there.")
+            'filter, noise, one sample of delay, masses 0.8-1.2x, start offsets). Cells: how '
+            'those episodes ended (outcome counts over all runs), the fraction that diverged, '
+            "and the medians over the runs of each run's median MSE and cross-track RMS "
+            'there.')
 
 
 def where_run(study: Study) -> str:

@@ -39,6 +39,7 @@ from diffdrive_pid.ros.graph import (DuplicateGraph, EpisodeClient, EpisodeInter
 from diffdrive_pid.ros.node_support import make_executor
 from diffdrive_pid.tuning.backends import Backend
 from diffdrive_pid.tuning.optimizers import StopOptimization
+from diffdrive_pid.tuning.search import problem_bounds
 import numpy as np
 import rclpy
 
@@ -62,16 +63,14 @@ class GraphProblem:
     scenario, so the costs are those of one graph.
     """
 
-    n_var = 6
-
-    def __init__(self, node, scenario: Scenario, lower: float = GAIN_BOUNDS[0],
-                 upper: float = GAIN_BOUNDS[1],
+    def __init__(self, node, scenario: Scenario, lower: float | np.ndarray = GAIN_BOUNDS[0],
+                 upper: float | np.ndarray = GAIN_BOUNDS[1],
                  stop: Any = None, inprocess: bool = False, episode_timeout: float = 60.0,
                  stall_timeout: float = 5.0, plant: str = 'model',
                  namespaces: Sequence[str] = (), count: int = 1) -> None:
         self.scenario = scenario
-        self.lower = np.full(self.n_var, float(lower))
-        self.upper = np.full(self.n_var, float(upper))
+        self.lower, self.upper = problem_bounds(lower, upper)  # 6, or 7 with k_lat
+        self.n_var = self.lower.size
         self.stop = stop
         self.graphs: list[InProcessGraph] = []
         self.clients: list[EpisodeClient] = []

@@ -16,14 +16,15 @@
 The tuner node: publishes ``/tuner/progress`` and holds the run's settings as parameters.
 
 ``/tuner/progress`` is a ``std_msgs/msg/Float64MultiArray`` whose single layout dimension is
-labelled ``iteration,evaluations,best_cost,elapsed_s,kp1,ki1,kd1,kp2,ki2,kd2``.
+labelled ``iteration,evaluations,best_cost,elapsed_s,kp1,ki1,kd1,kp2,ki2,kd2,k_lat``: the
+seven gains the best controller runs with (``k_lat`` searched, or the scenario's).
 """
 
 from __future__ import annotations
 
 from typing import Any
 
-from diffdrive_pid.core.control import GAIN_NAMES
+from diffdrive_pid.core.control import ALL_GAIN_NAMES
 from diffdrive_pid.ros import messages
 from diffdrive_pid.ros.node_support import declare, describe
 from diffdrive_pid.tuning.optimizers import IterationRecord
@@ -31,13 +32,13 @@ import numpy as np
 from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
-PROGRESS_LABELS = ('iteration', 'evaluations', 'best_cost', 'elapsed_s') + GAIN_NAMES
+PROGRESS_LABELS = ('iteration', 'evaluations', 'best_cost', 'elapsed_s') + ALL_GAIN_NAMES
 
 
 def progress_message(record: IterationRecord, best_x: np.ndarray | None,
                      elapsed: float) -> Float64MultiArray:
     """Return the ``/tuner/progress`` message of one iteration."""
-    gains = best_x if best_x is not None else np.full(len(GAIN_NAMES), np.nan)
+    gains = best_x if best_x is not None else np.full(len(ALL_GAIN_NAMES), np.nan)
     message = Float64MultiArray()
     message.layout.dim = [MultiArrayDimension(label=','.join(PROGRESS_LABELS),
                                               size=len(PROGRESS_LABELS),

@@ -261,11 +261,13 @@ def loop_arguments(scenario, gains, derivative_filter_time_constant: float | Non
 
     The arguments of ``single_loop_margins`` and ``single_loop_pole_modulus``: the plants of
     ``loop_plants``, the loop's three gains, the control period, ``Tf`` and the sensing delay
-    in control steps (the scenario's unless given).
+    in control steps (the scenario's unless given). A seventh gain (``k_lat``) is accepted
+    and not part of these two loops.
     """
     gains = np.asarray(gains, dtype=float).reshape(-1)
-    if gains.size != GAIN_COUNT:
-        raise ValueError(f'gains must have {GAIN_COUNT} entries, got {gains.size}')
+    if gains.size not in (GAIN_COUNT, GAIN_COUNT + 1):
+        raise ValueError(f'gains must have {GAIN_COUNT} or {GAIN_COUNT + 1} entries, '
+                         f'got {gains.size}')
     if derivative_filter_time_constant is None:
         derivative_filter_time_constant = scenario.controller.derivative_filter_time_constant
     if delay_samples is None:

@@ -12,32 +12,33 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""The tuning problem: six gains in, eq 12's cost out, one batch at a time (pymoo's split)."""
+"""The tuning problem: six gains (or seven, ``k_lat`` last) in, eq 12's cost out, per batch."""
 
 from __future__ import annotations
 
 from diffdrive_pid.core.episode import EpisodeRunner
 from diffdrive_pid.core.gains import GAIN_BOUNDS
 from diffdrive_pid.core.scenario import Scenario
+from diffdrive_pid.tuning.search import problem_bounds
 import numpy as np
 
 
 class TrackingProblem:
     """
-    Scores gain vectors ``[kp1, ki1, kd1, kp2, ki2, kd2]`` by episodes on the core model.
+    Scores gain vectors ``[kp1, ki1, kd1, kp2, ki2, kd2]`` (and ``k_lat``) by episodes.
 
-    ``runner`` (default ``EpisodeRunner(scenario)``) may be any object with its ``run``, such
-    as ``physics.episode_runner(scenario, 'mujoco')``.
+    ``lower`` and ``upper`` are one bound for six gains, or per-dimension arrays of 6 or 7
+    (``search.SearchSpace.bounds``: 7 searches ``k_lat`` too). ``runner`` (default
+    ``EpisodeRunner(scenario)``, the core model) may be any object with its ``run`` of
+    (N, 6 or 7) gains, such as ``physics.episode_runner(scenario, 'mujoco')``.
     """
 
-    n_var = 6
-
-    def __init__(self, scenario: Scenario, lower: float = GAIN_BOUNDS[0],
-                 upper: float = GAIN_BOUNDS[1], runner=None) -> None:
+    def __init__(self, scenario: Scenario, lower: float | np.ndarray = GAIN_BOUNDS[0],
+                 upper: float | np.ndarray = GAIN_BOUNDS[1], runner=None) -> None:
         self.scenario = scenario
         self.runner = runner if runner is not None else EpisodeRunner(scenario)
-        self.lower = np.full(self.n_var, float(lower))
-        self.upper = np.full(self.n_var, float(upper))
+        self.lower, self.upper = problem_bounds(lower, upper)
+        self.n_var = self.lower.size
 
     def evaluate(self, candidates: np.ndarray) -> np.ndarray:
         """Cost per row: the MSE, or the diverged ranking cost."""

@@ -37,6 +37,7 @@ from diffdrive_pid.core.scenario import Scenario
 from diffdrive_pid.core.scenario_set import Aggregate, parse_aggregate
 from diffdrive_pid.tuning.margins import (closed_loop_pole_modulus, loop_margins, min_margins,
                                           STABILITY_TOLERANCE)
+from diffdrive_pid.tuning.search import lateral_search, problem_bounds, SearchSpace
 import numpy as np
 
 CONSTRAINED_COST = 1.0e8  # above every diverged cost (< 2e6): violators rank last
@@ -83,17 +84,17 @@ def margin_deficit(scenarios: Sequence[Scenario], gains: Sequence[float],
 
 class RobustProblem:
     """
-    Six gains in, one aggregate cost over the training scenarios out (pymoo's split).
+    Six gains (or seven, ``k_lat`` last) in, one aggregate cost over the training scenarios out.
 
     ``problems`` are per-scenario problems (``evaluate(candidates) -> costs``, ``metrics``),
     in the order of ``labels``; ``nominal`` are the scenarios the margins are computed on.
+    ``lower`` and ``upper`` are as ``TrackingProblem``'s: one bound, or arrays of 6 or 7.
     """
 
-    n_var = 6
-
     def __init__(self, problems: Sequence, labels: Sequence[str],
-                 aggregate: str | Aggregate = 'mean', lower: float = GAIN_BOUNDS[0],
-                 upper: float = GAIN_BOUNDS[1],
+                 aggregate: str | Aggregate = 'mean',
+                 lower: float | np.ndarray = GAIN_BOUNDS[0],
+                 upper: float | np.ndarray = GAIN_BOUNDS[1],
                  constraints: MarginConstraints | None = None,
                  nominal: Sequence[Scenario] = (), fast_runner=None, remote=None) -> None:
         self.problems = list(problems)
@@ -101,8 +102,8 @@ class RobustProblem:
         self.remote = remote  # an object whose cost_matrix runs elsewhere (a Ray cluster)
         self.labels = list(labels)
         self.aggregate = parse_aggregate(aggregate)
-        self.lower = np.full(self.n_var, float(lower))
-        self.upper = np.full(self.n_var, float(upper))
+        self.lower, self.upper = problem_bounds(lower, upper)
+        self.n_var = self.lower.size
         self.constraints = constraints or MarginConstraints()
         self.nominal = list(nominal)
         if self.constraints.active and not self.nominal:
@@ -112,17 +113,22 @@ class RobustProblem:
     def for_set(cls, scenario_set, aggregate: str | Aggregate = 'mean',
                 constraints: MarginConstraints | None = None,
                 bounds: tuple[float, float] | None = None,
-                make_runner: Callable | None = None) -> 'RobustProblem':
+                make_runner: Callable | None = None,
+                tune_lateral: int = -1) -> 'RobustProblem':
         """
         Return the problem a ``ScenarioSet`` poses on the core model (or ``make_runner``'s).
 
-        ``bounds`` and ``constraints`` default to the set's own (``bounds``, ``constraints``),
-        else the paper's ``GAIN_BOUNDS`` and none. ``make_runner(scenario)`` gives another
-        plant's runner (e.g. ``physics.runner_factory('mujoco')``); the vectorised kernel is
-        the core's only.
+        ``bounds`` (of the six PID gains) and ``constraints`` default to the set's own
+        (``bounds``, ``constraints``), else the paper's ``GAIN_BOUNDS`` and none; ``k_lat`` is
+        searched as ``search.lateral_search(tune_lateral, scenario_set.lateral_bounds)`` says
+        (by default: when the set has ``bounds.lateral_gain``, within it).
+        ``make_runner(scenario)`` gives another plant's runner (e.g.
+        ``physics.runner_factory('mujoco')``); the vectorised kernel is the core's only.
         """
         from diffdrive_pid.tuning.problem import TrackingProblem
-        lower, upper = bounds or scenario_set.bounds or GAIN_BOUNDS
+        space = SearchSpace(*(bounds or scenario_set.bounds or GAIN_BOUNDS),
+                            lateral_search(tune_lateral, scenario_set.lateral_bounds))
+        lower, upper = space.bounds()
         if constraints is None:
             constraints = MarginConstraints(**scenario_set.constraints)
         problems = [TrackingProblem(s, lower, upper,

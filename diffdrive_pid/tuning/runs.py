@@ -18,7 +18,9 @@ The tuning run, ROS-free: algorithm settings, progress, stopping and the result 
 ``TuningRun`` wires an optimizer (any of ``ALGORITHMS``) to a problem (any object with
 ``lower``, ``upper`` and ``evaluate``), reports progress to callbacks, honours a stop request
 within one iteration (or one evaluation, for problems that check it) and writes
-``gains.yaml`` and ``summary.json`` atomically.
+``gains.yaml`` and ``summary.json`` atomically. ``summary.json`` gives the seven gains the
+controller runs with (``best_gains``, named by ``gain_names``; ``k_lat`` is the searched one
+or the scenario's ``controller.lateral_gain``) and the ``search`` (variables and bounds).
 """
 
 from __future__ import annotations
@@ -33,12 +35,14 @@ import time
 from typing import Any, Callable, Sequence
 
 from diffdrive_pid import __version__
+from diffdrive_pid.core.control import ALL_GAIN_NAMES
 from diffdrive_pid.core.errors import RunFailure, UsageError
 from diffdrive_pid.core.files import write_files_atomic
 from diffdrive_pid.core.gains import gains_parameters
 from diffdrive_pid.core.scenario import config_dir, read_yaml, Scenario
 from diffdrive_pid.tuning.optimizers import ALGORITHMS, IterationRecord, OptimizationResult
 from diffdrive_pid.tuning.optimizers.base import settings_from_dict
+from diffdrive_pid.tuning.search import full_gains
 from diffdrive_pid.tuning.stop import StopSignals
 import numpy as np
 import yaml
@@ -60,9 +64,9 @@ def algorithm_settings(algorithm: str, config_file: str | None = None,
 
     ``iterations`` (GA and ABC only) and ``population`` set the algorithm's own key (see
     ``ITERATION_KEYS``, ``POPULATION_KEYS``); ``evaluations`` is the exact budget (0: the
-    algorithm's default) and ``warm_start`` the six gains to start from. ``None`` keeps the
-    file's value. Raises ``UsageError`` for a flag the algorithm has no use for, or a value
-    it cannot run with.
+    algorithm's default) and ``warm_start`` the six (or seven, ``k_lat`` last) gains to start
+    from. ``None`` keeps the file's value. Raises ``UsageError`` for a flag the algorithm has
+    no use for, or a value it cannot run with.
     """
     if algorithm not in ALGORITHMS:
         raise UsageError(f'unknown algorithm {algorithm!r} (known: {", ".join(ALGORITHMS)})')
@@ -183,8 +187,15 @@ class TuningRun:
 
 def summary(run: TuningRun, result: OptimizationResult, scenario: Scenario, backend: str,
             metrics: dict | None, extra: dict | None = None) -> dict:
-    """Return the ``summary.json`` object of a finished (or stopped) run."""
+    """
+    Return the ``summary.json`` object of a finished (or stopped) run.
+
+    ``best_gains`` are the seven ``gain_names`` (``k_lat`` the scenario's unless searched);
+    ``search`` names the searched variables and their bounds (the problem's).
+    """
     finite = bool(np.all(np.isfinite(result.best_x)))
+    lower = np.asarray(run.problem.lower, dtype=float)
+    upper = np.asarray(run.problem.upper, dtype=float)
     data = {
         'algorithm': run.algorithm,
         'backend': backend,
@@ -194,7 +205,11 @@ def summary(run: TuningRun, result: OptimizationResult, scenario: Scenario, back
         'message': result.message,
         'evaluations': result.evaluations,
         'wall_time_s': run.wall_time,
-        'best_gains': [float(g) for g in result.best_x] if finite else None,
+        'best_gains': (full_gains(result.best_x, scenario.controller.lateral_gain)
+                       if finite else None),
+        'gain_names': list(ALL_GAIN_NAMES),
+        'search': {'variables': list(ALL_GAIN_NAMES[:lower.size]), 'lower': lower.tolist(),
+                   'upper': upper.tolist()},
         'best_cost': result.best_cost if np.isfinite(result.best_cost) else None,
         'metrics': metrics,
         'scenario': scenario.to_dict(),

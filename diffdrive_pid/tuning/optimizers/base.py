@@ -23,7 +23,9 @@ raising ``StopOptimization``. A stopped run still returns the best point found s
 A budget in evaluations (``settings.evaluations``, or an algorithm's ``default_evaluations``)
 is honoured exactly: ``_evaluate`` truncates the batch that would overrun it and ends the run
 once it is spent, recording the last (partial) iteration. ``settings.warm_start`` (six gains,
-or empty) is an optional start point that each algorithm evaluates in its first batch.
+seven with ``k_lat`` last, or empty) is an optional start point that each algorithm evaluates
+in its first batch. A problem's ``lower`` and ``upper`` are per-dimension arrays (``k_lat``
+has its own box); the settings' scalar ``lower`` and ``upper`` are the six PID gains'.
 """
 
 from __future__ import annotations
@@ -32,10 +34,14 @@ from dataclasses import dataclass, fields
 import math
 from typing import Any, Callable, Protocol
 
+from diffdrive_pid.core.control import GAIN_NAMES
 from diffdrive_pid.core.errors import UsageError
 from diffdrive_pid.core.gains import GAIN_BOUNDS
 from diffdrive_pid.core.scenario import numeric
 import numpy as np
+
+
+PID_COUNT = len(GAIN_NAMES)  # the warm start's PID gains, checked against the settings' box
 
 
 class Problem(Protocol):
@@ -211,10 +217,15 @@ class Optimizer:
         if point.shape != lower.shape:
             raise UsageError(f'warm_start has {point.size} values, the problem has '
                              f'{lower.size} variables')
-        if np.any(point < lower) or np.any(point > upper):
+        outside = np.flatnonzero((point < lower) | (point > upper))
+        if outside.size == 0:
+            return point
+        if np.ptp(lower) == 0 and np.ptp(upper) == 0:  # one box for every variable
             raise UsageError(f'warm_start {list(warm)} is outside the bounds '
-                             f'[{lower.min():g}, {upper.max():g}]')
-        return point
+                             f'[{lower[0]:g}, {upper[0]:g}]')
+        index = int(outside[0])
+        raise UsageError(f'warm_start {list(warm)}: entry {index} ({point[index]:g}) is '
+                         f'outside its bounds [{lower[index]:g}, {upper[index]:g}]')
 
     def _start_points(self, n: int) -> np.ndarray:
         """Return ``n`` uniform points in the bounds; the first is the warm start, if any."""
@@ -311,7 +322,9 @@ def check_budget(settings: Any, first_batch: int) -> None:
     Raise ``UsageError`` for a budget or a warm start no run can use.
 
     ``settings.evaluations`` must be 0 (the default budget) or at least ``first_batch`` (one
-    population); ``settings.warm_start`` must be empty or finite and within the bounds.
+    population); ``settings.warm_start`` must be empty, or 6 or 7 finite values whose six PID
+    gains lie within the bounds (a seventh, ``k_lat``, must be >= 0; its own bounds are the
+    problem's, checked when the run starts).
     """
     evaluations = settings.evaluations
     if evaluations < 0:
@@ -324,7 +337,12 @@ def check_budget(settings: Any, first_batch: int) -> None:
             isinstance(g, bool) or not isinstance(g, (int, float)) or not math.isfinite(g)
             for g in warm):
         raise UsageError(f'warm_start must be a list of finite numbers, got {warm!r}')
-    if any(g < settings.lower or g > settings.upper for g in warm):
+    if warm and len(warm) not in (PID_COUNT, PID_COUNT + 1):
+        raise UsageError(f'warm_start must have {PID_COUNT} gains ({" ".join(GAIN_NAMES)}) or '
+                         f'{PID_COUNT + 1} (and k_lat), got {len(warm)}')
+    if len(warm) > PID_COUNT and warm[PID_COUNT] < 0:
+        raise UsageError(f'warm_start: k_lat must be >= 0, got {warm[PID_COUNT]:g}')
+    if any(g < settings.lower or g > settings.upper for g in warm[:PID_COUNT]):
         raise UsageError(f'warm_start {list(warm)} is outside the bounds '
                          f'[{settings.lower:g}, {settings.upper:g}]')
 
