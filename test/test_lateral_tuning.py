@@ -384,7 +384,8 @@ def test_the_tuner_searches_k_lat_and_writes_seven_gains(tmp_path):
     assert plain['search']['variables'] == list(GAIN_NAMES) and plain['best_gains'][6] == 0.0
 
 
-def test_the_tuner_on_a_set_carries_the_held_out_verdict(tmp_path):
+@pytest.mark.parametrize('lateral', [[], ['--no-tune-lateral']])
+def test_the_tuner_on_a_set_carries_the_held_out_verdict(tmp_path, lateral):
     path = tmp_path / 'small.yaml'
     path.write_text(yaml.safe_dump({
         'name': 'small', 'base': {'preset': 'realistic',
@@ -396,11 +397,21 @@ def test_the_tuner_on_a_set_carries_the_held_out_verdict(tmp_path):
         'bounds': {'upper': 10.0, 'lateral_gain': [0.0, 5.0]}}))
     out = tmp_path / 'run'
     result = run('tuner', '--algo', 'abc', '--iterations', '2', '--population', '8',
-                 '--scenarios', str(path), '--no-tune-lateral', '--output', str(out))
+                 '--scenarios', str(path), *lateral, '--output', str(out))
     assert result.returncode == 0, result.stderr
     summary = json.loads((out / 'summary.json').read_text())
-    assert summary['search']['variables'] == list(GAIN_NAMES)
-    assert summary['best_gains'][6] == 0.0  # k_lat: the scenarios' controller.lateral_gain
+    best = summary['best_gains']
+    if lateral:
+        assert summary['search']['variables'] == list(GAIN_NAMES)
+        assert best[6] == 0.0  # k_lat: the scenarios' controller.lateral_gain
+    else:  # the set's bounds.lateral_gain: k_lat searched in [0, 5]
+        assert summary['search'] == {'variables': list(ALL_GAIN_NAMES), 'lower': [0.0] * 7,
+                                     'upper': [10.0] * 6 + [5.0]}
+        assert 0.0 <= best[6] <= 5.0 and 'k_lat searched in [0, 5]' in result.stdout
+    scenario_set = load_scenario_set(path)
+    for entry, scenario in zip(summary['training'], scenario_set.training):
+        assert entry['record'] == EpisodeRunner(scenario).run([best]).record(0)
+    assert gains_from_parameter_file(out / 'gains.yaml') == best
     holdout = summary['holdout']
     outcomes = [entry['record']['outcome'] for entry in holdout['results']]
     assert holdout['passed'] == all(o == 'tracked' for o in outcomes)

@@ -23,7 +23,7 @@ import sys
 
 from diffdrive_pid.core.episode import EpisodeRunner
 from diffdrive_pid.core.errors import UsageError
-from diffdrive_pid.core.metrics import DIVERGED_COST
+from diffdrive_pid.core.metrics import DIVERGED_COST, OUTCOMES
 from diffdrive_pid.core.scenario import load_scenario
 from diffdrive_pid.experiments.runner import run_optimizer, RunRecord, scaled_masses
 from diffdrive_pid.experiments.seed_statistics import (best_after, holm, rank_test,
@@ -97,7 +97,12 @@ def test_margins_and_checks_are_the_cores(study):
             assert check['diverged_fraction'] == float(record['diverged'])
             if not record['diverged']:
                 assert check['mse_median'] == pytest.approx(record['mse'], rel=1e-9)
+                assert check['cross_track_rms_median'] == pytest.approx(
+                    record['cross_track_rms'], rel=1e-9)
+            assert check['outcomes'] == {name: int(record['outcome'] == name)
+                                         for name in OUTCOMES}
         assert run_.checks['robust_default held-out']['scenarios'] == 32
+        assert sum(run_.checks['robust_default held-out']['outcomes'].values()) == 32
 
 
 def test_the_rule_is_the_baseline_of_each_path(study):
@@ -107,6 +112,11 @@ def test_the_rule_is_the_baseline_of_each_path(study):
         assert rule.best_gains == list(rule_gains([scenario]).gains)
         assert rule.stable and rule.evaluations == 1
         assert rule.best_cost == EpisodeRunner(scenario).run([rule.best_gains]).cost[0]
+        record = EpisodeRunner(scaled_masses(scenario, 0.8)).run([rule.best_gains]).record(0)
+        check = rule.checks['masses 0.8x']  # the rule's gains hold: a finite cross-track RMS
+        assert not record['diverged'] and check['cross_track_rms_median'] == pytest.approx(
+            record['cross_track_rms'], rel=1e-9)
+        assert check['outcomes'] == {name: int(record['outcome'] == name) for name in OUTCOMES}
 
 
 def test_two_workers_give_the_same_runs():
@@ -187,6 +197,11 @@ def test_report_tables_are_the_runs(study, tmp_path):
         assert cells[3] == cost_text(min(costs)) and cells[7] == cost_text(max(costs))
         assert 'Friedman test: chi-square' in section
         assert '| rule (no search) | 1 |' in section
+        checks = section.split('perturbed and held-out scenarios')[1]
+        rule = next(line for line in checks.splitlines() if line.startswith('| rule'))
+        outcomes = study.rule[shape].checks['masses 0.8x']['outcomes']
+        assert rule.split('|')[3].strip().startswith(', '.join(
+            f'{count} {name}' for name, count in outcomes.items() if count or name == 'tracked'))
     assert not list(tmp_path.glob('.*'))  # no temporary file left behind
     data = json.loads((tmp_path / 'study.json').read_text())
     assert len(data['runs']) == len(study.runs) and data['evaluations'] == BUDGET
