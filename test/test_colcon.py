@@ -209,7 +209,9 @@ def test_the_installed_copy_and_its_config_are_used(colcon_install):
 def test_evaluate_reports_the_published_gains_as_diverged(colcon_install):
     record = json_output(colcon_install.run('evaluate', '--paper-gains', 'ga', '--json'))
     assert set(record) == set(METRIC_KEYS) | set(EFFORT_KEYS) | {'diverged', 't_diverged',
-                                                                 'effort_cost', 'margins'}
+                                                                 'effort_cost', 'margins',
+                                                                 'outcome'}
+    assert record['outcome'] == 'diverged'
     assert record['margins']['azimuth']['stable'] is False  # kp2 = 191.8: far past ~64
     del record['margins']
     assert record['diverged'] is True
