@@ -50,12 +50,8 @@ BLOCK = re.compile(r'(<!-- transcript: (?P<name>[\w-]+) -->\n)(?P<body>.*?)(<!--
 TRANSCRIPTS = {
     'tuner-realistic': ('tuner --algo abc --preset realistic',
                         'runs/<date-time>-abc-circle-seed0'),
-    'tuner-robust': ('tuner --algo abc --scenarios config/scenario_sets/robust_default.yaml',
-                     'runs/<date-time>-abc-robust_default-seed0'),
-    'tuner-robust-no-lateral': (
-        'tuner --algo abc --scenarios config/scenario_sets/robust_default.yaml '
-        '--set controller.lateral_gain=0 --fixed-lateral',
-        'runs/<date-time>-abc-robust_default-seed0'),
+    'tuner-robust': ('tuner --algo abc --scenarios config/scenario_sets/robust_default.yaml '
+                     '--warm-start rule', 'runs/<date-time>-abc-robust_default-seed0'),
 }
 PROGRESS = re.compile(r'^iteration ')
 
