@@ -618,7 +618,8 @@ class EpisodeClient:
             if now - started > self.timeout:
                 raise GraphError(f'episode {collection.number} took longer than '
                                  f'{self.timeout:g} s (at t = {collection.last_time():.2f} s)')
-            if now - progress_at > self.stall_timeout:
+            # once the end is in, END_GRACE above decides (the stall timer, as long, raced it)
+            if end is None and now - progress_at > self.stall_timeout:
                 raise GraphError(f'episode {collection.number}: no new sample for '
                                  f'{self.stall_timeout:g} s at t = {collection.last_time():.2f}'
                                  f' s of {collection.t_end:g} s: {self._diagnosis(now)}')
