@@ -188,10 +188,16 @@ def test_episode_cli_with_an_injector_on_episode_end_is_one_line(ros, tmp_path):
         # the injector is up before the two executables start (else a loaded machine runs the
         # episode before the injector exists)
         assert publishers_seen('/simulator/episode_end', 2)
+        # The episode process discovers the injector on its own: found after the client's
+        # settle, it is refused at the episode's end, so the episode lasts long enough (15 s
+        # of simulated time, some 5 s of wall time on a quiet machine) for a loaded machine's
+        # discovery (DESIGN.md: up to 2.6 s seen) to have found it by then.
+        longer = tmp_path / 'longer.yaml'
+        longer.write_text('trajectory:\n  t_end: 15.0\n')
         result = subprocess.run(
             [sys.executable, '-m', 'diffdrive_pid', 'episode', '--gains', '50', '1', '0.5',
-             '30', '0', '0.5', '--wait', '30'], env=os.environ.copy(), capture_output=True,
-            text=True, timeout=90)
+             '30', '0', '0.5', '--wait', '30', '--config', str(longer)],
+            env=os.environ.copy(), capture_output=True, text=True, timeout=120)
         tuner = subprocess.run(
             [sys.executable, '-m', 'diffdrive_pid', 'tuner', '--algo', 'random',
              '--evaluations', '3', '--backend', 'graph', '--output', str(tmp_path / 'run')],
@@ -225,6 +231,49 @@ while True:
         publisher.publish(String(data=text))
         rclpy.spin_once(node, timeout_sec=0.02)
 """
+
+
+def drop_first_answer(node, suffix: str) -> list:
+    """
+    Make ``node``'s service ending in ``suffix`` lose its first answer; returns the requests.
+
+    That is what rmw_fastrtps does when the server's response writer has not yet matched the
+    client's reader.
+    """
+    service = next(s for s in node.services if s.srv_name.endswith(suffix))
+    send, requests = service.send_response, []
+
+    def send_all_but_the_first(response, header):
+        requests.append(header)
+        if len(requests) > 1:
+            send(response, header)
+    service.send_response = send_all_but_the_first
+    return requests
+
+
+@pytest.mark.parametrize('node_name, suffix', [('simulator', '/set_parameters_atomically'),
+                                               ('controller', '/reset')])
+def test_an_idempotent_request_whose_answer_is_lost_is_sent_again(ros, node_name, suffix):
+    namespace = f'/lost_{node_name}'
+    with InProcessGraph(SHORT, quiet=True, namespace=namespace) as graph:
+        requests = drop_first_answer(getattr(graph, node_name), suffix)
+        client = graph.client()
+        started = time.monotonic()
+        client.wait_for_graph()
+        record = client.run(GAINS['modest'])
+        assert time.monotonic() - started >= 1.0  # RESEND_PERIOD
+        assert len(requests) == 2 and record['outcome'] == 'tracked'
+
+
+def test_a_lost_simulator_reset_answer_is_not_sent_again(ros):
+    """A second reset would start another episode: the client names the silence instead."""
+    with InProcessGraph(SHORT, quiet=True, namespace='/lost_reset') as graph:
+        requests = drop_first_answer(graph.simulator, '/reset')
+        client = graph.client(stall_timeout=2.0)
+        client.wait_for_graph()
+        with pytest.raises(GraphError, match='/lost_reset/simulator/reset: no answer within 2 s'):
+            client.run(GAINS['modest'])
+        assert len(requests) == 1
 
 
 # --- item 2: say what non-finite value was received -----------------------------------------

@@ -32,6 +32,7 @@ one executor driven by ``spin_once`` loops: pass the caller's executor to share 
 
 from __future__ import annotations
 
+import math
 import time
 from typing import Callable, Sequence
 
@@ -52,6 +53,7 @@ import rclpy
 from rclpy.logging import LoggingSeverity
 from rclpy.parameter import Parameter, parameter_value_to_python
 from rclpy.parameter_client import AsyncParameterClient
+from rclpy.task import Future
 from std_srvs.srv import Trigger
 
 NODE_SECTIONS = {'simulator': SIMULATOR_SECTIONS, 'controller': CONTROLLER_SECTIONS,
@@ -78,6 +80,7 @@ NAME_WAIT = 2.0  # how long a duplicate's owner may stay unnamed before it is sh
 # found a moment later is refused before the first episode, not during it.
 DISCOVERY_QUIET, DISCOVERY_SETTLE = 0.3, 2.0
 SPIN_PERIOD = 0.05  # longest single spin_once wait while polling, s
+RESEND_PERIOD = 1.0  # an idempotent request unanswered this long is sent again, s
 # Wait for samples in flight this long after the end and after the last one [s]. Two graphs
 # of three processes each on 2 CPUs delivered samples more than 1 s late (bench_cluster.py
 # (d) lost 285-577 of them at 1 s, none at 10 s); a real loss is said this much later.
@@ -297,10 +300,25 @@ class EpisodeClient:
             self.executor.spin_once(timeout_sec=min(SPIN_PERIOD, remaining))
         return True
 
-    def _result(self, future, what: str):
-        if not self._spin_until(future.done, self.stall_timeout):
-            raise GraphError(f'{what}: no answer within {self.stall_timeout:g} s '
-                             f'({self._presence()})')
+    def _result(self, send: Callable[[], Future], what: str, resend: bool = True):
+        """
+        Return the answer to the request ``send()`` makes, sent again while none comes.
+
+        A server drops its answer when its response writer has not yet matched our reader
+        within 100 ms (rmw_fastrtps ``__rmw_send_response``: "client will not receive
+        response"), which a loaded machine's discovery can make happen at a first call. So an
+        idempotent request (parameters, the controller's reset) is sent again every
+        ``RESEND_PERIOD`` s until ``stall_timeout``. The answer taken is the last copy's: a
+        server takes one client's requests in order, so every earlier copy is done by then.
+        """
+        future = send()
+        deadline = time.monotonic() + self.stall_timeout
+        while not self._spin_until(future.done, min(RESEND_PERIOD if resend else math.inf,
+                                                    deadline - time.monotonic())):
+            if time.monotonic() >= deadline:
+                raise GraphError(f'{what}: no answer within {self.stall_timeout:g} s '
+                                 f'({self._presence()})')
+            future = send()
         if future.exception() is not None:
             raise GraphError(f'{what}: {future.exception()}')
         return future.result()
@@ -443,7 +461,8 @@ class EpisodeClient:
         for name, sections in NODE_SECTIONS.items():
             parameters = [Parameter(key, value=value) for key, value in
                           scenario_parameters(self.scenario, sections).items()]
-            result = self._result(self._parameters[name].set_parameters_atomically(parameters),
+            client = self._parameters[name]
+            result = self._result(lambda: client.set_parameters_atomically(parameters),
                                   f'setting the scenario of {self._full(name)}')
             if not result.result.successful:
                 raise GraphError(f'{self._full(name)} rejected the scenario: '
@@ -452,7 +471,7 @@ class EpisodeClient:
 
     def _get_parameters(self, name: str, sections: Sequence[str]) -> dict:
         names = list(scenario_parameters(Scenario(), sections))
-        result = self._result(self._parameters[name].get_parameters(names),
+        result = self._result(lambda: self._parameters[name].get_parameters(names),
                               f'reading the scenario of {self._full(name)}')
         return {key: parameter_value_to_python(value) for key, value in zip(names, result.values)}
 
@@ -466,7 +485,7 @@ class EpisodeClient:
         loop) or on a controller without that parameter (an older node) there are six.
         """
         names = list(GAIN_PARAMETERS) + [LATERAL_GAIN_PARAMETER]
-        result = self._result(self._parameters['controller'].get_parameters(names),
+        result = self._result(lambda: self._parameters['controller'].get_parameters(names),
                               f'reading the gains of {self._full("controller")}')
         values = [parameter_value_to_python(value) for value in result.values]
         lateral_gain = values.pop()
@@ -516,15 +535,16 @@ class EpisodeClient:
             if problem:
                 raise ValueError(problem)
         parameters = [Parameter(name, value=value) for name, value in zip(names, gains)]
-        result = self._result(self._parameters['controller'].set_parameters_atomically(
+        result = self._result(lambda: self._parameters['controller'].set_parameters_atomically(
             parameters), f'setting the gains of {self._full("controller")}')
         if not result.result.successful:
             raise GraphError(f'{self._full("controller")} rejected the gains: '
                              f'{result.result.reason}')
 
     def _reset(self, name: str) -> str:
-        response = self._result(self._resets[name].call_async(Trigger.Request()),
-                                f'{self._full(name)}/reset')
+        # a second simulator reset would start another episode: only the controller's is resent
+        response = self._result(lambda: self._resets[name].call_async(Trigger.Request()),
+                                f'{self._full(name)}/reset', resend=name != 'simulator')
         if not response.success:
             raise GraphError(f'{self._full(name)}/reset failed: {response.message}')
         return response.message
@@ -575,6 +595,12 @@ class EpisodeClient:
             raise GraphError('no episode was started')
         try:
             end = self._collect(collection, self._started)
+        except EpisodeInterrupted:
+            raise
+        except GraphError:
+            # a second simulator or controller that joined is the likelier cause: say so
+            self._refuse_duplicates(f'episode {collection.number} not scored')
+            raise
         finally:
             self._collection = None
         # a second simulator or controller that joined during the episode may have mixed in
