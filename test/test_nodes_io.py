@@ -53,11 +53,16 @@ def test_real_time_episode_takes_wall_time_and_matches_lockstep(ros):
     assert not record['diverged']
     assert end is None or end['reason'] == 'completed'
     lockstep = EpisodeRunner(scenario).run([STABLE['tuned']]).record(0)
+    notes = client.last_episode['notes']
     # Every torque fresh: the same episode as lockstep; otherwise a held torque changed it.
     if end is not None and end['stale_torques'] == 0:
         assert_same_metrics(record, lockstep)
+    elif end is None or end['stale_torques'] <= 0.1 * end['steps']:
+        assert record['mse'] < 1e-3  # a few held torques change the episode little
     else:
-        assert record['mse'] < 1e-3
+        # A starved machine (seen at -n 3 on 2 cores: MSE 0.805 m^2 against 3.2e-4 in
+        # lockstep) ran it late: the record says so rather than passing it off as good.
+        assert any(note.startswith('real time ran late: ') for note in notes), notes
 
 
 class Probe:

@@ -39,7 +39,7 @@ from diffdrive_pid.core.model import rk4_step
 from diffdrive_pid.core.numba_cache import use_source_keyed_numba_cache
 from diffdrive_pid.core.references import reference
 from diffdrive_pid.core.scenario import Scenario
-from diffdrive_pid.core.sensing import delay_line_advance
+from diffdrive_pid.core.sensing import compared_step, delay_line_advance
 from numba import njit, prange
 import numpy as np
 
@@ -77,7 +77,7 @@ def _episode(i, gains, ref_x, ref_y, ref_theta, initial, p, h, substeps, mode, n
                 seen_x = history[source, 0] + noise[j, 0]
                 seen_y = history[source, 1] + noise[j, 1]
                 seen_theta = history[source, 2] + noise[j, 2]
-            r = max(j - delay, 0) if compensate else j  # the reference the pose is compared with
+            r = compared_step(j, delay, compensate)
             (error_x, error_y, error_theta, seen_distance_error, tau_right, tau_left,
              memory) = controller_step(gains_i, memory, settings_tuple, tau_max, mode, h, x, y,
                                        theta, sensing or compensate, seen_x, seen_y,

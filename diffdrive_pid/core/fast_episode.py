@@ -88,7 +88,7 @@ from diffdrive_pid.core.metrics import finalize, SUM_SIZE
 from diffdrive_pid.core.model import P_C, P_K
 from diffdrive_pid.core.numba_cache import use_source_keyed_numba_cache
 from diffdrive_pid.core.scenario import Scenario
-from diffdrive_pid.core.sensing import delay_line_advance
+from diffdrive_pid.core.sensing import compared_step, delay_line_advance
 from numba import njit, prange
 import numpy as np
 
@@ -128,7 +128,7 @@ def _block(block, inputs):
                 slot, source = delay_line_advance(slot, j, delay)
                 fill_noise(w, noise, lane_scenarios, scenario, uniform, j)
                 fill_reference(w, ref, lane_scenarios, scenario, uniform,
-                               max(j - delay, 0) if compensate else j, SEEN)
+                               compared_step(j, delay, compensate), SEEN)
                 sensed_errors(w, history[source], along_mode, signed)
                 if lateral:
                     line_of_sight_seen(w, history[source])

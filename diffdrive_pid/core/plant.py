@@ -40,7 +40,7 @@ from diffdrive_pid.core.metrics import accumulate_torques, score_sample, SUM_SIZ
 from diffdrive_pid.core.model import rk4_step
 from diffdrive_pid.core.references import reference
 from diffdrive_pid.core.scenario import Scenario
-from diffdrive_pid.core.sensing import PoseSensor
+from diffdrive_pid.core.sensing import compared_step, PoseSensor
 import numpy as np
 
 State = tuple[float, float, float, float, float]
@@ -131,7 +131,7 @@ class PlantEpisodeRunner:
                 j = k * substeps + s
                 x, y, theta = state[0], state[1], state[2]
                 seen = state if sensor is None else sensor.measure(j, state)
-                r = max(j - delay, 0) if compensate else j
+                r = compared_step(j, delay, compensate)
                 (error_x, error_y, error_theta, seen_distance_error, tau_right, tau_left,
                  memory) = controller_step(gains, memory, settings, tau_max, mode, h, x, y,
                                            theta, sensing or compensate, seen[0], seen[1],

@@ -46,15 +46,17 @@ def delay_line_advance(slot: int, step: int, delay: int) -> tuple[int, int]:
     return next_slot, (next_slot if step >= delay else 0)
 
 
-def sensed_step(step: int, delay: int) -> int:
+@njit(cache=True, error_model='numpy')
+def compared_step(step: int, delay: int, compensate: bool) -> int:
     """
-    Return the step whose true state the controller sees at ``step``: ``max(step - delay, 0)``.
+    Return the step whose reference the pose seen at ``step`` is compared with.
 
-    With ``controller.delay_compensation: reference_time`` it is also the step whose reference
-    that pose is compared with (MODEL.md, "Converging to the path"); the controller node picks
-    its ``/reference`` by this rule.
+    Under ``controller.delay_compensation: reference_time`` (``compensate``) the step whose
+    true state the controller sees, ``max(step - delay, 0)`` (MODEL.md, "Converging to the
+    path"); else ``step`` itself. The one rule of both kernels, the loop over any plant and
+    the controller node.
     """
-    return max(step - delay, 0)
+    return max(step - delay, 0) if compensate else step
 
 
 class PoseSensor:

@@ -52,7 +52,7 @@ from diffdrive_pid.core.control import GAIN_NAMES, PidPair
 from diffdrive_pid.core.errors import UsageError
 from diffdrive_pid.core.gains import check_gains, gain_error, gains_from_parameter_file
 from diffdrive_pid.core.scenario import config_dir, Scenario
-from diffdrive_pid.core.sensing import sensed_step
+from diffdrive_pid.core.sensing import compared_step
 from diffdrive_pid.ros import messages
 from diffdrive_pid.ros.node_support import (CONTROLLER_SECTIONS, declare, describe, NON_NEGATIVE,
                                             ScenarioParameters)
@@ -230,7 +230,7 @@ class ControllerNode(Node):
         Return the reference the pose stamped ``stamp`` is compared with: ``(stamp, x_d, ...)``.
 
         The one stamped ``stamp``; with ``delay_compensation: reference_time`` that of step
-        ``max(j - D, 0)`` (``core.sensing.sensed_step``), the newest held at or before it.
+        ``max(j - D, 0)`` (``core.sensing.compared_step``), the newest held at or before it.
         """
         if not self.compensates_delay:
             return self.reference
@@ -238,7 +238,8 @@ class ControllerNode(Node):
         if step is None:  # off the control grid: D steps of time earlier
             target = max(stamp - messages.stamp_ns(self.delay_steps, self.control_dt), 0)
         else:
-            target = messages.stamp_ns(sensed_step(step, self.delay_steps), self.control_dt)
+            target = messages.stamp_ns(compared_step(step, self.delay_steps, True),
+                                       self.control_dt)
         return self.references.at(target) or self.reference
 
     def _control(self, stamp: int) -> tuple[tuple, tuple]:
