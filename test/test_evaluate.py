@@ -113,7 +113,7 @@ def test_paper_gains_are_tables_3_and_5():
     (['--gains', '1', '2', 'x', '4', '5', '6'], {}, 'kd1 is not a number'),
     (['--paper-gains', 'pso'], {}, "invalid choice: 'pso'"),
     ([], {}, 'one of the arguments --gains --paper-gains --gains-file --rule-gains is required'),
-    (['--trajectory', 'square'], {}, "unknown trajectory 'square'"),
+    (['--trajectory', 'triangle'], {}, "unknown trajectory 'triangle'"),
     (['--preset', 'nope'], {}, "unknown preset 'nope'"),
     (['--config', 'missing.yaml'], {}, 'missing.yaml: no such file'),
     (['--config', 'bad.yaml'], {'bad.yaml': 'robot: {R: [1, 2\n'}, 'malformed YAML'),

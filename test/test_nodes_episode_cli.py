@@ -44,7 +44,7 @@ def gains_args(name):
     (['episode', '--gains', '1', '2', '3'], 'expected 6 gains'),
     (['episode', '--paper-gains', 'ga', '--preset', 'nope'], "unknown preset 'nope'"),
     (['episode', '--paper-gains', 'ga', '--timeout', '0'], '--timeout must be > 0'),
-    (['simulator', '--trajectory', 'square'], "unknown trajectory 'square'"),
+    (['simulator', '--trajectory', 'triangle'], "unknown trajectory 'triangle'"),
     (['simulator', '--ros-args', '-p', 'sampling.dt:=-0.01'], 'sampling.dt must be > 0'),
     (['controller', '--ros-args', '-p', 'velocity.kp:=-3.0'], 'velocity.kp must be >= 0'),
     (['controller', '--ros-args', '-p', 'lateral_gain:=-1.0'], 'lateral_gain must be >= 0'),

@@ -128,8 +128,8 @@ def test_with_shape():
     scenario = load_scenario()
     assert scenario.with_shape(None) is scenario
     assert scenario.with_shape('sine').trajectory.shape == 'sine'
-    with pytest.raises(UsageError, match="unknown trajectory 'square'"):
-        scenario.with_shape('square')
+    with pytest.raises(UsageError, match="unknown trajectory 'triangle'"):
+        scenario.with_shape('triangle')
 
 
 def test_initial_state_vectors():
@@ -175,8 +175,8 @@ def test_unknown_keys_name_the_key(tmp_path, data, text):
     ({'trajectory': {'t_end': 0}}, r'trajectory.t_end must be > 0'),
     ({'sampling': {'substeps': 0}}, r'sampling.substeps must be >= 1'),
     ({'sampling': {'substeps': 1.5}}, r'sampling.substeps must be a whole number'),
-    ({'trajectory': {'shape': 'square'}}, 'trajectory.shape must be one of circle, sine, '
-                                          "got 'square'"),
+    ({'trajectory': {'shape': 'triangle'}}, 'trajectory.shape must be one of circle, '
+                                            "lemniscate, sine, square, waypoints, got 'triangle'"),
     ({'controller': {'distance_error': 'abs'}}, r'controller.distance_error must be one of'),
     ({'initial_state': 'moving'}, r'initial_state must be one of matched, v1, rest'),
     ({'robot': {'R': 'big'}}, r"robot.R must be a number, got 'big'"),
@@ -228,8 +228,9 @@ def test_a_directory_is_not_readable(tmp_path):
 def test_unknown_preset_and_shape():
     with pytest.raises(UsageError, match="unknown preset 'fast' \\(known: default, "):
         load_scenario('fast')
-    with pytest.raises(UsageError, match="unknown trajectory 'square' \\(known: circle, sine\\)"):
-        load_scenario(shape='square')
+    with pytest.raises(UsageError, match="unknown trajectory 'triangle' \\(known: circle, "
+                                         'lemniscate, sine, square, waypoints\\)'):
+        load_scenario(shape='triangle')
 
 
 def test_numbers_yaml_leaves_as_strings_are_read_as_numbers(tmp_path):

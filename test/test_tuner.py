@@ -117,7 +117,7 @@ def test_signal_keeps_best_so_far(tmp_path, signum, status):
     (['--algo', 'ga', '--population', '1'], 'population must be at least 2'),
     (['--algo', 'abc', '--population', '2'], 'colony_size must be at least 4'),
     (['--algo', 'abc', '--iterations', '-5'], 'cycles must be at least 0'),
-    (['--algo', 'abc', '--trajectory', 'square'], 'unknown trajectory'),
+    (['--algo', 'abc', '--trajectory', 'triangle'], 'unknown trajectory'),
     (['--algo', 'abc', '--preset', 'nope'], 'unknown preset'),
     (['--algo', 'abc', '--config', '/nonexistent.yaml'], 'no such file'),
     (['--algo', 'abc', '--ros-args', '-p', 'algo:=simplex'], 'unknown algorithm'),

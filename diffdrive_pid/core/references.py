@@ -13,7 +13,7 @@
 # limitations under the License.
 
 """
-Reference trajectories (eqs 15 and 16) and a registry for more.
+Reference trajectories (eqs 15 and 16, and paths by their geometry) and a registry for more.
 
 A reference maps sample times ``t`` (array) to the desired pose ``(x_d, y_d, theta_d)`` and
 the path speed ``v_d`` and turn rate ``omega_d`` (used for the ``matched`` initial state).
@@ -24,6 +24,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Callable
 
+from diffdrive_pid.core.paths import geometric_reference, GEOMETRIC_SHAPES, PROFILES
 from diffdrive_pid.core.schema import setting
 import numpy as np
 
@@ -36,11 +37,26 @@ REFERENCES: dict[str, Callable] = {}
 class TrajectoryParams:
     """The ``trajectory`` section of a scenario (its schema as in ``core.parameters``)."""
 
-    shape: str = setting('circle', 'reference path (circle, sine)', choices=REFERENCES)
+    shape: str = setting('circle', 'reference path (circle, sine, lemniscate, square, '
+                         'waypoints)', choices=REFERENCES)
     t_end: float = setting(5.0, 'episode length', unit='s',
-                           note=' (> 0), a whole number of samples', low=0, low_open=True)
-    v: float = setting(1.0, 'reference speed', unit='m/s')
-    scale: float = setting(1.0, 'size factor of the reference path')
+                           note=' (> 0), a whole number of samples; 0 for a lemniscate, '
+                           'square or waypoints: the time its profile needs (one lap)', low=0)
+    v: float = setting(1.0, 'reference speed (the top speed of a trapezoidal profile)',
+                       unit='m/s')
+    scale: float = setting(1.0, "size: the circle's laps in t_end, the lemniscate's "
+                           "half-width [m], the square's side [m]")
+    corner_radius: float = setting(0.25, "the square's corner radius", unit='m',
+                                   note=' (> 0, at most scale / 2)', low=0, low_open=True)
+    file: str = setting('', 'waypoints: a YAML list or CSV of x, y [, t] in the odom frame '
+                        '(relative to the working directory)')
+    profile: str = setting('constant', 'speed along lemniscate, square and waypoints: '
+                           'constant v; trapezoidal (from rest to rest, a_max, a_lat_max); '
+                           "stamps (the waypoints' times)", choices=PROFILES)
+    a_max: float = setting(0.5, 'trapezoidal profile: acceleration and braking', unit='m/s^2',
+                           low=0, low_open=True)
+    a_lat_max: float = setting(5.0, 'the lateral acceleration v^2 |kappa| a profile may ask',
+                               unit='m/s^2', low=0, low_open=True)
 
 
 @dataclass(frozen=True)
@@ -92,6 +108,16 @@ def sine(t: np.ndarray, params: TrajectoryParams) -> ReferenceSamples:
     return ReferenceSamples(t=t, x=t.copy(), y=np.sin(phi), theta=np.arctan(slope),
                             v=np.sqrt(1.0 + slope ** 2),
                             omega=-a * a * np.sin(phi) / (1.0 + slope ** 2))
+
+
+def _geometric(t: np.ndarray, params: TrajectoryParams) -> ReferenceSamples:
+    """Sample a path by its geometry and speed profile (``core.paths``)."""
+    x, y, theta, v, omega = geometric_reference(t, params)
+    return ReferenceSamples(t=t, x=x, y=y, theta=theta, v=v, omega=omega)
+
+
+for _shape in GEOMETRIC_SHAPES:
+    register_reference(_shape)(_geometric)
 
 
 def reference(params: TrajectoryParams, t: np.ndarray | float) -> ReferenceSamples:

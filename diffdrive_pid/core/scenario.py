@@ -48,11 +48,13 @@ from pathlib import Path
 import reprlib
 from typing import Any
 
+from diffdrive_pid.core import paths
 from diffdrive_pid.core.errors import UsageError
 from diffdrive_pid.core.parameters import (ControllerParams, CostParams, INITIAL_STATES,
                                            InitialOffset, PlantParams, RobotParams,
                                            SamplingParams, SensingParams, settle_indices)
 from diffdrive_pid.core.parameters import MAX_SEED  # noqa: F401  (the CLI checks seeds by it)
+from diffdrive_pid.core.paths import GEOMETRIC_SHAPES
 from diffdrive_pid.core.references import reference, REFERENCES, TrajectoryParams
 from diffdrive_pid.core.schema import entries, kind_of, SECTION, section, SETTING, setting
 import numpy as np
@@ -428,6 +430,7 @@ def validated(scenario: Scenario) -> Scenario:
         problem = entry.setting.problem(value)
         if problem:
             raise UsageError(f'{entry.key} {problem}, got {value}')
+    scenario = _resolved_path(scenario)
     sampling, trajectory, robot = scenario.sampling, scenario.trajectory, scenario.robot
     ratio = trajectory.t_end / sampling.dt
     if not ratio * sampling.substeps <= MAX_CONTROL_STEPS:  # before anything is allocated
@@ -447,6 +450,42 @@ def validated(scenario: Scenario) -> Scenario:
         raise UsageError(f'sensing.delay_samples ({scenario.sensing.delay_samples}) must not '
                          f"exceed the episode's {scenario.n_steps} samples")
     return scenario
+
+
+def _resolved_path(scenario: Scenario) -> Scenario:
+    """
+    Check a path's geometry and profile; fix its file to an absolute path, ``t_end: 0`` to time.
+
+    ``t_end: 0`` becomes the time the profile needs to reach the end (one lap of a closed
+    path), rounded up to a whole number of samples. The paper's circle and sine keep their own
+    timing: neither takes another profile or ``t_end: 0``.
+    """
+    trajectory = scenario.trajectory
+    if trajectory.shape not in GEOMETRIC_SHAPES:
+        if trajectory.profile != 'constant':
+            raise UsageError(f'trajectory.profile {trajectory.profile} is for the lemniscate, '
+                             f'the square and waypoints; the {trajectory.shape} keeps its own '
+                             'timing (eqs 15, 16)')
+        if trajectory.t_end == 0:
+            raise UsageError(f'trajectory.t_end must be > 0 for the {trajectory.shape} (0, the '
+                             "profile's time, is for the lemniscate, the square and waypoints)")
+        return scenario
+    if not trajectory.v > 0:
+        raise UsageError(f'trajectory.v must be > 0 for the {trajectory.shape}, got '
+                         f'{trajectory.v:g}')
+    if trajectory.file and trajectory.shape == 'waypoints':
+        trajectory = replace(trajectory, file=os.path.abspath(trajectory.file))
+    path = paths.curve(trajectory)
+    paths.profile(trajectory, path)  # its errors now, not at the first reference
+    paths.constant_speed_check(trajectory, path)
+    if trajectory.t_end == 0:
+        needed = paths.duration(trajectory)
+        dt = scenario.sampling.dt
+        if not needed / dt * scenario.sampling.substeps <= MAX_CONTROL_STEPS:
+            raise UsageError(f'the {trajectory.shape} takes {needed:.3g} s at this profile: '
+                             f'more than {MAX_CONTROL_STEPS:,} control steps')
+        trajectory = replace(trajectory, t_end=round(math.ceil(needed / dt - 1e-9) * dt, 12))
+    return replace(scenario, trajectory=trajectory)
 
 
 def load_scenario(preset: str = 'default', config_file: str | os.PathLike | None = None,

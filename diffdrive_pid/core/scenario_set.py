@@ -27,7 +27,9 @@ A set is one YAML file (examples in ``config/scenario_sets/``)::
     sample:                         # optional: a Latin hypercube over ranges
       size: 8                       # LHS points, a positive integer
       seed: 0                       # optional, default 0
-      paths: [circle, sine]         # optional: every point is run on each of these shapes
+      paths: [circle, sine]         # optional: every point is run on each of these paths:
+                                    # shape names or {name:, shape:, trajectory keys}, a
+                                    # relative file relative to this set's folder
       ranges:                       # one LHS dimension per entry, in file order
         robot.R: {scale: [0.95, 1.05]}             # base value times a factor in [0.95, 1.05]
         initial_offset.x: {range: [-0.05, 0.05]}   # an absolute value in [-0.05, 0.05]
@@ -38,6 +40,7 @@ A set is one YAML file (examples in ``config/scenario_sets/``)::
     holdout:                        # optional, only with a sample
       size: 32                      # LHS points, default 64
       seed: 1                       # default sample.seed + 1; must differ from sample.seed
+      paths: [square]               # optional: held-out paths (default: sample.paths)
     bounds:                         # optional: the search box of this problem
       lower: 0                      # every PID gain's, default 0
       upper: 10                     # default 200
@@ -64,8 +67,9 @@ each path in ``paths`` order, point 1 on each path, ... So a set has ``len(scena
 sample.size * len(paths)`` training scenarios (``len(paths)`` is 1 without ``paths``: the
 base shape) and ``holdout.size * len(paths)`` held-out ones. Each path sees every point (the
 paths are compared on the same perturbations) and the points of one path form a Latin
-hypercube. The holdout is a second Latin hypercube of the same ranges and paths, with its
-own seed and size.
+hypercube. The holdout is a second Latin hypercube of the same ranges, with its own seed and
+size, on ``holdout.paths`` if given (train on some paths, hold out others), else the same
+paths.
 
 The unit sample comes from ``scipy.stats.qmc.LatinHypercube(d, seed=seed)``, ``d`` the number
 of range entries: with ``n`` points each entry's ``n`` draws fall one in each of the ``n``
@@ -96,6 +100,7 @@ from typing import Any
 from diffdrive_pid.core.errors import UsageError
 from diffdrive_pid.core.gains import GAIN_BOUNDS, LATERAL_GAIN_BOUNDS
 from diffdrive_pid.core.holdout import holdout_line, holdout_summary  # noqa: F401 (their home)
+from diffdrive_pid.core.paths import path_entries, PathEntry
 from diffdrive_pid.core.scenario import (config_dir, merge, numeric, presets, quote, read_yaml,
                                          Scenario, scenario_from_dict)
 import numpy as np
@@ -106,7 +111,7 @@ LATERAL_KEY = 'lateral_gain'  # bounds.lateral_gain: k_lat is searched, in this 
 CONSTRAINT_KEYS = ('min_phase_margin', 'min_delay_margin')
 BASE_KEYS = ('preset', 'overrides')
 SAMPLE_KEYS = ('size', 'seed', 'paths', 'ranges')
-HOLDOUT_KEYS = ('size', 'seed')
+HOLDOUT_KEYS = ('size', 'seed', 'paths')
 RANGE_FORMS = ('scale', 'range', 'integers')
 DEFAULT_HOLDOUT_SIZE = 64
 MAX_POINTS = 10_000  # Latin-hypercube points of a sample or a holdout: each is a scenario
@@ -404,11 +409,17 @@ class Sampler:
     """The ranges and paths of a set's sample; ``draw`` returns its scenarios' overrides."""
 
     specs: tuple
-    paths: tuple  # empty: the base shape
+    paths: tuple  # PathEntry items; empty: the base shape
     base: dict  # key -> base value, for the scale ranges
 
-    def draw(self, size: int, seed: int, where: str) -> list[tuple[dict, str, str]]:
-        """Return ``size * len(paths)`` (overrides, label, where) triples, point by point."""
+    def draw(self, size: int, seed: int, where: str,
+             paths: tuple | None = None) -> list[tuple[dict, str, str]]:
+        """
+        Return ``size * len(paths)`` (overrides, label, where) triples, point by point.
+
+        ``paths`` (``PathEntry`` items) default to the sample's.
+        """
+        paths = self.paths if paths is None else paths
         from scipy.stats import qmc  # on first use: scipy.stats takes 0.5-1 s to import
         unit = qmc.LatinHypercube(len(self.specs), seed=seed).random(size)
         out = []
@@ -418,16 +429,17 @@ class Sampler:
                 values, token = spec.values(float(u), self.base)
                 overrides.update(values)
                 tokens.append(token)
-            for path in self.paths or (None,):
+            for path in paths or (None,):
                 if path is None:
                     out.append((dict(overrides), ' '.join(tokens), f'{where} point {point}'))
                 else:
-                    out.append(({SHAPE_KEY: path, **overrides}, ' '.join([path] + tokens),
-                                f'{where} point {point} on {path}'))
+                    out.append(({**path.overrides, **overrides},
+                                ' '.join([path.name] + tokens),
+                                f'{where} point {point} on {path.name}'))
         return out
 
 
-def _sampler(sample: dict, data: dict, where: str) -> Sampler:
+def _sampler(sample: dict, data: dict, where: str, folder: Path | None) -> Sampler:
     ranges = sample.get('ranges')
     if not isinstance(ranges, dict) or not ranges:
         raise UsageError(f'{where}.ranges must be a non-empty mapping of ranges, '
@@ -439,19 +451,10 @@ def _sampler(sample: dict, data: dict, where: str) -> Sampler:
             if key in seen:
                 raise UsageError(f'{where}.ranges: {key} is in both {seen[key]} and {name}')
             seen[key] = name
-    paths = sample.get('paths')
-    if paths is not None:
-        if not isinstance(paths, list) or not paths \
-                or not all(isinstance(path, str) for path in paths):
-            raise UsageError(f'{where}.paths must be a non-empty list of trajectory shapes, '
-                             f'got {quote(paths)}')
-        if len(set(paths)) != len(paths):
-            raise UsageError(f'{where}.paths lists a shape twice')
-        if SHAPE_KEY in seen:
-            raise UsageError(f'{where}.ranges.{seen[SHAPE_KEY]}: {SHAPE_KEY} is set by '
-                             'sample.paths')
-        for path in paths:
-            _validated(apply_overrides(data, {SHAPE_KEY: path}), f'{where}.paths')
+    paths = _path_entries(sample.get('paths'), data, f'{where}.paths', folder)
+    for key, name in seen.items():
+        if any(key in path.overrides for path in paths):
+            raise UsageError(f'{where}.ranges.{name}: {key} is set by sample.paths')
     scenario = _validated(data, where)
     base = {}
     for name, spec in zip(ranges, specs):
@@ -459,7 +462,15 @@ def _sampler(sample: dict, data: dict, where: str) -> Sampler:
         if spec.form == 'scale':
             base.update({key: _base_value(key, data, scenario, entry) for key in spec.keys})
         _check_ends(spec, base, data, entry)
-    return Sampler(tuple(specs), tuple(paths or ()), base)
+    return Sampler(tuple(specs), paths, base)
+
+
+def _path_entries(paths: Any, data: dict, where: str, folder: Path) -> tuple:
+    """Return ``core.paths.path_entries``, each validated on the base data."""
+    entries = path_entries(paths, where, folder)
+    for path in entries:
+        _validated(apply_overrides(data, path.overrides), f'{where}: {path.name}')
+    return entries
 
 
 @dataclass
@@ -523,7 +534,7 @@ def load_scenario_set(path: str | os.PathLike, preset: str | None = None,
     replaces the set's ``base.preset``; ``config_file`` is merged over the set's base.
     """
     path = _resolve(path)
-    where = str(path)
+    where, folder = str(path), Path(path).resolve().parent
     raw = _mapping(read_yaml(path), where, SET_KEYS)
     name = raw.get('name', path.stem)
     if not isinstance(name, str) or not name:
@@ -551,12 +562,13 @@ def load_scenario_set(path: str | os.PathLike, preset: str | None = None,
     if sample is None and not training:
         raise UsageError(f'{where}: empty scenario set: give scenarios or a sample')
 
-    holdout = []
+    holdout, sample_paths = [], ()
     if sample is not None:
         sample = _mapping(sample, f'{where}: sample', SAMPLE_KEYS)
         size = _positive_int(sample.get('size'), f'{where}: sample.size')
         seed = _seed(sample.get('seed', 0), f'{where}: sample.seed')
-        sampler = _sampler(sample, data, f'{where}: sample')
+        sampler = _sampler(sample, data, f'{where}: sample', folder)
+        sample_paths = sampler.paths
         training += sampler.draw(size, seed, f'{where}: sample')
         if raw.get('holdout') is not False:
             spec = _mapping(raw.get('holdout'), f'{where}: holdout', HOLDOUT_KEYS)
@@ -566,7 +578,14 @@ def load_scenario_set(path: str | os.PathLike, preset: str | None = None,
             if holdout_seed == seed:
                 raise UsageError(f'{where}: holdout.seed must differ from sample.seed '
                                  f'({seed}): the holdout is a sample of its own')
-            holdout = sampler.draw(holdout_size, holdout_seed, f'{where}: holdout')
+            holdout_paths = None
+            if spec.get('paths') is not None:
+                if not sampler.paths:
+                    raise UsageError(f'{where}: holdout.paths needs sample.paths')
+                holdout_paths = _path_entries(spec['paths'], data,
+                                              f'{where}: holdout.paths', folder)
+            holdout = sampler.draw(holdout_size, holdout_seed, f'{where}: holdout',
+                                   holdout_paths)
 
     def build(items):
         return [_validated(apply_overrides_at(data, overrides, entry), entry)
@@ -574,8 +593,11 @@ def load_scenario_set(path: str | os.PathLike, preset: str | None = None,
 
     scenarios = build(training)
     shapes = list(dict.fromkeys(scenario.trajectory.shape for scenario in scenarios))
-    nominal = build([({SHAPE_KEY: shape}, shape, f'{where}: base on {shape}')
-                     for shape in shapes])
+    nominal_paths = [PathEntry(shape, {SHAPE_KEY: shape}) for shape in shapes]
+    if any(set(path.overrides) != {SHAPE_KEY} for path in sample_paths):
+        nominal_paths = list(sample_paths)  # paths beyond a shape name: the base on each
+    nominal = build([(path.overrides, path.name, f'{where}: base on {path.name}')
+                     for path in nominal_paths])
     bounds, lateral_bounds = _search_bounds(raw, where)
     return ScenarioSet(name, scenarios, build(holdout),
                        [text for _, text, _ in training], [text for _, text, _ in holdout],
