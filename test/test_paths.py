@@ -14,10 +14,12 @@
 
 """Paths by their geometry (core.paths): consistent references, profiles and bad input."""
 
+import json
 import math
 import os
 from pathlib import Path
 
+from diffdrive_pid.__main__ import main as dispatch
 from diffdrive_pid.core import paths
 from diffdrive_pid.core.episode import EpisodeRunner
 from diffdrive_pid.core.errors import UsageError
@@ -256,3 +258,49 @@ def test_bad_set_paths_are_one_line(tmp_path, sample_paths, holdout_paths, messa
     with pytest.raises(UsageError) as raised:
         load_scenario_set(write_set(tmp_path, sample_paths, holdout_paths))
     assert message in str(raised.value) and '\n' not in str(raised.value)
+
+
+# --- through the executables ------------------------------------------------------------------
+
+def in_process(capsys, *args):
+    """Run ``python -m diffdrive_pid ARGS`` here; return (status, out, err)."""
+    try:
+        status = dispatch(list(args))
+    except SystemExit as exit_:
+        status = exit_.code
+    captured = capsys.readouterr()
+    return status, captured.out, captured.err
+
+
+@pytest.mark.parametrize('trajectory, message', [
+    ({'shape': 'waypoints', 'file': 'one.yaml'}, 'a path needs at least 2 waypoints'),
+    ({'shape': 'square', 'corner_radius': 0}, 'trajectory.corner_radius must be > 0'),
+    ({'shape': 'lemniscate', 'scale': 0.5}, 'lower v, widen the curve'),
+    ({'shape': 'waypoints', 'file': 'huge.csv'}, 'larger than 4 MB'),
+])
+def test_evaluate_refuses_a_bad_path_in_one_line(capsys, tmp_path, monkeypatch, trajectory,
+                                                 message):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / 'one.yaml').write_text('- [0, 0]\n')
+    (tmp_path / 'huge.csv').write_text('0,0\n' * 1_100_000)
+    (tmp_path / 'c.yaml').write_text(yaml.safe_dump({'trajectory': trajectory}))
+    status, out, err = in_process(capsys, 'evaluate', '--gains', '50', '1', '0.5', '30', '0',
+                                  '0.5', '--config', 'c.yaml')
+    lines = err.strip().splitlines()
+    assert status == 2 and out == '' and len(lines) == 1 and message in lines[0], err
+
+
+def test_evaluate_runs_a_waypoint_path(capsys, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / 'w.csv').write_text('x,y\n0,0\n1,0\n2,1\n3,1\n')
+    (tmp_path / 'c.yaml').write_text(yaml.safe_dump({'trajectory': {
+        'shape': 'waypoints', 'file': 'w.csv', 'profile': 'trapezoidal', 't_end': 0}}))
+    status, out, err = in_process(capsys, 'evaluate', '--gains', '50', '1', '0.5', '30', '0',
+                                  '0.5', '2', '--config', 'c.yaml', '--json')
+    assert status == 0, err
+    record = json.loads(out)
+    found = scenario_from_dict(merge(load_scenario().to_dict(), {'trajectory': {
+        'shape': 'waypoints', 'file': str(tmp_path / 'w.csv'), 'profile': 'trapezoidal',
+        't_end': 0}}))
+    expected = EpisodeRunner(found).run([[50, 1, 0.5, 30, 0, 0.5, 2]]).record(0)
+    assert record['mse'] == expected['mse'] and record['outcome'] == 'tracked'
