@@ -32,6 +32,7 @@ setup(
         (f'share/{package_name}/config', glob('config/*.yaml')),
         (f'share/{package_name}/config/presets', glob('config/presets/*.yaml')),
         (f'share/{package_name}/config/scenario_sets', glob('config/scenario_sets/*.yaml')),
+        (f'share/{package_name}/config/paths', glob('config/paths/*.yaml')),
         (f'share/{package_name}/launch_scripts', glob('launch_scripts/*.py')),
     ],
     # what the executables import; rclpy and the message packages come from ROS 2 (package.xml)

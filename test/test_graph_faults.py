@@ -20,12 +20,13 @@ import subprocess
 import sys
 import time
 
+from diffdrive_pid.core.episode import EpisodeRunner
 from diffdrive_pid.core.metrics import DIVERGED_COST
 from diffdrive_pid.core.scenario import load_scenario, merge, scenario_from_dict
 from diffdrive_pid.ros import messages
 from diffdrive_pid.ros.graph import GraphError, InProcessGraph, namespace_options
 from diffdrive_pid.ros.simulator import SimulatorNode
-from graph_helpers import GAINS, output, start_node, stop
+from graph_helpers import assert_same_metrics, GAINS, output, start_node, stop
 import numpy as np
 import pytest
 import rclpy
@@ -265,15 +266,25 @@ def test_an_idempotent_request_whose_answer_is_lost_is_sent_again(ros, node_name
         assert len(requests) == 2 and record['outcome'] == 'tracked'
 
 
-def test_a_lost_simulator_reset_answer_is_not_sent_again(ros):
-    """A second reset would start another episode: the client names the silence instead."""
-    with InProcessGraph(SHORT, quiet=True, namespace='/lost_reset') as graph:
+@pytest.mark.parametrize('t_end', [0.3, 20.0])
+def test_a_lost_simulator_reset_answer_is_sent_again_for_a_new_episode(ros, t_end):
+    """
+    The first reset's episode runs unseen; the record is the second's, equal to the core's.
+
+    0.3 s of lockstep is over before the reset is sent again; 20 s is not: the second reset
+    interrupts it, and its samples come before the new episode's on every topic.
+    """
+    scenario = scenario_from_dict(merge(SHORT.to_dict(), {'trajectory': {'t_end': t_end}}))
+    with InProcessGraph(scenario, quiet=True, namespace='/lost_reset') as graph:
         requests = drop_first_answer(graph.simulator, '/reset')
-        client = graph.client(stall_timeout=2.0)
+        client = graph.client()
         client.wait_for_graph()
-        with pytest.raises(GraphError, match='/lost_reset/simulator/reset: no answer within 2 s'):
-            client.run(GAINS['modest'])
-        assert len(requests) == 1
+        record = client.run(GAINS['modest'])
+        assert len(requests) == 2 and client.last_episode['episode'] == 2
+        assert graph.simulator.episode == 2
+        first_end = client._ends.get(1, {}).get('reason')
+    assert first_end == ('completed' if t_end < 1 else 'interrupted')
+    assert_same_metrics(record, EpisodeRunner(scenario).run([GAINS['modest']]).record(0))
 
 
 # --- item 2: say what non-finite value was received -----------------------------------------

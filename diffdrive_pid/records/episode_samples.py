@@ -76,6 +76,7 @@ class EpisodeSamples:
         self.have = {name: np.zeros(size, dtype=bool) for name, size in (
             ('truth', self.n), ('reference', self.n), ('distance_error', self.n),
             ('torques', max(self.n_applied, 1)))}
+        self.from_start = from_start
         self.open = dict.fromkeys(self.have, not from_start)
         self.received = 0
         self.diverged_at: int | None = None
@@ -84,7 +85,11 @@ class EpisodeSamples:
         self.filled = {'reference': 0, 'distance_error': 0}  # by fill_late (real time)
 
     def _index(self, kind: str, stamp: int) -> int | None:
-        # Messages of the previous episode still in flight come before this one's t = 0.
+        # Messages of the previous episode still in flight come before this one's t = 0; on a
+        # live graph a later t = 0 after later samples is an episode started again (a reset
+        # whose answer was lost and that was sent again): the kind starts over from it.
+        if stamp == 0 and self.from_start and self.have[kind][1:].any():
+            self._restart(kind)
         self.open[kind] = self.open[kind] or stamp == 0
         if not self.open[kind]:
             return None
@@ -99,6 +104,14 @@ class EpisodeSamples:
         self.received += not self.have[kind][index]
         self.have[kind][index] = True
         return index
+
+    def _restart(self, kind: str) -> None:
+        """Forget what ``kind`` had (a topic delivers in order: the rest is the new episode)."""
+        self.received -= int(self.have[kind].sum())
+        self.have[kind][:] = False
+        if kind == 'truth':
+            self.diverged_at = None  # recomputed from the new poses as they come
+        self.notes.pop(RECORDED.get(kind, kind), None)
 
     def _note(self, topic: str, stamp: int, values: Sequence[float]) -> None:
         """Remember the first non-finite ``values`` received on ``topic`` (why it diverged)."""

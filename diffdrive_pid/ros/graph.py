@@ -306,10 +306,11 @@ class EpisodeClient:
 
         A server drops its answer when its response writer has not yet matched our reader
         within 100 ms (rmw_fastrtps ``__rmw_send_response``: "client will not receive
-        response"), which a loaded machine's discovery can make happen at a first call. So an
-        idempotent request (parameters, the controller's reset) is sent again every
-        ``RESEND_PERIOD`` s until ``stall_timeout``. The answer taken is the last copy's: a
-        server takes one client's requests in order, so every earlier copy is done by then.
+        response"), which a loaded machine's discovery can make happen at a first call. So a
+        request is sent again every ``RESEND_PERIOD`` s until ``stall_timeout``: parameters
+        and the controller's reset are idempotent, and the simulator's reset starts a new
+        episode that the samples follow (``EpisodeSamples``). The answer taken is the last
+        copy's: a server takes one client's requests in order, so every copy is done by then.
         """
         future = send()
         deadline = time.monotonic() + self.stall_timeout
@@ -542,9 +543,10 @@ class EpisodeClient:
                              f'{result.result.reason}')
 
     def _reset(self, name: str) -> str:
-        # a second simulator reset would start another episode: only the controller's is resent
+        # A simulator reset sent again starts another episode; the answer taken is the last
+        # copy's, and EpisodeSamples starts each topic over at that episode's t = 0.
         response = self._result(lambda: self._resets[name].call_async(Trigger.Request()),
-                                f'{self._full(name)}/reset', resend=name != 'simulator')
+                                f'{self._full(name)}/reset')
         if not response.success:
             raise GraphError(f'{self._full(name)}/reset failed: {response.message}')
         return response.message
