@@ -80,7 +80,11 @@ NAME_WAIT = 2.0  # how long a duplicate's owner may stay unnamed before it is sh
 # found a moment later is refused before the first episode, not during it.
 DISCOVERY_QUIET, DISCOVERY_SETTLE = 0.3, 2.0
 SPIN_PERIOD = 0.05  # longest single spin_once wait while polling, s
-RESEND_PERIOD = 1.0  # an idempotent request unanswered this long is sent again, s
+RESEND_PERIOD = 1.0  # a request unanswered this long is sent again, s
+# A service answer is awaited at least this long: a discovery message lost on a loaded machine
+# is repaired only at a later heartbeat of the builtin writers (a fresh client's reset went
+# unanswered for 5 s, with 5 copies, in a fresh-clone CI run).
+ANSWER_TIMEOUT = 15.0
 # Wait for samples in flight this long after the end and after the last one [s]. Two graphs
 # of three processes each on 2 CPUs delivered samples more than 1 s late (bench_cluster.py
 # (d) lost 285-577 of them at 1 s, none at 10 s); a real loss is said this much later.
@@ -199,10 +203,11 @@ class EpisodeClient:
     ``scenario`` is pushed to the nodes' parameters by ``wait_for_graph`` (``None``: adopt the
     running simulator's and controller's). ``executor`` drives ``node`` (and, in one process,
     the graph): the caller's, or a new one when ``None``. ``timeout`` bounds one episode in
-    wall seconds; ``stall_timeout`` is how long an episode or a service call may go without
-    progress before the graph is declared broken. Failures raise ``GraphError``; ``stop`` (an
-    object with ``requested`` and ``reason``, e.g. ``diffdrive_pid.tuning.stop.StopSignals``)
-    ends any wait with ``EpisodeInterrupted`` once it is requested.
+    wall seconds; ``stall_timeout`` is how long an episode may go without progress (a service
+    call at least ``ANSWER_TIMEOUT``) before the graph is declared broken. Failures raise
+    ``GraphError``; ``stop`` (an object with ``requested`` and ``reason``, e.g.
+    ``diffdrive_pid.tuning.stop.StopSignals``) ends any wait with ``EpisodeInterrupted`` once
+    it is requested.
     """
 
     def __init__(self, node, scenario: Scenario | None = None, executor=None,
@@ -311,13 +316,14 @@ class EpisodeClient:
         and the controller's reset are idempotent, and the simulator's reset starts a new
         episode that the samples follow (``EpisodeSamples``). The answer taken is the last
         copy's: a server takes one client's requests in order, so every copy is done by then.
+        The wait is ``stall_timeout``, at least ``ANSWER_TIMEOUT``.
         """
-        future = send()
-        deadline = time.monotonic() + self.stall_timeout
+        future, patience = send(), max(self.stall_timeout, ANSWER_TIMEOUT)
+        deadline = time.monotonic() + patience
         while not self._spin_until(future.done, min(RESEND_PERIOD if resend else math.inf,
                                                     deadline - time.monotonic())):
             if time.monotonic() >= deadline:
-                raise GraphError(f'{what}: no answer within {self.stall_timeout:g} s '
+                raise GraphError(f'{what}: no answer within {patience:g} s '
                                  f'({self._presence()})')
             future = send()
         if future.exception() is not None:
