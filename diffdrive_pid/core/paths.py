@@ -310,23 +310,37 @@ def _curve(shape: str, scale: float, corner_radius: float, file: str,
     return spline(points, times)
 
 
+def _file_stamp(params) -> tuple:
+    """Return what identifies the waypoint file's contents (path, mtime, size), if any."""
+    if params.shape != 'waypoints':
+        return ()
+    if not params.file:
+        raise UsageError('trajectory.shape waypoints needs trajectory.file (YAML or CSV '
+                         'of x, y [, t])')
+    try:
+        status = os.stat(params.file)
+        return (os.path.abspath(params.file), status.st_mtime_ns, status.st_size)
+    except OSError:
+        return (params.file,)
+
+
 def curve(params) -> Curve:
     """Return the ``Curve`` of a scenario's ``trajectory`` section (a geometric shape)."""
     if params.shape in ('lemniscate', 'square') and not params.scale > 0:
         raise UsageError(f'trajectory.scale must be > 0 for the {params.shape}, got '
                          f'{params.scale:g}')
-    stamp: tuple = ()
-    if params.shape == 'waypoints':
-        if not params.file:
-            raise UsageError('trajectory.shape waypoints needs trajectory.file (YAML or CSV '
-                             'of x, y [, t])')
-        try:
-            status = os.stat(params.file)
-            stamp = (os.path.abspath(params.file), status.st_mtime_ns, status.st_size)
-        except OSError:
-            stamp = (params.file,)
     return _curve(params.shape, float(params.scale), float(params.corner_radius),
-                  params.file, stamp)
+                  params.file, _file_stamp(params))
+
+
+@functools.lru_cache(maxsize=32)
+def _profile(params, stamp: tuple) -> Profile | None:
+    return profile(params, curve(params))
+
+
+def cached_profile(params) -> Profile | None:
+    """Return ``profile(params, curve(params))``, computed once per trajectory and file."""
+    return _profile(params, _file_stamp(params))
 
 
 @dataclass(frozen=True)
@@ -412,15 +426,15 @@ def constant_speed_check(params, path: Curve) -> None:
 
 def duration(params) -> float:
     """Return the time the profile needs to reach the path's end (one lap if closed) [s]."""
-    path = curve(params)
-    found = profile(params, path)
+    path, found = curve(params), cached_profile(params)
     return path.length / params.v if found is None else found.duration
 
 
 def geometric_reference(t: np.ndarray, params) -> tuple[np.ndarray, ...]:
     """Return ``(x, y, theta, v, omega)`` of a geometric shape at the times ``t``."""
-    path = curve(params)
-    found = profile(params, path)
+    # cached: the trajectory node samples one time per tick; a trapezoidal profile's passes
+    # are a Python loop over its rows
+    path, found = curve(params), cached_profile(params)
     if found is None:
         s, v = params.v * t, np.full_like(t, params.v)
         if not path.closed:

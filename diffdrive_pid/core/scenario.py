@@ -476,7 +476,7 @@ def _resolved_path(scenario: Scenario) -> Scenario:
     if trajectory.file and trajectory.shape == 'waypoints':
         trajectory = replace(trajectory, file=os.path.abspath(trajectory.file))
     path = paths.curve(trajectory)
-    paths.profile(trajectory, path)  # its errors now, not at the first reference
+    paths.cached_profile(trajectory)  # its errors now, not at the first reference
     paths.constant_speed_check(trajectory, path)
     if trajectory.t_end == 0:
         needed = paths.duration(trajectory)
