@@ -23,6 +23,7 @@ from diffdrive_pid.__main__ import main as dispatch
 from diffdrive_pid.core import paths
 from diffdrive_pid.core.episode import EpisodeRunner
 from diffdrive_pid.core.errors import UsageError
+from diffdrive_pid.core.holdout import path_lines, set_summary
 from diffdrive_pid.core.references import reference
 from diffdrive_pid.core.scenario import load_scenario, merge, scenario_from_dict
 from diffdrive_pid.core.scenario_set import load_scenario_set
@@ -190,6 +191,27 @@ def test_bad_waypoint_files_are_one_line(tmp_path, text, message):
     assert message in str(raised.value)
 
 
+@pytest.mark.parametrize('kind, message', [
+    ('directory', 'not a file'),
+    ('fifo', 'not a file'),  # opening a FIFO would wait for a writer for ever
+    ('latin-1', 'is not UTF-8 text'),
+    ('binary', 'is not UTF-8 text'),
+])
+def test_hostile_waypoint_files_are_one_line(tmp_path, kind, message):
+    file = tmp_path / 'points.yaml'
+    if kind == 'directory':
+        file.mkdir()
+    elif kind == 'fifo':
+        os.mkfifo(file)
+    elif kind == 'latin-1':
+        file.write_bytes('# caf\xe9\n- [0, 0]\n- [1, 0]\n'.encode('latin-1'))
+    else:
+        file.write_bytes(bytes(range(256)) * 8)
+    with pytest.raises(UsageError) as raised:
+        scenario(**{'shape': 'waypoints', 'file': str(file)})
+    assert message in str(raised.value) and '\n' not in str(raised.value)
+
+
 def test_ten_million_waypoints_are_refused_before_they_are_read(tmp_path):
     file = tmp_path / 'huge.csv'
     with open(file, 'w') as out:
@@ -225,6 +247,57 @@ def test_any_path_trains_on_some_paths_and_holds_out_others():
     # the base on each training path, for the margins and the rule
     assert [(s.trajectory.shape, s.trajectory.scale) for s in found.nominal] == [
         ('circle', 1.0), ('sine', 1.0), ('lemniscate', 1.5)]
+
+
+def test_a_set_names_the_path_of_every_scenario():
+    found = load_scenario_set('any_path')
+    assert found.training_paths == ['circle', 'sine', 'lemniscate'] * 4
+    assert found.holdout_paths == ['square', 'random_1', 'random_2', 'random_3'] * 8
+    assert found.nominal_paths == ['circle', 'sine', 'lemniscate']
+    assert [paths.path_name(s.trajectory) for s in found.holdout[:4]] == [
+        'square', 'random_1', 'random_2', 'random_3']  # a file's stem
+    plain = load_scenario_set('robust_default')
+    assert plain.training_paths == [s.trajectory.shape for s in plain.training]
+    assert {'circle', 'sine'} == set(plain.training_paths)  # explicit scenarios: the shape
+
+
+def test_the_summary_has_each_path_s_outcomes_and_cross_track_errors():
+    records = [{'diverged': False, 'mse': 1.0, 'outcome': 'tracked', 'cross_track_rms': 0.01},
+               {'diverged': False, 'mse': 3.0, 'outcome': 'tracked', 'cross_track_rms': 0.03},
+               {'diverged': False, 'mse': 2.0, 'outcome': 'lost', 'cross_track_rms': 0.2}]
+    summary = set_summary(records, ['square', 'square', 'random_1'])
+    assert summary['scenarios'] == 3 and not summary['passed']
+    square, random_1 = summary['by_path']['square'], summary['by_path']['random_1']
+    assert square['scenarios'] == 2 and square['passed']
+    assert square['cross_track_rms_median'] == pytest.approx(0.02)
+    assert random_1['outcomes']['lost'] == 1 and not random_1['passed']
+    assert path_lines(summary) == [
+        'square: 2 scenarios, 100 % tracked, MSE median 2 p90 2.8 worst 3, cross-track RMS '
+        'median 20 mm p90 28 mm',
+        'random_1: 1 scenarios, 0 % tracked, 100 % lost, MSE median 2 p90 2 worst 2, '
+        'cross-track RMS median 200 mm p90 200 mm']
+    assert 'by_path' not in set_summary(records, ['circle'] * 3) and path_lines({}) == []
+    with pytest.raises(ValueError, match='3 records but 2 path names'):
+        set_summary(records, ['a', 'b'])
+
+
+def test_evaluate_prints_each_path_of_a_set(capsys, tmp_path):
+    data = {'name': 'two', 'sample': {'size': 2, 'paths': [
+        'circle', {'name': 'small_square', 'shape': 'square', 'scale': 1.2, 't_end': 0,
+                   'profile': 'trapezoidal', 'a_lat_max': 1.5}],
+        'ranges': {'robot.R': {'scale': [0.95, 1.05]}}}, 'holdout': False}
+    (tmp_path / 'set.yaml').write_text(yaml.safe_dump(data))
+    args = ('evaluate', '--gains', '50', '1', '0.5', '30', '0', '0.5', '2',
+            '--scenarios', str(tmp_path / 'set.yaml'))
+    status, out, err = in_process(capsys, *args, '--json')
+    assert status == 0, err
+    summary = json.loads(out)['summary']
+    assert list(summary['by_path']) == ['circle', 'small_square']
+    assert [part['scenarios'] for part in summary['by_path'].values()] == [2, 2]
+    status, out, err = in_process(capsys, *args)
+    lines = out.splitlines()
+    assert status == 0 and lines[-2].startswith('    circle: 2 scenarios, ')
+    assert lines[-1].startswith('    small_square: 2 scenarios, ')
 
 
 def write_set(tmp_path, sample_paths, holdout_paths=None):

@@ -83,10 +83,11 @@ def test_descriptors_come_from_the_schema():
     assert descriptor_fields('robot.I', 0.0)[0] == \
         'total yaw inertia [kg m^2]; 0 = Ic + mc d^2 + 2 mw L^2 + 2 Im'
     assert descriptor_fields('trajectory.shape', 'circle') == (
-        'reference path (circle, sine, lemniscate, square, waypoints)', '', [], [])  # registry
+        'reference path (circle, sine, lemniscate, square, waypoints, path)', '', [],
+        [])  # registry
     assert descriptor_fields('trajectory.t_end', 5.0)[0] == \
-        'episode length [s] (> 0), a whole number of samples; 0 for a lemniscate, square or ' \
-        'waypoints: the time its profile needs (one lap)'
+        'episode length [s] (> 0), a whole number of samples; 0 for a lemniscate, square, ' \
+        'waypoints or path: the time its profile needs (one lap)'
     assert descriptor_fields('sampling.substeps', 1) == (
         'control steps per sample: the PID and RK4 period is dt/substeps',
         'an integer from 1 to 2147483648', [], [(1, 2 ** 31)])

@@ -15,13 +15,15 @@ robot:
   centripetal: true
   tau_max: 0.0     # motor torque limit per wheel [N m], applied by the plant; 0 = none
 trajectory:
-  shape: circle    # circle | sine (eqs 15, 16) | lemniscate | square | waypoints (core/paths.py)
-  t_end: 5.0       # [s]; 0 for lemniscate, square, waypoints: the time its profile needs
+  shape: circle    # circle | sine (eqs 15, 16) | lemniscate | square | waypoints | path
+  t_end: 5.0       # [s]; 0 for lemniscate, square, waypoints, path: the time its profile needs
   v: 1.0           # circle speed; the speed (top speed) along the other paths [m/s]
   scale: 1.0       # circle: turns in t_end; lemniscate: half-width [m]; square: side [m]
   corner_radius: 0.25  # square: its corners' radius [m] (> 0, at most scale / 2)
-  file: ''         # waypoints: a YAML list or CSV of x, y [, t] (odom frame, m and s)
-  profile: constant  # lemniscate, square, waypoints: constant | trapezoidal | stamps
+  file: ''         # waypoints: a YAML list or CSV of x, y [, t] (odom frame, m and s);
+                   # path: an MCAP recording with a nav_msgs/Path (frame odom) on topic
+  topic: /plan     # path: the recording's topic (its last message)
+  profile: constant  # lemniscate, square, waypoints, path: constant | trapezoidal | stamps
   a_max: 0.5       # trapezoidal: acceleration and braking [m/s^2]
   a_lat_max: 5.0   # the largest v^2 |curvature| a profile may ask [m/s^2]
 sampling:

@@ -213,8 +213,8 @@ def evaluate_set(args: argparse.Namespace) -> int:
     """Run the gains on every scenario of a set; print the table (or JSON) and the summary."""
     from diffdrive_pid.core.metrics import record_cost
     from diffdrive_pid.tuning.robust import evaluate_scenarios, labelled_results
-    from diffdrive_pid.core.scenario_set import (holdout_line, holdout_summary,
-                                                 load_scenario_set, parse_aggregate)
+    from diffdrive_pid.core.holdout import holdout_line, path_lines, set_summary
+    from diffdrive_pid.core.scenario_set import load_scenario_set, parse_aggregate
     if args.trajectory:
         raise UsageError('--trajectory and --scenarios do not mix: the set names its paths')
     how = parse_aggregate(args.aggregate)
@@ -249,7 +249,8 @@ def evaluate_set(args: argparse.Namespace) -> int:
     costs = [record_cost(record, scenario.trajectory.t_end)
              for record, scenario in zip(records, scenarios)]
     aggregate_cost = float(how([costs])[0])
-    summary = holdout_summary(records)
+    summary = set_summary(records, scenario_set.holdout_paths if args.holdout
+                          else scenario_set.training_paths)
     if args.json:
         print(json.dumps({'set': scenario_set.name, 'which': which, 'plant': args.plant,
                           'gains': gains,
@@ -264,6 +265,8 @@ def evaluate_set(args: argparse.Namespace) -> int:
     print(format_set_table(labels, records))
     print(f'  aggregate {how}: {aggregate_cost:.4e}')
     print(f'  {holdout_line(summary)}')
+    for line in path_lines(summary):
+        print(f'    {line}')
     return 0
 
 

@@ -31,7 +31,7 @@ from pathlib import Path
 import sys
 from typing import Any, Sequence
 
-from diffdrive_pid.core.holdout import failed_text, holdout_line, holdout_summary
+from diffdrive_pid.core.holdout import failed_text, holdout_line, path_lines, set_summary
 from diffdrive_pid.core.metrics import DIVERGED_COST
 from diffdrive_pid.core.report_format import format_gains, format_metrics_table
 from diffdrive_pid.physics import runner_factory
@@ -133,11 +133,19 @@ def report_checks(data: dict) -> None:
     holdout = data.get('holdout')
     if holdout is not None:
         print(f'held-out check: {holdout_line(holdout)}', flush=True)
+        for line in path_lines(holdout):
+            print(f'  {line}', flush=True)
         if not holdout.get('passed'):
             print(f'tuner: warning: held-out check failed: {failed_text(holdout)}; '
                   'summary.json holdout.passed is false', file=sys.stderr, flush=True)
     if data.get('margins') is not None:
         print(f'margins: {margins_line(data["margins"])}', flush=True)
+
+
+def nominal_names(scenario_set, nominal: list) -> list[str]:
+    """Return the name of each nominal scenario: the set's path names, else its shape."""
+    names = scenario_set.nominal_paths if scenario_set is not None else []
+    return names if len(names) == len(nominal) else [s.trajectory.shape for s in nominal]
 
 
 def robust_results(backend: Backend, gains, scenario, scenario_set,
@@ -156,7 +164,8 @@ def robust_results(backend: Backend, gains, scenario, scenario_set,
     from diffdrive_pid.tuning.robust import evaluate_scenarios, labelled_results
     nominal = scenario_set.nominal if scenario_set is not None else [scenario]
     out: dict[str, Any] = {
-        'margins': {s.trajectory.shape: margins_record(loop_margins(s, gains)) for s in nominal},
+        'margins': {name: margins_record(loop_margins(s, gains)) for name, s in zip(
+            nominal_names(scenario_set, nominal), nominal)},
         'constraints': required_margins(options, scenario_set)}
     if scenario_set is None:
         return out
@@ -176,9 +185,9 @@ def robust_results(backend: Backend, gains, scenario, scenario_set,
         'aggregate': str(problem.aggregate),
         'training': labelled_results(scenario_set.training_labels,
                                      scenario_set.training_overrides, training),
-        'training_summary': holdout_summary(training),
+        'training_summary': set_summary(training, scenario_set.training_paths),
         'holdout': None if not holdout else dict(
-            holdout_summary(holdout), backend=options['plant'],
+            set_summary(holdout, scenario_set.holdout_paths), backend=options['plant'],
             results=labelled_results(scenario_set.holdout_labels,
                                      scenario_set.holdout_overrides, holdout))})
     return out

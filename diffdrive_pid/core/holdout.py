@@ -91,6 +91,30 @@ def holdout_summary(records: list[dict]) -> dict:
     }
 
 
+def set_summary(records: list[dict], paths: list[str]) -> dict:
+    """
+    Return ``holdout_summary(records)``, with ``by_path`` when they span more than one path.
+
+    ``paths`` names each record's path (``ScenarioSet.training_paths``, ``holdout_paths``);
+    ``by_path`` maps each name, in first-seen order, to the summary of its records.
+    """
+    if len(paths) != len(records):
+        raise ValueError(f'{len(records)} records but {len(paths)} path names')
+    summary = holdout_summary(records)
+    if len(set(paths)) > 1:
+        groups: dict[str, list[dict]] = {}
+        for record, path in zip(records, paths):
+            groups.setdefault(path, []).append(record)
+        summary['by_path'] = {path: holdout_summary(group) for path, group in groups.items()}
+    return summary
+
+
+def path_lines(summary: dict) -> list[str]:
+    """Return one line per path of a ``set_summary``'s ``by_path`` (none without it)."""
+    return [f'{path}: {holdout_line(part).split(": ", 1)[1]}'
+            for path, part in (summary.get('by_path') or {}).items()]
+
+
 def failed_text(summary: dict) -> str:
     """Return ``'3 of 64 not tracked (2 lost, 1 limit_cycle)'`` of a ``holdout_summary``."""
     counts = summary.get('outcomes') or {}

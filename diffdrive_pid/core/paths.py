@@ -46,7 +46,8 @@ TABLE_STEP = 1e-3  # the arc-length tables' spacing [m] (finer for short paths)
 MIN_TABLE = 2_001  # rows of an arc-length table at least
 MAX_TABLE = 2_000_001  # and at most
 DOUBLING_BACK = math.radians(170.0)  # a turn at one waypoint sharper than this is refused
-GEOMETRIC_SHAPES = ('lemniscate', 'square', 'waypoints')
+GEOMETRIC_SHAPES = ('lemniscate', 'square', 'waypoints', 'path')
+FILE_SHAPES = ('waypoints', 'path')  # the shapes read from trajectory.file
 PROFILES = ('constant', 'trapezoidal', 'stamps')
 
 
@@ -300,23 +301,29 @@ def _number(value: Any) -> float:
 
 
 @functools.lru_cache(maxsize=32)
-def _curve(shape: str, scale: float, corner_radius: float, file: str,
+def _curve(shape: str, scale: float, corner_radius: float, file: str, topic: str,
            stamp: tuple) -> Curve:
     if shape == 'lemniscate':
         return lemniscate(scale)
     if shape == 'square':
         return square(scale, corner_radius)
-    points, times = read_waypoints(file)
+    if shape == 'path':
+        from diffdrive_pid.core.plan import plan_points, read_plan  # it imports this module
+        points, times = plan_points(read_plan(file, topic))
+    else:
+        points, times = read_waypoints(file)
     return spline(points, times)
 
 
 def _file_stamp(params) -> tuple:
-    """Return what identifies the waypoint file's contents (path, mtime, size), if any."""
-    if params.shape != 'waypoints':
+    """Return what identifies the file's contents (path, mtime, size) of a file shape."""
+    if params.shape not in FILE_SHAPES:
         return ()
     if not params.file:
         raise UsageError('trajectory.shape waypoints needs trajectory.file (YAML or CSV '
-                         'of x, y [, t])')
+                         'of x, y [, t])' if params.shape == 'waypoints' else
+                         'trajectory.shape path needs trajectory.file (an MCAP recording '
+                         'with a nav_msgs/Path on trajectory.topic)')
     try:
         status = os.stat(params.file)
         return (os.path.abspath(params.file), status.st_mtime_ns, status.st_size)
@@ -330,7 +337,8 @@ def curve(params) -> Curve:
         raise UsageError(f'trajectory.scale must be > 0 for the {params.shape}, got '
                          f'{params.scale:g}')
     return _curve(params.shape, float(params.scale), float(params.corner_radius),
-                  params.file, _file_stamp(params))
+                  params.file, params.topic if params.shape == 'path' else '',
+                  _file_stamp(params))
 
 
 @functools.lru_cache(maxsize=32)
@@ -376,7 +384,8 @@ def profile(params, path: Curve) -> Profile | None:
         return None
     if params.profile == 'stamps':
         if path.stamps is None:
-            raise UsageError('trajectory.profile stamps needs waypoint times (x, y, t rows)')
+            raise UsageError('trajectory.profile stamps needs waypoint times (x, y, t rows) '
+                             'or pose stamps that differ')
         from scipy.interpolate import PchipInterpolator
 
         t = path.stamps - path.stamps[0]
@@ -462,6 +471,13 @@ def random_waypoints(seed: int, points: int = 8, step: tuple = (0.7, 1.1),
         out.append(out[-1] + length * np.array([math.cos(heading), math.sin(heading)]))
         heading += rng.uniform(-turn, turn)
     return np.round(np.array(out), 6)
+
+
+def path_name(params) -> str:
+    """Return a name for a ``trajectory`` section: its shape, or its file's stem."""
+    if params.shape in FILE_SHAPES and params.file:
+        return Path(params.file).stem
+    return params.shape
 
 
 @dataclass(frozen=True)

@@ -38,21 +38,24 @@ class TrajectoryParams:
     """The ``trajectory`` section of a scenario (its schema as in ``core.parameters``)."""
 
     shape: str = setting('circle', 'reference path (circle, sine, lemniscate, square, '
-                         'waypoints)', choices=REFERENCES)
+                         'waypoints, path)', choices=REFERENCES)
     t_end: float = setting(5.0, 'episode length', unit='s',
                            note=' (> 0), a whole number of samples; 0 for a lemniscate, '
-                           'square or waypoints: the time its profile needs (one lap)', low=0)
+                           'square, waypoints or path: the time its profile needs (one lap)',
+                           low=0)
     v: float = setting(1.0, 'reference speed (the top speed of a trapezoidal profile)',
                        unit='m/s')
     scale: float = setting(1.0, "size: the circle's laps in t_end, the lemniscate's "
                            "half-width [m], the square's side [m]")
     corner_radius: float = setting(0.25, "the square's corner radius", unit='m',
                                    note=' (> 0, at most scale / 2)', low=0, low_open=True)
-    file: str = setting('', 'waypoints: a YAML list or CSV of x, y [, t] in the odom frame '
-                        '(relative to the working directory)')
-    profile: str = setting('constant', 'speed along lemniscate, square and waypoints: '
+    file: str = setting('', 'waypoints: a YAML list or CSV of x, y [, t] in the odom frame; '
+                        'path: an MCAP recording (relative to the working directory)')
+    topic: str = setting('/plan', 'path: the topic of the nav_msgs/Path in trajectory.file '
+                         '(its last message; frame odom)')
+    profile: str = setting('constant', 'speed along lemniscate, square, waypoints and path: '
                            'constant v; trapezoidal (from rest to rest, a_max, a_lat_max); '
-                           "stamps (the waypoints' times)", choices=PROFILES)
+                           "stamps (the waypoints' or poses' times)", choices=PROFILES)
     a_max: float = setting(0.5, 'trapezoidal profile: acceleration and braking', unit='m/s^2',
                            low=0, low_open=True)
     a_lat_max: float = setting(5.0, 'the lateral acceleration v^2 |kappa| a profile may ask',

@@ -464,16 +464,17 @@ def _resolved_path(scenario: Scenario) -> Scenario:
     if trajectory.shape not in GEOMETRIC_SHAPES:
         if trajectory.profile != 'constant':
             raise UsageError(f'trajectory.profile {trajectory.profile} is for the lemniscate, '
-                             f'the square and waypoints; the {trajectory.shape} keeps its own '
-                             'timing (eqs 15, 16)')
+                             f'the square, waypoints and paths; the {trajectory.shape} keeps '
+                             'its own timing (eqs 15, 16)')
         if trajectory.t_end == 0:
             raise UsageError(f'trajectory.t_end must be > 0 for the {trajectory.shape} (0, the '
-                             "profile's time, is for the lemniscate, the square and waypoints)")
+                             "profile's time, is for the lemniscate, the square, waypoints and "
+                             'paths)')
         return scenario
     if not trajectory.v > 0:
         raise UsageError(f'trajectory.v must be > 0 for the {trajectory.shape}, got '
                          f'{trajectory.v:g}')
-    if trajectory.file and trajectory.shape == 'waypoints':
+    if trajectory.file and trajectory.shape in paths.FILE_SHAPES:
         trajectory = replace(trajectory, file=os.path.abspath(trajectory.file))
     path = paths.curve(trajectory)
     paths.cached_profile(trajectory)  # its errors now, not at the first reference

@@ -100,7 +100,7 @@ from typing import Any
 from diffdrive_pid.core.errors import UsageError
 from diffdrive_pid.core.gains import GAIN_BOUNDS, LATERAL_GAIN_BOUNDS
 from diffdrive_pid.core.holdout import holdout_line, holdout_summary  # noqa: F401 (their home)
-from diffdrive_pid.core.paths import path_entries, PathEntry
+from diffdrive_pid.core.paths import path_entries, path_name, PathEntry
 from diffdrive_pid.core.scenario import (config_dir, merge, numeric, presets, quote, read_yaml,
                                          Scenario, scenario_from_dict)
 import numpy as np
@@ -415,9 +415,10 @@ class Sampler:
     def draw(self, size: int, seed: int, where: str,
              paths: tuple | None = None) -> list[tuple[dict, str, str]]:
         """
-        Return ``size * len(paths)`` (overrides, label, where) triples, point by point.
+        Return ``size * len(paths)`` (overrides, label, where, path) items, point by point.
 
-        ``paths`` (``PathEntry`` items) default to the sample's.
+        ``paths`` (``PathEntry`` items) default to the sample's; ``path`` is the entry's name
+        (``None`` without paths: the base's shape).
         """
         paths = self.paths if paths is None else paths
         from scipy.stats import qmc  # on first use: scipy.stats takes 0.5-1 s to import
@@ -431,11 +432,12 @@ class Sampler:
                 tokens.append(token)
             for path in paths or (None,):
                 if path is None:
-                    out.append((dict(overrides), ' '.join(tokens), f'{where} point {point}'))
+                    out.append((dict(overrides), ' '.join(tokens), f'{where} point {point}',
+                                None))
                 else:
                     out.append(({**path.overrides, **overrides},
                                 ' '.join([path.name] + tokens),
-                                f'{where} point {point} on {path.name}'))
+                                f'{where} point {point} on {path.name}', path.name))
         return out
 
 
@@ -491,6 +493,9 @@ class ScenarioSet:
     bounds: tuple[float, float] | None = None  # (lower, upper) of every PID gain, if given
     constraints: dict = field(default_factory=dict)  # min_phase_margin, min_delay_margin
     lateral_bounds: tuple[float, float] | None = None  # k_lat's box when the set searches it
+    training_paths: list[str] = field(default_factory=list)  # each scenario's path name
+    holdout_paths: list[str] = field(default_factory=list)
+    nominal_paths: list[str] = field(default_factory=list)  # the name of each nominal
 
     def to_dict(self) -> dict:
         """Return the set as a JSON-ready structure (labels and overrides, not scenarios)."""
@@ -548,14 +553,14 @@ def load_scenario_set(path: str | os.PathLike, preset: str | None = None,
     if not isinstance(entries, list):
         raise UsageError(f'{where}: scenarios must be a list of mappings of overrides, '
                          f'got {quote(entries)}')
-    training = []  # (overrides, label, where) for each scenario
+    training = []  # (overrides, label, where, path name or None) for each scenario
     for index, entry in enumerate(entries):
         entry_where = f'{where}: scenarios[{index}]'
         if not isinstance(entry, dict):
             raise UsageError(f'{entry_where} must be a mapping of overrides, '
                              f'got {quote(entry)}')
         overrides = flatten(entry)
-        training.append((overrides, label(overrides), entry_where))
+        training.append((overrides, label(overrides), entry_where, None))
     sample = raw.get('sample')
     if sample is None and raw.get('holdout') not in (None, False):
         raise UsageError(f'{where}: holdout needs a sample (it is drawn from sample.ranges)')
@@ -589,22 +594,29 @@ def load_scenario_set(path: str | os.PathLike, preset: str | None = None,
 
     def build(items):
         return [_validated(apply_overrides_at(data, overrides, entry), entry)
-                for overrides, _, entry in items]
+                for overrides, _, entry, _ in items]
+
+    def names(items, scenarios):
+        return [name or path_name(scenario.trajectory)
+                for (_, _, _, name), scenario in zip(items, scenarios)]
 
     scenarios = build(training)
     shapes = list(dict.fromkeys(scenario.trajectory.shape for scenario in scenarios))
     nominal_paths = [PathEntry(shape, {SHAPE_KEY: shape}) for shape in shapes]
     if any(set(path.overrides) != {SHAPE_KEY} for path in sample_paths):
         nominal_paths = list(sample_paths)  # paths beyond a shape name: the base on each
-    nominal = build([(path.overrides, path.name, f'{where}: base on {path.name}')
+    nominal = build([(path.overrides, path.name, f'{where}: base on {path.name}', None)
                      for path in nominal_paths])
     bounds, lateral_bounds = _search_bounds(raw, where)
-    return ScenarioSet(name, scenarios, build(holdout),
-                       [text for _, text, _ in training], [text for _, text, _ in holdout],
-                       [overrides for overrides, _, _ in training],
-                       [overrides for overrides, _, _ in holdout],
+    held_out = build(holdout)
+    return ScenarioSet(name, scenarios, held_out,
+                       [item[1] for item in training], [item[1] for item in holdout],
+                       [item[0] for item in training], [item[0] for item in holdout],
                        preset, base_overrides, where, nominal, bounds,
-                       _constraints(raw, where), lateral_bounds)
+                       _constraints(raw, where), lateral_bounds,
+                       training_paths=names(training, scenarios),
+                       holdout_paths=names(holdout, held_out),
+                       nominal_paths=[path.name for path in nominal_paths])
 
 
 @dataclass(frozen=True)

@@ -15,14 +15,13 @@
 """
 ROS 2 messages without ROS: CDR decoded by ``rosbags``, and the fields the graph's readers take.
 
-:func:`decode_cdr` turns the CDR bytes of a message into ``rosbags``' message object (the
+``core.cdr.decode_cdr`` turns the CDR bytes of a message into ``rosbags``' message object (the
 ROS 2 Jazzy type store: attribute names as in the ``.msg`` files, arrays as numpy arrays). The
 readers below take such an object or an rclpy message alike (they only read attributes).
 """
 
 from __future__ import annotations
 
-import functools
 from typing import Any
 
 from diffdrive_pid.records.names import STAMP_PREFIX, WHEEL_JOINTS
@@ -31,28 +30,6 @@ from diffdrive_pid.records.stamps import quaternion_to_yaw
 
 class MessageError(ValueError):
     """A message that does not follow the graph's conventions."""
-
-
-class DecodeError(ValueError):
-    """CDR bytes that are not a message of the type they are said to be."""
-
-
-@functools.lru_cache(maxsize=1)
-def typestore() -> Any:
-    """Return the ROS 2 Jazzy type store of ``rosbags`` (made once)."""
-    from rosbags.typesys import get_typestore, Stores
-    return get_typestore(Stores.ROS2_JAZZY)
-
-
-def decode_cdr(data: bytes, type_name: str) -> Any:
-    """Return the message of type ``pkg/msg/Type`` that the CDR ``data`` hold."""
-    store = typestore()
-    if type_name not in store.fielddefs:
-        raise DecodeError(f'unknown message type {type_name}')
-    try:
-        return store.deserialize_cdr(bytes(data), type_name)
-    except Exception as error:  # noqa: B902 (rosbags raises plain exceptions on bad bytes)
-        raise DecodeError(str(error) or type(error).__name__) from None
 
 
 def stamp_of(header: Any) -> int:

@@ -34,6 +34,7 @@ TOPICS = {
     'ground_truth': 'simulator/ground_truth',
     'joint_states': 'joint_states',
     'progress': '/tuner/progress',
+    'plan': 'plan',  # a nav_msgs/Path for the trajectory node to track (Nav2's /plan)
 }
 SERVICES = {
     'simulator_reset': 'simulator/reset',

@@ -24,7 +24,7 @@ order up to its last complete record; the first pass over it learns its channels
 metadata and sets :attr:`RecordReader.warning` (how much was recovered). Nothing holds the
 whole file; :meth:`RecordReader.scan` reads it once to check every record and chunk CRC.
 
-Messages are decoded with ``rosbags`` (:func:`diffdrive_pid.records.decode.decode_cdr`);
+Messages are decoded with ``rosbags`` (:func:`diffdrive_pid.core.cdr.decode_cdr`);
 ``ros.mcap_ros2.McapReader`` is this reader with rclpy messages.
 """
 
@@ -35,8 +35,8 @@ import os
 from pathlib import Path
 from typing import Any, BinaryIO, Iterator, Sequence
 
+from diffdrive_pid.core.cdr import decode_cdr, DecodeError
 from diffdrive_pid.core.errors import UsageError
-from diffdrive_pid.records.decode import decode_cdr, DecodeError
 from mcap.reader import make_reader
 from mcap.records import Attachment, Channel, Chunk, Footer, Header, Message, Metadata, Schema
 from mcap.stream_reader import breakup_chunk, StreamReader

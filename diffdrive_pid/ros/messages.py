@@ -65,6 +65,7 @@ EPISODE_END_TOPIC = TOPICS['episode_end']
 GROUND_TRUTH_TOPIC = TOPICS['ground_truth']
 JOINT_STATES_TOPIC = TOPICS['joint_states']
 PROGRESS_TOPIC = TOPICS['progress']
+PLAN_TOPIC = TOPICS['plan']
 SIMULATOR_RESET = SERVICES['simulator_reset']
 CONTROLLER_RESET = SERVICES['controller_reset']
 
@@ -78,6 +79,9 @@ CONTROL_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
                          history=HistoryPolicy.KEEP_LAST)
 STREAM_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
                         history=HistoryPolicy.KEEP_LAST)
+# Nav2's planner publishes /plan reliable and volatile, depth 1
+PLAN_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                      history=HistoryPolicy.KEEP_LAST)
 LATCHED_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                          history=HistoryPolicy.KEEP_LAST,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
