@@ -62,21 +62,21 @@ def assert_metrics_equal(ours, expected, rel=1e-9):
             assert ours[key] == expected[key], key
 
 
-def core_traces(gains):
-    batch = EpisodeRunner(load_scenario()).run([gains], traces=True)
+def core_traces(gains, scenario=None):
+    batch = EpisodeRunner(scenario or load_scenario()).run([gains], traces=True)
     return {key: value[0] for key, value in batch.traces.items()}, batch.record(0)
 
 
-def write_core_episodes(path, gains_list, metadata=True, chunk_size=256 * 1024):
+def write_core_episodes(path, gains_list, metadata=True, chunk_size=256 * 1024, scenario=None):
     """Write /clock, /odom, /reference and /wheel_torques of core episodes, one after another."""
-    scenario = load_scenario()
+    scenario = scenario or load_scenario()
     odometry, pose = messages.OdometryWriter(), messages.PoseWriter()
     log_time = 1_700_000_000_000_000_000
     with McapWriter(path, chunk_size=chunk_size) as writer:
         if metadata:
             writer.add_metadata(RUN_METADATA, run_metadata(scenario))
         for gains in gains_list:
-            traces, _ = core_traces(gains)
+            traces, _ = core_traces(gains, scenario)
             for k in range(traces['t'].size):
                 if not np.isfinite(traces['x'][k]) and k and not np.isfinite(traces['x'][k - 1]):
                     break  # after the diverged sample: the kernel recorded nothing
@@ -275,6 +275,27 @@ def test_replay_without_metadata_uses_the_stamps(tmp_path):
     ours = json.loads(result.stdout)
     assert ours['samples'] == 501 and ours['episode'] == 2
     assert_metrics_equal(ours, core_traces(STABLE)[1])
+
+
+def test_replay_of_a_waypoint_run_with_and_without_its_file(tmp_path):
+    points = tmp_path / 'points.csv'
+    points.write_text('x,y\n0,0\n1,0\n2,1\n3,1\n4,0\n')
+    scenario = scenario_from_dict(merge(load_scenario().to_dict(), {'trajectory': {
+        'shape': 'waypoints', 'file': str(points), 'profile': 'trapezoidal', 't_end': 0}}))
+    path = write_core_episodes(tmp_path / 'waypoints.mcap', [STABLE], scenario=scenario)
+    expected = core_traces(STABLE, scenario)[1]
+    result = replay(path, '--json')
+    assert result.returncode == 0 and result.stderr == '', result.stderr
+    ours = json.loads(result.stdout)
+    assert ours['samples'] == round(scenario.trajectory.t_end / 0.01) + 1
+    assert_metrics_equal(ours, expected)
+    points.unlink()  # replayed on another machine: the recorded /reference is what counts
+    result = replay(path, '--json')
+    assert result.returncode == 0, result.stderr
+    assert result.stderr.strip().splitlines() == [
+        f"replay: warning: the run's waypoints file {str(points)!r} is not here: the recorded "
+        '/reference is replayed as it is']
+    assert_metrics_equal(json.loads(result.stdout), expected)
 
 
 def test_replay_of_a_diverged_episode(tmp_path):

@@ -26,10 +26,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 import json
+import os
 from pathlib import Path
 from typing import Any, Callable
 
 from diffdrive_pid.core.errors import UsageError
+from diffdrive_pid.core.paths import FILE_SHAPES
 from diffdrive_pid.core.scenario import Scenario, scenario_from_dict
 from diffdrive_pid.records.decode import (layout_labels, MessageError, read_pose,
                                           read_wheel_efforts)
@@ -194,16 +196,38 @@ def _pose_arrays(rows: list[tuple]) -> PoseSamples:
                        np.array([row[1] for row in rows], dtype=np.int64), table)
 
 
-def run_scenario(reader: Any) -> Scenario | None:
-    """Return the scenario of a file's ``diffdrive_pid.run`` metadata, if it has one."""
+def run_scenario(reader: Any, warnings: list[str] | None = None) -> Scenario | None:
+    """
+    Return the scenario of a file's ``diffdrive_pid.run`` metadata, if it has one.
+
+    A run on a path read from a file (``waypoints``, ``path``) replays without that file: the
+    recorded ``/reference`` is what the metrics use, so the trajectory section is then set
+    aside (a circle of the recorded ``t_end`` stands in) with a line in ``warnings``.
+    """
     record = reader.metadata.get(RUN_METADATA)
     if not record or 'scenario' not in record:
         return None
     try:  # untrusted text: any JSON, nested as deep as it likes
-        return scenario_from_dict(json.loads(record['scenario']))
+        data = json.loads(record['scenario'])
+        try:
+            return scenario_from_dict(data)
+        except UsageError:
+            trajectory = data.get('trajectory') if isinstance(data, dict) else None
+            if not isinstance(trajectory, dict) or trajectory.get('shape') not in FILE_SHAPES:
+                raise
+            file = trajectory.get('file')
+            if isinstance(file, str) and os.path.isfile(file):
+                raise
+            stand_in = {'shape': 'circle', 't_end': trajectory.get('t_end'), 'scale': 1.0,
+                        'profile': 'constant', 'file': '', 'v': 1.0}
+            scenario = scenario_from_dict(dict(data, trajectory=dict(trajectory, **stand_in)))
+            if warnings is not None:
+                warnings.append(f'the run\'s {trajectory["shape"]} file {file!r} is not here: '
+                                'the recorded /reference is replayed as it is')
+            return scenario
     except RecursionError:
         raise RecordError(f'{reader.path}: invalid scenario in the {RUN_METADATA} metadata: '
                           'JSON nested too deeply') from None
-    except (ValueError, UsageError) as error:
+    except (ValueError, UsageError, TypeError) as error:
         raise RecordError(f'{reader.path}: invalid scenario in the {RUN_METADATA} metadata: '
                           f'{str(error)[:200]}') from None

@@ -121,12 +121,12 @@ class EpisodeExtractor:
         self.odom_topic = odom_topic
         recording.require_topics([odom_topic, reference_topic])
         self.recording = recording
-        self.scenario = run_scenario(recording)
+        self.warnings: list[str] = []
+        self.scenario = run_scenario(recording, self.warnings)
         self.odom = recording.pose_samples(odom_topic)
         self.reference = recording.pose_samples(reference_topic)
         self.odom_episodes = split_episodes(self.odom.stamp)
         self.reference_episodes = split_episodes(self.reference.stamp)
-        self.warnings: list[str] = []
         if self.scenario is not None:
             self.dt_ns = int(round(self.scenario.sampling.dt * 1e9))
             self.dt = self.scenario.sampling.dt
