@@ -350,6 +350,7 @@ def in_process(capsys, *args):
     ({'shape': 'square', 'corner_radius': 0}, 'trajectory.corner_radius must be > 0'),
     ({'shape': 'lemniscate', 'scale': 0.5}, 'lower v, widen the curve'),
     ({'shape': 'waypoints', 'file': 'huge.csv'}, 'larger than 4 MB'),
+    ({'shape': 'path', 'file': 'one.yaml'}, 'is not an MCAP recording'),
 ])
 def test_evaluate_refuses_a_bad_path_in_one_line(capsys, tmp_path, monkeypatch, trajectory,
                                                  message):

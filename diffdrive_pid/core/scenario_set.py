@@ -530,6 +530,23 @@ def _base_data(where: str, base: dict, preset: str | None,
     return preset, data, overrides
 
 
+def _holdout_items(spec: Any, sampler: Sampler, seed: int, data: dict, where: str,
+                   folder: Path) -> list[tuple]:
+    """Return the held-out sample's (overrides, label, where, path) items."""
+    spec = _mapping(spec, f'{where}: holdout', HOLDOUT_KEYS)
+    size = _positive_int(spec.get('size', DEFAULT_HOLDOUT_SIZE), f'{where}: holdout.size')
+    holdout_seed = _seed(spec.get('seed', seed + 1), f'{where}: holdout.seed')
+    if holdout_seed == seed:
+        raise UsageError(f'{where}: holdout.seed must differ from sample.seed '
+                         f'({seed}): the holdout is a sample of its own')
+    paths = None
+    if spec.get('paths') is not None:
+        if not sampler.paths:
+            raise UsageError(f'{where}: holdout.paths needs sample.paths')
+        paths = _path_entries(spec['paths'], data, f'{where}: holdout.paths', folder)
+    return sampler.draw(size, holdout_seed, f'{where}: holdout', paths)
+
+
 def load_scenario_set(path: str | os.PathLike, preset: str | None = None,
                       config_file: str | os.PathLike | None = None) -> ScenarioSet:
     """
@@ -576,21 +593,7 @@ def load_scenario_set(path: str | os.PathLike, preset: str | None = None,
         sample_paths = sampler.paths
         training += sampler.draw(size, seed, f'{where}: sample')
         if raw.get('holdout') is not False:
-            spec = _mapping(raw.get('holdout'), f'{where}: holdout', HOLDOUT_KEYS)
-            holdout_size = _positive_int(spec.get('size', DEFAULT_HOLDOUT_SIZE),
-                                         f'{where}: holdout.size')
-            holdout_seed = _seed(spec.get('seed', seed + 1), f'{where}: holdout.seed')
-            if holdout_seed == seed:
-                raise UsageError(f'{where}: holdout.seed must differ from sample.seed '
-                                 f'({seed}): the holdout is a sample of its own')
-            holdout_paths = None
-            if spec.get('paths') is not None:
-                if not sampler.paths:
-                    raise UsageError(f'{where}: holdout.paths needs sample.paths')
-                holdout_paths = _path_entries(spec['paths'], data,
-                                              f'{where}: holdout.paths', folder)
-            holdout = sampler.draw(holdout_size, holdout_seed, f'{where}: holdout',
-                                   holdout_paths)
+            holdout = _holdout_items(raw.get('holdout'), sampler, seed, data, where, folder)
 
     def build(items):
         return [_validated(apply_overrides_at(data, overrides, entry), entry)
