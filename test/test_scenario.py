@@ -175,8 +175,9 @@ def test_unknown_keys_name_the_key(tmp_path, data, text):
     ({'trajectory': {'t_end': 0}}, r'trajectory.t_end must be > 0'),
     ({'sampling': {'substeps': 0}}, r'sampling.substeps must be >= 1'),
     ({'sampling': {'substeps': 1.5}}, r'sampling.substeps must be a whole number'),
-    ({'trajectory': {'shape': 'triangle'}}, 'trajectory.shape must be one of circle, '
-                                            "lemniscate, sine, square, waypoints, got 'triangle'"),
+    ({'trajectory': {'shape': 'triangle'}},
+     'trajectory.shape must be one of circle, lemniscate, path, sine, square, waypoints, '
+     "got 'triangle'"),
     ({'controller': {'distance_error': 'abs'}}, r'controller.distance_error must be one of'),
     ({'initial_state': 'moving'}, r'initial_state must be one of matched, v1, rest'),
     ({'robot': {'R': 'big'}}, r"robot.R must be a number, got 'big'"),
@@ -229,7 +230,7 @@ def test_unknown_preset_and_shape():
     with pytest.raises(UsageError, match="unknown preset 'fast' \\(known: default, "):
         load_scenario('fast')
     with pytest.raises(UsageError, match="unknown trajectory 'triangle' \\(known: circle, "
-                                         'lemniscate, sine, square, waypoints\\)'):
+                                         'lemniscate, path, sine, square, waypoints\\)'):
         load_scenario(shape='triangle')
 
 
