@@ -40,6 +40,8 @@ EXECUTABLES = {
     'controller': 'diffdrive_pid.cli.controller:main',
     'trajectory': 'diffdrive_pid.cli.trajectory:main',
     'episode': 'diffdrive_pid.cli.episode:main',
+    'excite': 'diffdrive_pid.cli.excite:main',
+    'identify': 'diffdrive_pid.cli.identify:main',
 }
 
 

@@ -58,3 +58,12 @@ def runner_factory(plant: str):
     """Return ``scenario -> runner`` for ``plant`` (what ``evaluate_scenarios`` takes)."""
     check_plant(plant)
     return lambda scenario: episode_runner(scenario, plant)
+
+
+def make_plant(scenario: Scenario, plant: str = 'model'):
+    """Return one ``core.plant.Plant`` of ``scenario``: the core's model or MuJoCo."""
+    if check_plant(plant) == 'model':
+        from diffdrive_pid.core.plant import ModelPlant
+        return ModelPlant(scenario)
+    from diffdrive_pid.physics.mujoco_plant import MujocoModel, MujocoPlant
+    return MujocoPlant(MujocoModel(scenario))

@@ -133,10 +133,16 @@ class JointStateWriter:
         self.msg.name = list(WHEEL_JOINTS)
 
     def message(self, stamp: int, omega_right: float, omega_left: float, tau_right: float,
-                tau_left: float) -> JointState:
-        """Return the message of wheel speeds (rad/s) and applied torques (N m) at ``stamp``."""
+                tau_left: float, position: Sequence[float] | None = None) -> JointState:
+        """
+        Return the message of wheel speeds (rad/s) and applied torques (N m) at ``stamp``.
+
+        ``position``: the wheel angles ``[right, left]`` (rad), when the caller keeps them.
+        """
         msg = self.msg
         msg.header.stamp = time_from_ns(stamp)
+        if position is not None:
+            msg.position = [float(position[0]), float(position[1])]
         msg.velocity = [float(omega_right), float(omega_left)]
         msg.effort = [float(tau_right), float(tau_left)]
         return msg
