@@ -100,8 +100,9 @@ def main() -> int:
                   + ', '.join(f'{k} {"yes" if v else "no"}' for k, v in inside.items()))
             verdicts.append(all(abs(e) <= GOAL_ERROR for e in errors.values()))
             gains = {}
-            for label, args in (('identified set', ['--scenarios', str(found / 'identified_set.yaml')]),
-                                ('true parameters', ['--config', str(true_config)])):
+            tunings = (('identified set', ['--scenarios', str(found / 'identified_set.yaml')]),
+                       ('true parameters', ['--config', str(true_config)]))
+            for label, args in tunings:
                 out = folder / f'tune{index}-{label[:4]}'
                 run('tuner', '--algo', 'abc', *args, '--output', str(out))
                 gains[label] = out / 'gains.yaml'

@@ -24,7 +24,7 @@ from diffdrive_pid.core.episode import EpisodeRunner
 from diffdrive_pid.core.metrics import DIVERGED_COST
 from diffdrive_pid.core.scenario import load_scenario, merge, scenario_from_dict
 from diffdrive_pid.ros import messages
-from diffdrive_pid.ros.graph import GraphError, InProcessGraph, namespace_options
+from diffdrive_pid.ros.graph import GraphError, InProcessGraph, namespace_options, RESEND_PERIOD
 from diffdrive_pid.ros.simulator import SimulatorNode
 from graph_helpers import assert_same_metrics, GAINS, output, start_node, stop
 import numpy as np
@@ -266,17 +266,32 @@ def test_an_idempotent_request_whose_answer_is_lost_is_sent_again(ros, node_name
         assert len(requests) == 2 and record['outcome'] == 'tracked'
 
 
+def hold_first_episode(simulator, seconds: float) -> None:
+    """Make each step of the simulator's first episode take at least ``seconds``."""
+    advance = simulator._advance
+
+    def slow_advance(*torques):
+        if simulator.episode == 1:
+            time.sleep(seconds)
+        advance(*torques)
+    simulator._advance = slow_advance
+
+
 @pytest.mark.parametrize('t_end', [0.3, 20.0])
 def test_a_lost_simulator_reset_answer_is_sent_again_for_a_new_episode(ros, t_end):
     """
     The first reset's episode runs unseen; the record is the second's, equal to the core's.
 
     0.3 s of lockstep is over before the reset is sent again; 20 s is not: the second reset
-    interrupts it, and its samples come before the new episode's on every topic.
+    interrupts it, and its samples come before the new episode's on every topic. (Lockstep on
+    a quiet machine can run 20 s within the resend period, so the first episode's steps are
+    held to take twice that period in all.)
     """
     scenario = scenario_from_dict(merge(SHORT.to_dict(), {'trajectory': {'t_end': t_end}}))
     with InProcessGraph(scenario, quiet=True, namespace='/lost_reset') as graph:
         requests = drop_first_answer(graph.simulator, '/reset')
+        if t_end > 1:
+            hold_first_episode(graph.simulator, 2 * RESEND_PERIOD / scenario.n_steps)
         client = graph.client()
         client.wait_for_graph()
         record = client.run(GAINS['modest'])

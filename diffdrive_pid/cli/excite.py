@@ -15,9 +15,10 @@
 """
 ``excite``: a safe excitation run of the robot for ``identify``, recorded to MCAP.
 
-    excite -o RUN.mcap [--plant model|mujoco] [--config FILE] [--preset NAME]
-           [--duration S] [--amplitude NM] [--box M] [--max-speed M/S]
-           [--max-turn-rate RAD/S] [--seed N] [--overwrite]
+    excite -o RUN.mcap [--plant model|mujoco | --graph [--wait S] [--timeout S]]
+           [--config FILE] [--preset NAME] [--duration S] [--amplitude NM] [--box M]
+           [--max-speed M/S] [--max-turn-rate RAD/S] [--seed N] [--overwrite]
+           [--ros-args ...]
 
 Drives the robot open loop with torque sequences on the sum and on the difference of the
 wheel torques (a quasi-static ramp, steps, a chirp and a PRBS; ``core.excitation``), each
@@ -27,15 +28,28 @@ start or passes the speed or turn-rate limit. Writes ``/joint_states`` (wheel an
 and applied efforts), ``/odom`` and ``/clock`` to RUN.mcap (atomically; an existing file
 only with ``--overwrite``). ``--plant mujoco`` excites the MuJoCo robot of the scenario
 (``plant.*``; with ``plant.mjcf`` your own model).
+
+``--graph`` drives the robot of a running graph instead (``ros.excitation_graph``): whatever
+publishes ``/odom`` and takes ``/wheel_torques``, stepping once per ``/odom``; the recording's
+stamps are the graph's. On our ``simulator`` or ``mujoco_simulator`` the run is an episode
+started with ``/simulator/reset``, from rest and as long as ``--duration`` (its
+``trajectory.t_end`` and ``initial_state`` are put back afterwards); a real robot's drivers are
+driven as they are. Refused while another node (a controller) publishes ``/wheel_torques``.
+``--config``/``--preset`` must describe that robot (``R`` and ``L`` turn the odometry's twist
+into wheel speeds, ``robot.tau_max`` bounds the torques). Ctrl-C stops the run, zeroes the
+torques and writes what was recorded.
+
+Exit status: 0 done, 2 bad input or no robot within ``--wait``, 130 interrupted.
 """
 
 from __future__ import annotations
 
 import argparse
+from dataclasses import replace
 import sys
 
-from diffdrive_pid.cli.common import ArgumentParser, print_warning, run_main
-from diffdrive_pid.core.errors import UsageError
+from diffdrive_pid.cli.common import ArgumentParser, print_warning, ros_args_split, run_main
+from diffdrive_pid.core.errors import RunFailure, UsageError
 from diffdrive_pid.core.excitation import ExcitationSettings, PARTS
 from diffdrive_pid.core.scenario import load_scenario, MAX_SEED
 
@@ -50,6 +64,12 @@ def build_parser() -> ArgumentParser:
                         help='the recording to write')
     parser.add_argument('--plant', default='model', metavar='model|mujoco',
                         help="the robot: the core's model (default) or MuJoCo")
+    parser.add_argument('--graph', action='store_true',
+                        help='the robot of a running graph (/odom in, /wheel_torques out)')
+    parser.add_argument('--wait', type=float, default=5.0, metavar='S',
+                        help='--graph: how long to wait for the robot (default: 5)')
+    parser.add_argument('--timeout', type=float, default=2.0, metavar='S',
+                        help='--graph: longest wait for the next /odom (default: 2)')
     parser.add_argument('--config', metavar='FILE', help='scenario YAML merged over the preset')
     parser.add_argument('--preset', default='default', help='scenario preset (default: default)')
     parser.add_argument('--duration', type=float, default=defaults.duration,
@@ -70,26 +90,82 @@ def build_parser() -> ArgumentParser:
 
 def excite(argv: list[str]) -> int:
     """Parse, run the excitation, write the recording."""
-    args = build_parser().parse_args(argv)
+    ours, ros = ros_args_split(argv)
+    args = build_parser().parse_args(ours)
     if not 0 <= args.seed <= MAX_SEED:
         raise UsageError(f'--seed must be in [0, 2^63), got {args.seed}')
+    for name in ('wait', 'timeout'):
+        if not getattr(args, name) > 0:
+            raise UsageError(f'--{name} must be > 0, got {getattr(args, name)}')
+    if ros and not args.graph:
+        raise UsageError('--ros-args needs --graph')
     settings = ExcitationSettings(args.duration, args.amplitude, args.box, args.max_speed,
                                   args.max_turn_rate, args.seed).checked()
     scenario = load_scenario(args.preset, args.config)
-    from diffdrive_pid.physics import make_plant
-    plant = make_plant(scenario, args.plant)
     from diffdrive_pid.core.excitation import excite as run_excitation
     from diffdrive_pid.ros.excitation_recording import write_excitation
     robot = scenario.robot
-    run = run_excitation(plant, scenario.initial_state_vector() * [1, 1, 1, 0, 0], settings,
-                         scenario.control_dt, robot.R, robot.L, robot.tau_max)
-    write_excitation(args.output, run, scenario, settings, args.plant, args.overwrite)
+    status = 0
+    if args.graph:
+        run, status = excite_graph(scenario, settings, args, ros)
+        if run is None:
+            return status
+        where = 'graph'
+    else:
+        from diffdrive_pid.physics import make_plant
+        plant = make_plant(scenario, args.plant)
+        run = run_excitation(plant, scenario.initial_state_vector() * [1, 1, 1, 0, 0],
+                             settings, scenario.control_dt, robot.R, robot.L, robot.tau_max)
+        where = args.plant
+    write_excitation(args.output, run, scenario, settings, where, args.overwrite)
     if run.stopped:
         print_warning(f'stopped at t = {run.t[-1]:.2f} s: the robot {run.stopped}')
-    print(f'excite: {len(run.t)} samples of {scenario.control_dt:g} s on {args.plant} '
+    print(f'excite: {len(run.t)} samples of {scenario.control_dt:g} s on {where} '
           f'({run.t[-1]:.1f} s; {"; ".join(PARTS)}), torques within '
           f'{run.amplitude:g} N m -> {args.output}')
-    return 0
+    return status
+
+
+def excite_graph(scenario, settings: ExcitationSettings, args, ros: list[str]):
+    """Run the excitation on the graph's robot; return the run (None: nothing ran), status."""
+    import numpy as np
+    import rclpy
+    from diffdrive_pid.core.excitation import excite as run_excitation
+    from diffdrive_pid.core.plant import PlantStopped
+    from diffdrive_pid.ros.excitation_graph import GraphPlant
+    from diffdrive_pid.ros.node_support import make_executor, namespace_clock_remap
+    from diffdrive_pid.tuning.stop import StopSignals
+    from rclpy.signals import SignalHandlerOptions
+    robot = scenario.robot
+    with StopSignals(final=True) as stop:
+        rclpy.init(args=['excite'] + namespace_clock_remap(ros),
+                   signal_handler_options=SignalHandlerOptions.NO)
+        node = rclpy.create_node('excite')
+        executor = make_executor()
+        executor.add_node(node)
+        plant = GraphPlant(node, executor, robot, args.timeout, stop)
+        try:
+            try:
+                plant.wait_for_robot(args.wait)
+            except RunFailure as error:
+                raise UsageError(str(error)) from None
+            note = plant.prepare_simulator(settings.duration + scenario.control_dt,
+                                           scenario.sampling.dt)
+            if note:
+                print(f'excite: {note}', file=sys.stderr)
+            run = run_excitation(plant, (0.0,) * 5, settings, scenario.control_dt, robot.R,
+                                 robot.L, robot.tau_max)
+        except PlantStopped:  # a stop before the first step: nothing to write
+            return None, stop.exit_status
+        finally:
+            plant.release()
+            plant.restore_simulator()
+            executor.shutdown()
+            node.destroy_node()
+            if rclpy.ok():
+                rclpy.shutdown()
+    stamps = np.asarray(plant.stamps[:len(run.t)], dtype=float)
+    return replace(run, t=(stamps - stamps[0]) / 1e9), stop.exit_status if stop.requested else 0
 
 
 def main() -> int:

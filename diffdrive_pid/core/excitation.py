@@ -24,7 +24,8 @@ half the amplitude, so ``|tauR|, |tauL| <= amplitude``. A weak feedback on the d
 from the start and on the speeds keeps the robot near its start; it adds to the torques, which
 are recorded as applied, so identification does not depend on it. The run stops (torques
 zero, the reason kept) when the robot leaves the box around its start or passes a speed or
-turn-rate limit: what a safe first run on a real robot must do.
+turn-rate limit: what a safe first run on a real robot must do; a plant that cannot step
+any more (``PlantStopped``: a graph's episode ended) ends it the same way.
 """
 
 from __future__ import annotations
@@ -33,7 +34,7 @@ from dataclasses import dataclass
 import math
 
 from diffdrive_pid.core.errors import UsageError
-from diffdrive_pid.core.plant import Plant
+from diffdrive_pid.core.plant import Plant, PlantStopped
 import numpy as np
 
 DEFAULT_AMPLITUDE = 0.1    # N m per wheel without a torque limit
@@ -176,7 +177,11 @@ def excite(plant: Plant, start: tuple, settings: ExcitationSettings, dt: float, 
         u_v = min(max(u_v, -amplitude / 2.0 * 1.5), amplitude / 2.0 * 1.5)
         u_theta = max(-(amplitude - abs(u_v)), min(amplitude - abs(u_v), u_theta))
         torques[k] = (u_v + u_theta, u_v - u_theta)
-        state = plant.step(*torques[k])
+        try:
+            state = plant.step(*torques[k])
+        except PlantStopped as reason:
+            stopped = str(reason)
+            break
     last = k + 1
     torques[k] = 0.0
     return ExcitationRun(np.arange(last) * dt, states[:last], torques[:last], amplitude,

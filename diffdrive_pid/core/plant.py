@@ -46,6 +46,10 @@ import numpy as np
 State = tuple[float, float, float, float, float]
 
 
+class PlantStopped(Exception):
+    """A plant that cannot take another step (a graph's episode ended, nothing answered)."""
+
+
 class Plant(Protocol):
     """What the episode loop and the simulator nodes need of a plant."""
 
@@ -53,7 +57,7 @@ class Plant(Protocol):
         """Put the robot in ``state`` (at rest on the floor); return the state it is in."""
 
     def step(self, tau_right: float, tau_left: float) -> State:
-        """Hold the torques over one control step; return the new state."""
+        """Hold the torques over one control step; return the new state (or ``PlantStopped``)."""
 
 
 class ModelPlant:
