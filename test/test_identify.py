@@ -116,6 +116,30 @@ def test_a_straight_run_does_not_determine_the_yaw_inertia():
         fit(recording, scenario.robot, ('m', 'I'))
 
 
+def test_a_run_that_shows_the_robot_only_at_its_start_is_refused():
+    """A tracking run on a circle accelerates only at its start: a block bootstrap sees it."""
+    scenario = robot_scenario(**TRUTH)
+    n = 1000
+    tau = np.zeros((n, 2))
+    tau[:40] = np.random.default_rng(1).choice([-0.1, 0.1], size=(40, 2))
+    recording = WheelRecording(np.arange(n) * scenario.control_dt, *truth_like(scenario, tau))
+    with pytest.raises(IdentificationError, match=r'robot\.m is not determined by this '
+                       r'recording \(95 % interval \[.*\], \+-\d+ % of .*only a few parts'):
+        fit(recording, scenario.robot)
+    # the same torques all along determine it
+    recording = WheelRecording(recording.t, *truth_like(scenario, np.tile(tau[:40], (25, 1))))
+    assert fit(recording, scenario.robot).estimate[0] == pytest.approx(2.6, 1e-3)
+
+
+def truth_like(scenario, tau):
+    """Return (omega, tau, pose) of the model driven by ``tau``."""
+    plant = ModelPlant(scenario)
+    states = [plant.reset((0.0, 0.0, 0.0, 0.0, 0.0))]
+    states += [plant.step(*tau[k]) for k in range(len(tau) - 1)]
+    states = np.array(states)
+    return states[:, 3:5], tau, states[:, :3]
+
+
 def test_the_regressors_hold_for_the_true_parameters(truth_run):
     _, recording = truth_run
     truth = replace(load_scenario('default').robot, **TRUTH)

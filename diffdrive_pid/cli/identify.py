@@ -29,9 +29,12 @@ with the reason (exit 2), never fitted. Writes into DIR (default runs/<date-time
 over the confidence intervals: ``tuner --scenarios DIR/identified_set.yaml``),
 ``identification.json``, ``report.md`` and ``fit.png``.
 
-What a recording determines: an ``excite`` run excites all of m, I, c and d; a tracking run at
-constant speed (the paper's circle) shows only its start: usually the speed's mass m and the
-yaw inertia I, not the damping or d.
+What a recording determines (measured on a MuJoCo robot unlike the base, README): an
+``excite`` run gives all of m, I, c and mc d within 2.5 %; a tracking run on the sine (its
+turn rate keeps changing) gives them too, less well (I 12.5 % off); a tracking run on the
+circle (constant speed and turn rate) excites only its start, and is refused (the interval of
+m spans +-32 %; with --params I,c,d the yaw inertia comes out negative). A refusal names the
+parameter and what the run should have shown.
 """
 
 from __future__ import annotations

@@ -63,6 +63,8 @@ EXCITES = {
 MIN_SAMPLES = 50
 MAX_RELATIVE_ERROR = 0.1   # a parameter's standard error beyond this share: not determined
 MAX_CONDITION = 1e4        # of the normalised regressors: beyond it two parameters blur
+MAX_INTERVAL_SHARE = 0.2   # the interval's half width beyond this share: not determined
+POSITIVE = ('m', 'I', 'k', 'Iw')  # masses, inertias and the motor gain
 BLOCK_WINDOWS = 10         # windows per bootstrap block
 
 
@@ -241,6 +243,7 @@ def fit(recording: WheelRecording, robot: RobotParams,
     scales = _scales(names, estimate, base[fitted], recording, robot)
     _check_determined(names, estimate, standard_error, scales, correlation, condition, norms)
     low, high = _bootstrap(aw, bw, windows, estimate, confidence, resamples, seed)
+    _check_spread(names, estimate, low, high, scales, confidence)
     rms = (float(np.sqrt(np.mean(residual[:windows] ** 2))),
            float(np.sqrt(np.mean(residual[windows:] ** 2))))
     return Fit(names, estimate, standard_error, low, high, correlation, condition, rms,
@@ -291,6 +294,28 @@ def _check_determined(names, estimate, standard_error, scales, correlation, cond
         raise IdentificationError(
             f'the recording does not separate robot.{names[i]} from robot.{names[j]} '
             f'(condition number {condition:.3g}, correlation {correlation[i, j]:+.3f})')
+
+
+def _check_spread(names, estimate, low, high, scales, confidence: float) -> None:
+    """
+    Refuse a parameter that is not physical, or whose interval is wide against its size.
+
+    The standard error assumes every window tells the same; when only a few do (a tracking
+    run on a circle accelerates only at its start), the block bootstrap's interval is wide
+    where the standard error is not.
+    """
+    for i, name in enumerate(names):
+        if name in POSITIVE and estimate[i] <= 0:
+            raise IdentificationError(
+                f'robot.{name} is not determined by this recording (estimate '
+                f'{estimate[i]:.4g} is not positive): {EXCITES[name]}')
+        share = (high[i] - low[i]) / 2.0 / scales[i]
+        if share > MAX_INTERVAL_SHARE:
+            raise IdentificationError(
+                f'robot.{name} is not determined by this recording ({100 * confidence:g} % '
+                f'interval [{low[i]:.4g}, {high[i]:.4g}], +-{100 * share:.0f} % of '
+                f'{scales[i]:.4g}: only a few parts of it show the parameter): '
+                f'{EXCITES[name]}')
 
 
 def _bootstrap(aw, bw, windows, estimate, confidence, resamples, seed):

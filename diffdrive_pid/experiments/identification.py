@@ -140,10 +140,11 @@ def report_markdown(identification: Identification, source: str) -> str:
              '| parameter | base | estimate | std error | interval | change |',
              '|---|---:|---:|---:|---|---:|']
     for name, entry in data['parameters'].items():
-        change = (entry['estimate'] / entry['base'] - 1.0) if entry['base'] else float('nan')
+        change = (f'{100 * (entry["estimate"] / entry["base"] - 1.0):+.1f} %'
+                  if entry['base'] else 'from 0')
         lines.append(f'| robot.{name} | {entry["base"]:.5g} | {entry["estimate"]:.5g} | '
                      f'{entry["standard_error"]:.2g} | [{entry["low"]:.5g}, '
-                     f'{entry["high"]:.5g}] | {100 * change:+.1f} % |')
+                     f'{entry["high"]:.5g}] | {change} |')
     lines += ['', 'Correlations of the estimates:', '',
               '| | ' + ' | '.join(f.names) + ' |', '|---' * (len(f.names) + 1) + '|']
     for i, name in enumerate(f.names):
