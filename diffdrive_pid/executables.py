@@ -42,6 +42,7 @@ EXECUTABLES = {
     'episode': 'diffdrive_pid.cli.episode:main',
     'excite': 'diffdrive_pid.cli.excite:main',
     'identify': 'diffdrive_pid.cli.identify:main',
+    'certify': 'diffdrive_pid.cli.certify:main',
 }
 
 

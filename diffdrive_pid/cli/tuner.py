@@ -60,8 +60,13 @@ and their bounds; the best record with its ``outcome``) and, with
 ``--record``, ``run.mcap`` into the output folder (default
 ``runs/<date-time>-<algo>-<shape>-seed<N>``). A folder that already holds a run's files is
 refused unless ``--overwrite``, which removes them before the run starts.
-Exit status: 0 done, 2 bad input, 1 a graph fault ended the run, 130/143 stopped by
-SIGINT/SIGTERM (the best result so far is written either way).
+``--certify`` certifies the best gains at the end (``certify``'s checks on the run's set, or
+``robust_default``, on the run's plant; ``certificate.json`` and ``certificate.md``): gains
+that fail, or of an interrupted run, are written as ``gains.uncertified.yaml`` with the
+failed checks in its header, never as ``gains.yaml``.
+Exit status: 0 done, 2 bad input, 1 a graph fault ended the run or the gains failed
+``--certify``, 130/143 stopped by SIGINT/SIGTERM (the best result so far is written either
+way).
 """
 
 from __future__ import annotations
@@ -168,6 +173,9 @@ def build_parser() -> ArgumentParser:
     parser.add_argument('--min-delay-margin', type=float, default=-1.0, metavar='S',
                         help='required delay margin of both loops, on top of the modelled '
                              "sensing delay (default -1: the set's, else none; 0: none)")
+    parser.add_argument('--certify', action='store_true',
+                        help='certify the best gains at the end (certify: margins, held-out '
+                             'outcomes, effort); gains that fail go to gains.uncertified.yaml')
     parser.add_argument('--quiet', action='store_true', help='print only the result')
     return parser
 
@@ -184,7 +192,7 @@ def parameter_defaults(args: argparse.Namespace) -> dict[str, Any]:
             'warm_start': warm_start_gains(args.warm_start),
             'warm_start_rule': args.warm_start == [RULE_WARM_START],
             'output': args.output, 'overwrite': args.overwrite, 'record': args.record,
-            'set_best': args.set_best,
+            'set_best': args.set_best, 'certify': args.certify,
             'scenarios': args.scenarios, 'aggregate': args.aggregate,
             'min_phase_margin': args.min_phase_margin,
             'min_delay_margin': args.min_delay_margin,
@@ -513,8 +521,15 @@ def run_tuning(node, options: dict[str, Any], algorithm: str, search, scenario, 
         if result_has_gains(result) and result.status != 'failed':
             extra.update(robust_results(backend, result.best_x, scenario, scenario_set,
                                         options))
+        certificate_files = {}
+        if options['certify'] and result_has_gains(result):
+            certificate, certificate_files = certify_result(best, scenario_set, options,
+                                                            result.status)
+            extra['certificate'] = certificate
+            if certificate['verdict'] != 'pass':
+                extra['gains_file'] = 'gains.uncertified.yaml'
         data = summary(run, result, scenario, options['backend'], metrics, extra)
-        write_results(output, best, data, scenario.to_dict()['controller'])
+        write_results(output, best, data, scenario.to_dict()['controller'], certificate_files)
     finally:
         finished = result is not None and result_has_gains(result)
         if recording is not None:  # after a failure: finish it, a write error only warns
@@ -523,14 +538,43 @@ def run_tuning(node, options: dict[str, Any], algorithm: str, search, scenario, 
         if options['set_best'] and finished:
             backend.put_back(result.best_x)
         backend.close()
-    report(output, result, metrics, quiet, recording, best)
+    report(output, result, metrics, quiet, recording, best, data)
     report_checks(data)
     if result.status == 'interrupted':
         return stop.exit_status
     if result.status == 'failed':
         print_error(result.message)
         return EXIT_FAILED
+    certificate = data.get('certificate')
+    if certificate is not None and certificate['verdict'] != 'pass':
+        for line in certificate['failed']:
+            print_error(f'not certified: {line}')
+        return EXIT_FAILED
     return 0
+
+
+def certify_result(gains, scenario_set, options: dict[str, Any], status: str
+                   ) -> tuple[dict, dict[str, str]]:
+    """
+    Certify the run's best gains on its set (``robust_default`` without one).
+
+    Returns the summary's ``certificate`` entry and the certificate files. An interrupted run
+    is not certified: its gains are the best so far, kept as uncertified.
+    """
+    from diffdrive_pid.experiments.certification import (certificate_files, certify,
+                                                         DEFAULT_SET, load_thresholds)
+    if status == 'interrupted':
+        why = 'the run was interrupted before its gains could be certified'
+        return {'verdict': 'not certified', 'failed': [why]}, {}
+    from diffdrive_pid.core.scenario_set import load_scenario_set, resolve_set_path
+    set_file = resolve_set_path(options['scenarios'] or DEFAULT_SET)
+    if scenario_set is None:
+        scenario_set = load_scenario_set(set_file)
+    certificate = certify(gains, scenario_set, set_file, load_thresholds(None),
+                          options['plant'], 'gains.yaml')
+    entry = {'verdict': certificate['verdict'], 'failed': certificate['failed'],
+             'file': 'certificate.json'}
+    return entry, certificate_files(certificate)
 
 
 def close_recording(recording, gains, status: str) -> bool:

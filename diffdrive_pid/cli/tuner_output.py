@@ -140,6 +140,12 @@ def report_checks(data: dict) -> None:
                   'summary.json holdout.passed is false', file=sys.stderr, flush=True)
     if data.get('margins') is not None:
         print(f'margins: {margins_line(data["margins"])}', flush=True)
+    certificate = data.get('certificate')
+    if certificate is not None:
+        print(f'certificate: {certificate["verdict"]}'
+              + (f' ({len(certificate["failed"])} checks failed; the gains are in '
+                 f'{data.get("gains_file")})' if certificate['verdict'] != 'pass' else ''),
+              flush=True)
 
 
 def nominal_names(scenario_set, nominal: list) -> list[str]:
@@ -212,12 +218,14 @@ def result_has_gains(result) -> bool:
 
 
 def report(output: Path, result, metrics: dict | None, quiet: bool, recording=None,
-           gains: Sequence[float] | None = None) -> None:
+           gains: Sequence[float] | None = None, data: dict | None = None) -> None:
     """
     Print the best gains, their metrics and outcome, and where the files went.
 
-    ``gains`` are the seven the controller runs with (default: the searched ``best_x``).
+    ``gains`` are the seven the controller runs with (default: the searched ``best_x``);
+    ``data`` (the summary) names the gains file and the certificate.
     """
+    data = data or {}
     if result.status == 'interrupted':
         print(f'{result.message}: keeping the best of {result.evaluations} evaluations',
               flush=True)
@@ -232,7 +240,9 @@ def report(output: Path, result, metrics: dict | None, quiet: bool, recording=No
                       'ones. The stable region is small (see docs/model.md): try more '
                       'iterations, another seed or narrower bounds (lower/upper in the '
                       'algorithm settings).', flush=True)
-        files.insert(0, f'{output}/gains.yaml')
+        files.insert(0, f'{output}/{data.get("gains_file") or "gains.yaml"}')
+    if (data.get('certificate') or {}).get('file'):
+        files.append(f'{output}/{data["certificate"]["file"]}')
     if recording is not None:
         files.append(str(recording.path))
     print(f'results: {", ".join(files)}', flush=True)

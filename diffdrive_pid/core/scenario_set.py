@@ -200,7 +200,7 @@ def scenario_sets() -> list[str]:
     return sorted(p.stem for p in (config_dir() / 'scenario_sets').glob('*.yaml'))
 
 
-def _resolve(path: str | os.PathLike) -> Path:
+def resolve_set_path(path: str | os.PathLike) -> Path:
     """Return ``path``, or ``config/scenario_sets/<path>.yaml`` for the name of a shipped set."""
     path = Path(path)
     if not path.exists() and path.suffix == '' and len(path.parts) == 1:
@@ -555,7 +555,7 @@ def load_scenario_set(path: str | os.PathLike, preset: str | None = None,
     ``path`` may also be the name of a set in ``config/scenario_sets``. ``preset``, if given,
     replaces the set's ``base.preset``; ``config_file`` is merged over the set's base.
     """
-    path = _resolve(path)
+    path = resolve_set_path(path)
     where, folder = str(path), Path(path).resolve().parent
     raw = _mapping(read_yaml(path), where, SET_KEYS)
     name = raw.get('name', path.stem)

@@ -48,7 +48,8 @@ import numpy as np
 import yaml
 
 BACKENDS = ('model', 'graph')
-RUN_FILES = ('gains.yaml', 'summary.json', 'run.mcap')  # what a run writes into its folder
+RUN_FILES = ('gains.yaml', 'gains.uncertified.yaml', 'summary.json', 'run.mcap',
+             'certificate.json', 'certificate.md')  # what a run writes into its folder
 # The setting that --iterations and --population set, per algorithm (none: not applicable).
 ITERATION_KEYS = {'ga': 'generations', 'abc': 'cycles'}
 POPULATION_KEYS = {'ga': 'population', 'abc': 'colony_size', 'cmaes': 'popsize',
@@ -224,23 +225,31 @@ def summary(run: TuningRun, result: OptimizationResult, scenario: Scenario, back
 
 
 def write_results(output: Path, gains: np.ndarray, summary_data: dict,
-                  controller: dict) -> None:
+                  controller: dict, more_files: dict | None = None) -> None:
     """
-    Write ``gains.yaml`` (when there are gains) and ``summary.json``: both or neither.
+    Write the gains file (when there are gains), ``summary.json`` and ``more_files``: all or none.
 
-    A failure (e.g. a full disk) leaves neither and raises ``RunFailure`` with one line.
+    The gains file is ``summary_data['gains_file']``: ``gains.yaml``, or
+    ``gains.uncertified.yaml`` (with the failed checks in its header) when the run was asked
+    to certify its gains and they did not pass. A failure (e.g. a full disk) leaves none and
+    raises ``RunFailure`` with one line.
     """
     files = {}
     if summary_data['best_gains'] is not None:
+        name = summary_data.get('gains_file') or 'gains.yaml'
         text = ('# Best gains of a diffdrive_pid tuner run; load with\n'
-                '#   --ros-args --params-file gains.yaml\n')
+                f'#   --ros-args --params-file {name}\n')
+        certificate = summary_data.get('certificate')
+        if certificate is not None and certificate['verdict'] != 'pass':
+            text += ''.join(f'# NOT CERTIFIED: {line}\n' for line in certificate['failed'])
         metrics = summary_data.get('metrics')
         if metrics is not None and metrics['diverged']:
             text += ('# WARNING: every candidate diverged; these are the least bad gains, and '
                      f'they diverge at t = {metrics["t_diverged"]:g} s.\n')
         text += yaml.safe_dump(gains_parameters(gains, controller), sort_keys=False)
-        files[output / 'gains.yaml'] = text
+        files[output / name] = text
     files[output / 'summary.json'] = json.dumps(summary_data, indent=2, allow_nan=False) + '\n'
+    files.update({output / key: value for key, value in (more_files or {}).items()})
     try:
         write_files_atomic(files)
     except OSError as error:
