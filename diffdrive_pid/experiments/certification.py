@@ -298,8 +298,9 @@ def certificate_markdown(certificate: dict) -> str:
               '|---|---|---|---:|---:|---:|---:|']
     for path, loops in certificate['margins'].items():
         for loop, values in loops.items():
-            cells = [_cell(values[key]) for key in ('phase_margin_deg', 'delay_margin_s',
-                                                    'gain_margin_db', 'disk_margin')]
+            cells = ([_cell(values[key]) for key in ('phase_margin_deg', 'delay_margin_s',
+                                                     'gain_margin_db', 'disk_margin')]
+                     if values['stable'] else ['-'] * 4)
             lines.append(f'| {path} | {loop} | {values["stable"]} | ' + ' | '.join(cells)
                          + ' |')
     return '\n'.join(lines) + '\n'
