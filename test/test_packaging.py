@@ -25,8 +25,9 @@ import pytest
 
 PACKAGE_ROOT = Path(__file__).resolve().parents[1]
 # distributions that come from ROS 2 (package.xml) or the PyPI wheels, not from pip's names
-ROS = {'rclpy', 'builtin_interfaces', 'geometry_msgs', 'nav_msgs', 'rosgraph_msgs',
-       'sensor_msgs', 'std_msgs', 'std_srvs', 'rcl_interfaces', 'ament_index_python'}
+ROS = {'rclpy', 'builtin_interfaces', 'diagnostic_msgs', 'geometry_msgs', 'nav_msgs',
+       'rosgraph_msgs', 'sensor_msgs', 'std_msgs', 'std_srvs', 'rcl_interfaces',
+       'ament_index_python'}
 DISTRIBUTION = {'yaml': 'pyyaml'}
 
 

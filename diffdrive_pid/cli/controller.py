@@ -16,7 +16,8 @@
 
 from diffdrive_pid.cli.common import ArgumentParser
 from diffdrive_pid.cli.node_runner import node_parser, run_node
-from diffdrive_pid.core.gains import check_gains
+from diffdrive_pid.core.errors import UsageError
+from diffdrive_pid.core.gains import check_gains, gains_from_parameter_file
 from diffdrive_pid.ros import controller as node_module
 from diffdrive_pid.ros.controller import ControllerNode, DEFAULT_GAINS
 
@@ -29,11 +30,32 @@ def build_parser() -> ArgumentParser:
                              f'{" ".join(f"{g:g}" for g in DEFAULT_GAINS)}; k_lat, when given, '
                              'is the default of lateral_gain); a gains file loads with '
                              '--ros-args --params-file FILE')
+    parser.add_argument('--gains-file', metavar='FILE',
+                        help='initial gains from a gains file (gains.yaml of the tuner), only '
+                             'with a passing certificate.json beside it for these gains')
+    parser.add_argument('--uncertified', action='store_true',
+                        help='--gains-file: take the gains without a passing certificate')
     return parser
+
+
+def initial_gains(args) -> list[float]:
+    """Return the gains of ``--gains``, of a certified ``--gains-file``, or the defaults."""
+    if args.gains and args.gains_file:
+        raise UsageError('--gains and --gains-file do not mix')
+    if args.gains:
+        return check_gains(args.gains, '--gains')
+    if not args.gains_file:
+        return list(DEFAULT_GAINS)
+    from diffdrive_pid.experiments.certification import certification_problem
+    gains = gains_from_parameter_file(args.gains_file)
+    problem = certification_problem(gains, args.gains_file)
+    if problem and not args.uncertified:
+        raise UsageError(f'{args.gains_file} is not certified ({problem}): run certify on it, '
+                         'or pass --uncertified to drive with it anyway')
+    return gains
 
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``controller``."""
-    return run_node(lambda args, scenario: ControllerNode(
-        scenario, gains=check_gains(args.gains, '--gains') if args.gains else DEFAULT_GAINS),
-        build_parser(), argv)
+    return run_node(lambda args, scenario: ControllerNode(scenario, gains=initial_gains(args)),
+                    build_parser(), argv)

@@ -233,6 +233,29 @@ def certify(gains: Sequence[float], scenario_set, set_file: str | os.PathLike,
     }
 
 
+def certification_problem(gains: Sequence[float], gains_file: str | os.PathLike) -> str:
+    """
+    Return why ``gains`` (read from ``gains_file``) are not certified, or ``''``.
+
+    The certificate is the ``certificate.json`` beside the gains file (``certify`` and
+    ``tuner --certify`` write it there); it must say ``pass`` for these very gains.
+    """
+    path = Path(gains_file).resolve().parent / 'certificate.json'
+    if not path.is_file():
+        return f'no certificate.json beside {gains_file}'
+    try:
+        certificate = json.loads(path.read_text(encoding='utf-8'))
+        verdict, digest = certificate['verdict'], certificate['gains_sha256']
+    except (OSError, ValueError, KeyError, TypeError):
+        return f'{path} is not a certificate'
+    if digest != gains_hash(gains):
+        other = ', '.join(map(str, certificate.get('gains', [])))
+        return f'{path} certifies other gains ({other})'
+    if verdict != 'pass':
+        return f'{path} says {verdict}: ' + '; '.join(certificate.get('failed') or [])
+    return ''
+
+
 def gains_hash(gains: Sequence[float]) -> str:
     """Return the hash a certificate names its gains by (their repr, in order)."""
     return hashlib.sha256(json.dumps([float(g) for g in gains]).encode()).hexdigest()

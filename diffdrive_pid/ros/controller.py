@@ -40,6 +40,14 @@ Parameters, all changeable at any time and validated: ``velocity.kp/ki/kd`` (loo
 (s, 0 = none), ``lateral_gain`` (``k_lat``, 1/m, >= 0, the seventh gain), ``delay_compensation``
 (``none`` | ``reference_time``), ``sampling.dt``, ``sampling.substeps``, ``sensing.*`` (only
 ``delay_samples`` is used; the simulator must have the same).
+
+Towards a real robot (``ros.robot_output``, read at start): ``input.odom_topic``,
+``input.reference`` (``topic`` | ``internal``: the trajectory sampled at the odometry's time
+since the episode's first odometry), ``output.topic`` and ``output.joint_order`` (efforts as
+ros2_control's effort controllers take them), ``watchdog.odom_timeout`` and
+``watchdog.max_position_error`` (zero effort on ``output.topic`` until ``/controller/reset``,
+the reason on ``/diagnostics``). With an ``output.topic`` the gains change only while the
+robot stands still.
 """
 
 from __future__ import annotations
@@ -51,13 +59,16 @@ import math
 from diffdrive_pid.core.control import GAIN_NAMES, PidPair
 from diffdrive_pid.core.errors import UsageError
 from diffdrive_pid.core.gains import check_gains, gain_error, gains_from_parameter_file
+from diffdrive_pid.core.references import reference
 from diffdrive_pid.core.scenario import config_dir, Scenario
 from diffdrive_pid.core.sensing import compared_step
 from diffdrive_pid.ros import messages
 from diffdrive_pid.ros.node_support import (CONTROLLER_SECTIONS, declare, describe, NON_NEGATIVE,
                                             ScenarioParameters)
+from diffdrive_pid.ros.robot_output import RobotOutput
 from geometry_msgs.msg import PoseStamped
 from rcl_interfaces.msg import SetParametersResult
+from rclpy import clock as rclpy_clock
 from rclpy.node import Node
 from std_srvs.srv import Trigger
 
@@ -145,11 +156,13 @@ class ControllerNode(Node):
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.add_post_set_parameters_callback(self._on_parameters_set)
 
+        self.wall_clock = rclpy_clock.Clock(clock_type=rclpy_clock.ClockType.STEADY_TIME)
+        self.robot = RobotOutput(self)
         self.torque_publisher = self.create_publisher(
             messages.Float64MultiArray, messages.TORQUE_TOPIC, messages.CONTROL_QOS)
         self.error_publisher = self.create_publisher(
             messages.Float64MultiArray, messages.ERROR_TOPIC, messages.STREAM_QOS)
-        self.create_subscription(messages.Odometry, messages.ODOM_TOPIC, self._on_odom,
+        self.create_subscription(messages.Odometry, self.robot.odom_topic, self._on_odom,
                                  messages.STREAM_QOS)
         self.create_subscription(PoseStamped, messages.REFERENCE_TOPIC, self._on_reference,
                                  messages.CONTROL_QOS)
@@ -159,6 +172,7 @@ class ControllerNode(Node):
         self.pose = None
         self.reference = None
         self.answered = None  # (stamp, torques, errors) of the last step answered
+        self.started_at = None  # internal reference: the odometry stamp of the episode's t = 0
 
     def _take_sampling(self, scenario: Scenario) -> None:
         self.control_dt = scenario.control_dt
@@ -172,6 +186,13 @@ class ControllerNode(Node):
     # --- parameters -------------------------------------------------------------------------
 
     def _on_set_parameters(self, parameters) -> SetParametersResult:
+        tuned = GAIN_PARAMETERS + (LATERAL_GAIN_PARAMETER,)
+        changes_gains = any(parameter.name in tuned for parameter in parameters)
+        if changes_gains and self.robot.drives_a_robot and not self.robot.standing():
+            v, theta_dot = self.robot.speeds
+            return SetParametersResult(successful=False, reason=(
+                f'the robot is moving (v {v:.3f} m/s, turn rate {theta_dot:.3f} rad/s): gains '
+                'change only when it stands still or between episodes'))
         for parameter in parameters:
             if parameter.name in GAIN_PARAMETERS:
                 problem = gain_error(parameter.name, parameter.value)
@@ -191,15 +212,29 @@ class ControllerNode(Node):
     def _on_reset(self, request, response):
         self.pair.reset()
         self.references.clear()
-        self.pose = self.reference = self.answered = None
+        self.pose = self.reference = self.answered = self.started_at = None
+        self.robot.reset()
         response.success = True
         response.message = 'controller reset'
         return response
 
     def _on_odom(self, msg) -> None:
         self.pose = messages.read_pose(msg)
+        self.robot.odometry(msg)
+        if self.robot.reference_source == 'internal':
+            self.reference = self._internal_reference(self.pose[0])
+            self.references.add(self.reference)
         if self.reference is not None and self.reference[0] == self.pose[0]:
             self._answer(resend=True)
+
+    def _internal_reference(self, stamp: int) -> tuple:
+        """Return the scenario's reference at the odometry's time since the episode began."""
+        if self.started_at is None or stamp < self.started_at:
+            self.started_at = stamp
+            self.pair.reset()
+        sample = reference(self.scenario_parameters.scenario.trajectory,
+                           (stamp - self.started_at) * 1e-9)
+        return (stamp, float(sample.x[0]), float(sample.y[0]), float(sample.theta[0]))
 
     def _on_reference(self, msg) -> None:
         self.reference = messages.read_pose(msg)
@@ -221,6 +256,7 @@ class ControllerNode(Node):
             return
         _, torques, errors = self.answered
         self.torque_publisher.publish(self.torque_writer.message(torques, stamp))
+        self.robot.command(torques, errors)
         index = messages.step_index(stamp, self.control_dt)
         if index is None or index % self.substeps == 0:
             self.error_publisher.publish(self.error_writer.message(errors, stamp))
@@ -251,7 +287,7 @@ class ControllerNode(Node):
                 f'reference {x_d}, {y_d}, {theta_d}): answering zero torque',
                 throttle_duration_sec=2.0)
             return (0.0, 0.0), NAN_ERRORS
-        if stamp == 0:
+        if stamp == 0 and self.robot.reference_source == 'topic':
             self.pair.reset()
         errors = self.pair.errors(x, y, theta, x_d, y_d, theta_d)  # /tracking_error's
         azimuth_error, distance_error = self.pair.controller_errors(x, y, theta, x_d, y_d,
