@@ -17,6 +17,7 @@
 import hashlib
 import json
 import os
+from pathlib import Path
 import subprocess
 import sys
 
@@ -24,17 +25,7 @@ import pytest
 import yaml
 
 # A small set like robust_default (the realistic preset, masses, wheel radius, start offsets)
-SMALL_SET = {
-    'name': 'small_robust',
-    'base': {'preset': 'realistic',
-             'overrides': {'controller.delay_compensation': 'reference_time'}},
-    'sample': {'size': 2, 'seed': 0, 'paths': ['circle', 'sine'],
-               'ranges': {'masses': {'keys': ['robot.mc', 'robot.mw', 'robot.m', 'robot.Im',
-                                              'robot.Iw', 'robot.Ic'], 'scale': [0.9, 1.1]},
-                          'robot.R': {'scale': [0.97, 1.03]},
-                          'initial_offset.y': {'range': [-0.03, 0.03]}}},
-    'holdout': {'size': 3, 'seed': 7},
-}
+SMALL_SET = Path(__file__).resolve().parent / 'data' / 'small_robust_set.yaml'
 # Gains robust-tuned on robust_default (tuner --algo abc --scenarios robust_default, seed 0)
 ROBUST = {'velocity': {'kp': 7.6233, 'ki': 4.664, 'kd': 0.9659},
           'azimuth': {'kp': 1.7419, 'ki': 7.9316, 'kd': 0.18171}, 'lateral_gain': 0.24693}
@@ -54,10 +45,8 @@ def write_gains(path, gains):
 
 
 @pytest.fixture(scope='module')
-def small_set(tmp_path_factory):
-    path = tmp_path_factory.mktemp('set') / 'small.yaml'
-    path.write_text(yaml.safe_dump(SMALL_SET))
-    return path
+def small_set():
+    return SMALL_SET
 
 
 def test_robust_gains_pass_with_every_number_in_the_certificate(small_set, tmp_path):

@@ -112,9 +112,9 @@ def build_parser() -> ArgumentParser:
     parser = ArgumentParser(prog='tuner', description=__doc__.split('\n\n')[0].strip(),
                             formatter_class=argparse.RawDescriptionHelpFormatter,
                             epilog=__doc__.split('\n\n', 2)[2])
-    parser.add_argument('--algo', required=True, metavar='|'.join(ALGORITHMS),
+    parser.add_argument('--algo', default='', metavar='|'.join(ALGORITHMS),
                         help='optimizer: ga (Table 2), abc (Table 4), cmaes, de, pso, '
-                             'neldermead or random')
+                             'neldermead or random (required but with --safe)')
     parser.add_argument('--trajectory', default='', metavar='SHAPE',
                         help="reference shape: circle | sine (default: the scenario's, circle)")
     parser.add_argument('--config', default='', metavar='FILE',
@@ -176,6 +176,16 @@ def build_parser() -> ArgumentParser:
     parser.add_argument('--certify', action='store_true',
                         help='certify the best gains at the end (certify: margins, held-out '
                              'outcomes, effort); gains that fail go to gains.uncertified.yaml')
+    parser.add_argument('--safe', action='store_true',
+                        help='--backend graph: safe tuning from certified gains (--safe-start), '
+                             'a trust region checked on the model (cli/safe_tuning.py)')
+    parser.add_argument('--safe-start', default='', metavar='GAINS_FILE',
+                        help='--safe: the certified gains to start from')
+    parser.add_argument('--safe-budget', type=int, default=30, metavar='N',
+                        help='--safe: live episodes, the start included (default: 30)')
+    parser.add_argument('--max-cross-track', type=float, default=0.1, metavar='M',
+                        help='--safe: a live episode beyond this cross-track error (m) is a '
+                             'violation (default: 0.1)')
     parser.add_argument('--quiet', action='store_true', help='print only the result')
     return parser
 
@@ -192,7 +202,9 @@ def parameter_defaults(args: argparse.Namespace) -> dict[str, Any]:
             'warm_start': warm_start_gains(args.warm_start),
             'warm_start_rule': args.warm_start == [RULE_WARM_START],
             'output': args.output, 'overwrite': args.overwrite, 'record': args.record,
-            'set_best': args.set_best, 'certify': args.certify,
+            'set_best': args.set_best, 'certify': args.certify, 'safe': args.safe,
+            'safe_start': args.safe_start, 'safe_budget': args.safe_budget,
+            'max_cross_track': args.max_cross_track,
             'scenarios': args.scenarios, 'aggregate': args.aggregate,
             'min_phase_margin': args.min_phase_margin,
             'min_delay_margin': args.min_delay_margin,
@@ -271,7 +283,12 @@ def check_options(options: dict[str, Any]) -> None:
 def tune(argv: list[str]) -> int:
     """Parse, tune, write the results; returns the exit status."""
     ours, ros_args = ros_args_split(argv)
-    args = build_parser().parse_args(ours)
+    parser = build_parser()
+    args = parser.parse_args(ours)
+    if not args.algo:
+        if not args.safe:
+            parser.error('the following arguments are required: --algo')
+        args.algo = 'abc'  # --safe: the bounds of its settings, not its search
     check_options(parameter_defaults(args))
     # From here to the exit a signal only sets a flag: during start-up it stops the run before
     # any work, after the results are written it changes neither them nor the exit status.
@@ -427,6 +444,12 @@ def tune_with_node(node, options: dict[str, Any], quiet: bool = False,
     output = prepare_run_dir(options['output']
                              or default_output_dir(algorithm, name, f'seed{options["seed"]}'),
                              options['overwrite'])
+    if options['safe']:
+        from diffdrive_pid.cli.safe_tuning import run_safe
+        if stop is not None:
+            return run_safe(node, options, settings, scenario_set, output, stop)
+        with StopSignals() as stop:
+            return run_safe(node, options, settings, scenario_set, output, stop)
     if stop is not None:
         return run_tuning(node, options, algorithm, (settings, space), scenario, output, stop,
                           quiet, scenario_set)
