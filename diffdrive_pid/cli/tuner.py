@@ -63,7 +63,8 @@ refused unless ``--overwrite``, which removes them before the run starts.
 ``--certify`` certifies the best gains at the end (``certify``'s checks on the run's set, or
 ``robust_default``, on the run's plant; ``certificate.json`` and ``certificate.md``): gains
 that fail, or of an interrupted run, are written as ``gains.uncertified.yaml`` with the
-failed checks in its header, never as ``gains.yaml``.
+failed checks in its header, never as ``gains.yaml``. ``--backend graph --safe --safe-start
+FILE`` tunes safely on the live graph instead of searching (``cli/safe_tuning.py``).
 Exit status: 0 done, 2 bad input, 1 a graph fault ended the run or the gains failed
 ``--certify``, 130/143 stopped by SIGINT/SIGTERM (the best result so far is written either
 way).
