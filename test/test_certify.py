@@ -138,3 +138,20 @@ def test_the_tuner_never_writes_failed_gains_as_gains_yaml(tmp_path):
     assert summary['gains_file'] == 'gains.uncertified.yaml'
     assert json.loads((out / 'certificate.json').read_text())['verdict'] == 'fail'
     assert 'not certified: ' in result.stderr and 'certificate: fail' in result.stdout
+
+
+def test_a_robot_without_a_torque_limit_gets_a_certificate_too(tmp_path):
+    """No torque limit: the peak torque is reported, and the certificate is valid JSON."""
+    gains = write_gains(tmp_path / 'gains.yaml', NOMINAL)
+    ideal = tmp_path / 'ideal.yaml'
+    ideal.write_text(yaml.safe_dump({'name': 'ideal', 'base': {'preset': 'default'},
+                                     'sample': {'size': 1, 'seed': 0, 'paths': ['circle'],
+                                                'ranges': {'robot.R': {'scale': [0.98, 1.02]}}},
+                                     'holdout': {'size': 2, 'seed': 1}}))
+    result = run('certify', str(gains), '--scenarios', str(ideal))
+    assert result.returncode in (0, 1), result.stderr
+    assert 'Traceback' not in result.stderr
+    certificate = json.loads((tmp_path / 'certificate.json').read_text())
+    peak = next(c for c in certificate['checks'] if c['name'] == 'peak_torque')
+    assert peak['threshold'] is None and 'no torque limit' in peak['text']
+    assert '| peak_torque |' in (tmp_path / 'certificate.md').read_text()

@@ -78,7 +78,7 @@ class Check:
 
     name: str
     value: float | None     # None: not run
-    threshold: float
+    threshold: float | None  # None: no threshold
     passed: bool | None     # None: not run
     text: str               # one line: what was measured against what
     required: bool = True   # False: reported only (a threshold of 0)
@@ -183,8 +183,8 @@ def effort_checks(records: list[dict], tau_max: float, threshold: float) -> list
         checks.append(Check('peak_torque', peak, tau_max, peak <= tau_max * (1 + 1e-9),
                             f'peak torque {peak:.4g} N m (robot.tau_max {tau_max:g})'))
     else:
-        checks.append(Check('peak_torque', peak, math.inf, True,
-                            f'peak torque {peak:.4g} N m (no torque limit)'))
+        checks.append(Check('peak_torque', peak, None, True,
+                            f'peak torque {peak:.4g} N m (no torque limit)', required=False))
     return checks
 
 
@@ -314,7 +314,8 @@ def certificate_markdown(certificate: dict) -> str:
         value = '-' if check['value'] is None else f'{check["value"]:.4g}'
         result = ({True: 'pass', False: '**fail**', None: 'not run'}[check['passed']]
                   if check['required'] else 'reported')
-        lines.append(f'| {check["name"]} | {value} | {check["threshold"]:g} | {result} |')
+        threshold = '-' if check['threshold'] is None else f'{check["threshold"]:g}'
+        lines.append(f'| {check["name"]} | {value} | {threshold} | {result} |')
     lines += ['', 'Each check:', ''] + [f'- {check["text"]}' for check in certificate['checks']]
     lines += ['', 'Margins per nominal path and loop:', '',
               '| path | loop | stable | phase [deg] | delay [s] | gain [dB] | disk |',
