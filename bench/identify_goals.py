@@ -60,8 +60,8 @@ def run(*args: str) -> subprocess.CompletedProcess:
 
 def truth_of(change: dict) -> dict:
     """Return the true robot's m, I, c and mc d."""
-    robot = dict({'mc': 1.8, 'mw': 0.1, 'm': 2.0, 'Im': 0.0025, 'd': 0.1, 'L': 0.1}, **BASE_ROBOT,
-                 **change)
+    robot = {'mc': 1.8, 'mw': 0.1, 'm': 2.0, 'Im': 0.0025, 'd': 0.1, 'L': 0.1, **BASE_ROBOT,
+             **change}
     inertia = robot.get('I', robot['Ic'] + robot['mc'] * robot['d'] ** 2
                         + 2 * robot['mw'] * robot['L'] ** 2 + 2 * robot['Im'])
     return {'m': robot['m'], 'I': inertia, 'c': robot['c'], 'mc d': robot['mc'] * robot['d']}
