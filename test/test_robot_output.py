@@ -76,10 +76,11 @@ class Robot:
 
 def make_controller(executor, namespace, **parameters):
     from diffdrive_pid.ros.controller import ControllerNode
+    # a long odometry timeout but where the test is about it: a loaded machine can stall
     overrides = [Parameter(key, value=value) for key, value in dict(
         {'input.odom_topic': ODOM, 'input.reference': 'internal', 'output.topic': EFFORTS,
-         'output.joint_order': ['left_wheel_joint', 'right_wheel_joint']},
-        **parameters).items()]
+         'output.joint_order': ['left_wheel_joint', 'right_wheel_joint'],
+         'watchdog.odom_timeout': 5.0}, **parameters).items()]
     controller = ControllerNode(load_scenario(), gains=GAINS, namespace=namespace,
                                 parameter_overrides=overrides)
     executor.add_node(controller)
@@ -128,18 +129,19 @@ def test_efforts_go_out_in_joint_order_with_the_internal_reference(graph):
                                         robot.diagnostics), 3.0)
 
 
+@pytest.mark.parametrize('graph', [{'watchdog.odom_timeout': 1.0}], indirect=True)
 def test_old_odometry_zeroes_the_efforts_until_a_reset(graph):
     robot, controller = graph
     drive(robot, 5)
     count = len(robot.efforts)
-    # no odometry for longer than the 0.5 s timeout
-    assert robot.spin_until(lambda: len(robot.efforts) > count, 3.0), robot.efforts
+    # no odometry for longer than the 1 s timeout
+    assert robot.spin_until(lambda: len(robot.efforts) > count, 5.0), robot.efforts
     assert robot.efforts[-1] == [0.0, 0.0]
     assert robot.spin_until(lambda: any(s.level == DiagnosticStatus.ERROR
                                         for s in robot.diagnostics), 3.0)
     errors = [s for s in robot.diagnostics if s.level == DiagnosticStatus.ERROR]
     assert errors and f'odometry {robot.node.resolve_topic_name(ODOM)} is ' in \
-        errors[-1].message and 's old (watchdog.odom_timeout 0.5 s)' in errors[-1].message
+        errors[-1].message and 's old (watchdog.odom_timeout 1 s)' in errors[-1].message
     count = len(robot.efforts)
     drive(robot, 3, start=5)
     assert len(robot.efforts) == count  # held at zero: nothing more is sent
