@@ -23,7 +23,8 @@ stable candidates through ``FastRunner.run`` (threaded), best of interleaved run
 process (``bench_fast_kernel.best_rates``); printed: episodes/s, the ratio to the circle, the
 diverged fraction (a diverged episode ends early, so it runs faster) and the time to build the
 runner (the reference table: a spline and its profile, once per trajectory). Goal: every shape
-at >= 90 % of the circle's rate.
+at >= 90 % of the circle's rate. Two control rows (not judged) show that the rate follows the
+episode's dynamics: the circle at the square's 0.8 m/s, and the square with gentler corners.
 """
 
 from __future__ import annotations
@@ -44,6 +45,7 @@ from diffdrive_pid.ros.mcap_ros2 import McapWriter
 BATCH = 1000
 GOAL = 0.9
 PATHS = Path(__file__).resolve().parent.parent / 'config' / 'paths'
+CONTROLS = ('circle at 0.8 m/s', 'square, radius 0.6')  # printed, not judged
 GAINS = stable_candidates(BATCH) * [0.3, 0.3, 0.3, 1.0, 1.0, 1.0]  # a gentle speed loop
 
 
@@ -64,6 +66,10 @@ def shapes(folder: str) -> dict:
                                'profile': 'trapezoidal', 'a_lat_max': 1.5},
         'waypoints random_1': {'shape': 'waypoints', 'file': str(PATHS / 'random_1.yaml')},
         'path (recorded)': {'shape': 'path', 'file': recording, 'profile': 'stamps'},
+        # controls: the square's speed on the circle, the square with gentler corners (the
+        # kernel's cost follows the episode's dynamics, not the reference table)
+        'circle at 0.8 m/s': {'shape': 'circle', 'v': 0.8},
+        'square, radius 0.6': {'shape': 'square', 'scale': 3.0, 'corner_radius': 0.6, 'v': 0.8},
     }
 
 
@@ -85,7 +91,8 @@ def main() -> int:
     worst = 1.0
     for name, rate in rates.items():
         ratio = rate / rates['circle']
-        worst = min(worst, ratio)
+        if name not in CONTROLS:
+            worst = min(worst, ratio)
         diverged = runners[name].run(GAINS)['diverged'].mean()
         print(f'    {name:20s} {rate:10,.0f} episodes/s  x{ratio:.2f} of the circle  '
               f'{diverged:5.1%} diverged  runner built in {built[name] * 1e3:6.1f} ms')
