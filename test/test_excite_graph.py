@@ -24,6 +24,7 @@ from diffdrive_pid.records.wheels import read_wheel_recording
 from graph_helpers import output, start_node, stop, wait_for_output
 import numpy as np
 import pytest
+import rclpy
 
 
 def excite(*args, timeout=120):
@@ -73,10 +74,18 @@ def test_no_robot_is_one_line_and_exit_2(tmp_path):
 def test_a_second_driver_of_the_wheels_is_refused(simulator, tmp_path):
     controller = start_node('controller')
     try:
+        rclpy.init()
+        probe = rclpy.create_node('excite_test_probe')
+        deadline = time.monotonic() + 30
+        while probe.count_publishers('/wheel_torques') < 1 and time.monotonic() < deadline:
+            rclpy.spin_once(probe, timeout_sec=0.1)
+        probe.destroy_node()
+        rclpy.shutdown()
         result = excite('--graph', '--wait', '20', '-o', str(tmp_path / 'run.mcap'))
     finally:
         stop([controller])
-    assert result.returncode == 2, result.stderr
+    # refused at the start (2), or found during the run on a loaded machine (1)
+    assert result.returncode in (1, 2), result.stderr
     assert '/controller also publishes /wheel_torques: stop it first' in result.stderr
     assert 'Traceback' not in result.stderr
     assert not (tmp_path / 'run.mcap').exists()
@@ -99,3 +108,40 @@ def test_ctrl_c_keeps_what_was_recorded(simulator, tmp_path):
     assert 'stopped at t = ' in printed and 'the robot was stopped by SIGINT' in printed, printed
     assert 'Traceback' not in printed
     assert len(read_wheel_recording(recording)[0].t) > 10
+
+
+def test_the_efforts_topic_gets_the_torques_in_joint_order(simulator, tmp_path):
+    """--efforts-topic: plain efforts for a ros2_control effort controller too."""
+    from diffdrive_pid.ros import messages
+    rclpy.init()
+    probe = rclpy.create_node('efforts_probe')
+    efforts, torques = [], []
+    probe.create_subscription(messages.Float64MultiArray, '/effort_controller/commands',
+                              lambda m: efforts.append(list(m.data)), 1000)
+    probe.create_subscription(messages.Float64MultiArray, '/wheel_torques',
+                              lambda m: torques.append(list(m.data)), 1000)
+    process = start_node('excite', '--graph', '--duration', '1', '--wait', '20',
+                         '--efforts-topic', '/effort_controller/commands', '-o',
+                         str(tmp_path / 'run.mcap'))
+    try:
+        deadline = time.monotonic() + 60
+        while process.poll() is None and time.monotonic() < deadline:
+            rclpy.spin_once(probe, timeout_sec=0.05)
+        for _ in range(20):
+            rclpy.spin_once(probe, timeout_sec=0.05)
+    finally:
+        stop([process])
+        probe.destroy_node()
+        rclpy.shutdown()
+    assert process.returncode == 0, output(process)
+    assert len(efforts) >= 100 and len(efforts) == len(torques)
+    assert all(effort == [right_left[1], right_left[0]]  # left_wheel_joint first
+               for effort, right_left in zip(efforts, torques))
+    assert any(effort != [0.0, 0.0] for effort in efforts)
+
+
+def test_a_joint_order_of_other_joints_is_refused(tmp_path):
+    result = excite('--graph', '--joint-order', 'left_wheel_joint,caster', '-o',
+                    str(tmp_path / 'run.mcap'))
+    assert result.returncode == 2 and '--joint-order must name' in result.stderr
+    assert len(result.stderr.strip().splitlines()) == 1

@@ -34,7 +34,9 @@ publishes ``/odom`` and takes ``/wheel_torques``, stepping once per ``/odom``; t
 stamps are the graph's. On our ``simulator`` or ``mujoco_simulator`` the run is an episode
 started with ``/simulator/reset``, from rest and as long as ``--duration`` (its
 ``trajectory.t_end`` and ``initial_state`` are put back afterwards); a real robot's drivers are
-driven as they are. Refused while another node (a controller) publishes ``/wheel_torques``.
+driven as they are (``--odom-topic``; ``--efforts-topic`` and ``--joint-order`` for a
+ros2_control effort controller). Refused while another node (a controller) publishes
+``/wheel_torques``.
 ``--config``/``--preset`` must describe that robot (``R`` and ``L`` turn the odometry's twist
 into wheel speeds, ``robot.tau_max`` bounds the torques). Ctrl-C stops the run, zeroes the
 torques and writes what was recorded.
@@ -70,6 +72,14 @@ def build_parser() -> ArgumentParser:
                         help='--graph: how long to wait for the robot (default: 5)')
     parser.add_argument('--timeout', type=float, default=2.0, metavar='S',
                         help='--graph: longest wait for the next /odom (default: 2)')
+    parser.add_argument('--odom-topic', default='odom', metavar='TOPIC',
+                        help='--graph: the odometry to read (default: odom)')
+    parser.add_argument('--efforts-topic', default='', metavar='TOPIC',
+                        help='--graph: also send the torques there as plain efforts in '
+                             '--joint-order (a ros2_control effort controller)')
+    parser.add_argument('--joint-order', default='left_wheel_joint,right_wheel_joint',
+                        metavar='J1,J2', help='--graph: the joints of --efforts-topic '
+                                              '(default: left_wheel_joint,right_wheel_joint)')
     parser.add_argument('--config', metavar='FILE', help='scenario YAML merged over the preset')
     parser.add_argument('--preset', default='default', help='scenario preset (default: default)')
     parser.add_argument('--duration', type=float, default=defaults.duration,
@@ -137,13 +147,19 @@ def excite_graph(scenario, settings: ExcitationSettings, args, ros: list[str]):
     from diffdrive_pid.tuning.stop import StopSignals
     from rclpy.signals import SignalHandlerOptions
     robot = scenario.robot
+    from diffdrive_pid.records.names import WHEEL_JOINTS
+    joints = tuple(j.strip() for j in args.joint_order.split(','))
+    if sorted(joints) != sorted(WHEEL_JOINTS):
+        raise UsageError(f'--joint-order must name {" and ".join(WHEEL_JOINTS)} once each, got '
+                         f'{args.joint_order!r}')
     with StopSignals(final=True) as stop:
         rclpy.init(args=['excite'] + namespace_clock_remap(ros),
                    signal_handler_options=SignalHandlerOptions.NO)
         node = rclpy.create_node('excite')
         executor = make_executor()
         executor.add_node(node)
-        plant = GraphPlant(node, executor, robot, args.timeout, stop)
+        plant = GraphPlant(node, executor, robot, args.timeout, stop, args.odom_topic,
+                           args.efforts_topic, joints)
         try:
             try:
                 plant.wait_for_robot(args.wait)

@@ -16,14 +16,16 @@
 The robot on a running graph as a ``core.plant.Plant``, for ``excite --graph``.
 
 Torques go out on ``/wheel_torques`` (labelled and stamped as the controller node sends
-them), the state comes back on ``/odom``: the pose, and the wheel speeds from its twist
-(``robot.wheel_speeds``, the configuration's ``R`` and ``L``). Any node that publishes
-``/odom`` and takes ``/wheel_torques`` is a robot: our ``simulator`` or ``mujoco_simulator``
-in lockstep (each torque names the step of the ``/odom`` it answers; ``/simulator/reset``
-starts the run at ``t = 0`` when the service exists, from rest and long enough: see
-``prepare_simulator``) or in real time, or a real robot's drivers. A step waits for the next
-``/odom`` (a newer stamp); none within the timeout, the end of the simulator's episode or a
-stop request ends the run (``PlantStopped``). At the end the wheels get zero torque.
+them), the state comes back on the odometry (``/odom`` or any topic): the pose, and the wheel
+speeds from its twist (``robot.wheel_speeds``, the configuration's ``R`` and ``L``). Any node
+that publishes it and takes the torques is a robot: our ``simulator`` or
+``mujoco_simulator`` in lockstep (each torque names the step of the ``/odom`` it answers;
+``/simulator/reset`` starts the run at ``t = 0`` when the service exists, from rest and long
+enough: see ``prepare_simulator``) or in real time, or a real robot's drivers: with an
+efforts topic the torques also go there as plain efforts in a joint order, what ros2_control's
+effort controllers take. A step waits for the next odometry (a newer stamp); none within the
+timeout, the end of the simulator's episode or a stop request ends the run
+(``PlantStopped``). At the end the wheels get zero torque.
 """
 
 from __future__ import annotations
@@ -42,6 +44,8 @@ from rclpy.parameter_client import AsyncParameterClient
 from std_srvs.srv import Trigger
 
 SPIN_PERIOD = 0.05  # s
+DISCOVERY_QUIET = 2.0  # s without a new driver of the wheels before the run
+DRIVER_CHECK = 50      # steps between looks for another driver of the wheels during the run
 SIMULATOR = 'simulator'
 EXCITATION_SETTINGS = ('trajectory.t_end', 'initial_state')  # set for the run, put back
 
@@ -49,12 +53,18 @@ EXCITATION_SETTINGS = ('trajectory.t_end', 'initial_state')  # set for the run, 
 class GraphPlant:
     """A running graph's robot, stepped one ``/odom`` at a time (module doc)."""
 
-    def __init__(self, node, executor, robot, timeout: float = 2.0, stop=None) -> None:
+    def __init__(self, node, executor, robot, timeout: float = 2.0, stop=None,
+                 odom_topic: str = messages.ODOM_TOPIC, efforts_topic: str = '',
+                 joint_order: tuple[str, ...] = tuple(reversed(messages.WHEEL_JOINTS))) -> None:
         self.node, self.executor, self.robot = node, executor, robot
         self.timeout, self.stop = timeout, stop
         self.publisher = node.create_publisher(messages.Float64MultiArray,
                                                messages.TORQUE_TOPIC, messages.CONTROL_QOS)
-        self.odometry = node.create_subscription(messages.Odometry, messages.ODOM_TOPIC,
+        # a ros2_control robot's effort controller: plain efforts in its joint order
+        self.efforts = (node.create_publisher(messages.Float64MultiArray, efforts_topic,
+                                              messages.CONTROL_QOS) if efforts_topic else None)
+        self.order = [messages.WHEEL_JOINTS.index(joint) for joint in joint_order]
+        self.odometry = node.create_subscription(messages.Odometry, odom_topic,
                                                  self._on_odom, messages.STREAM_QOS)
         node.create_subscription(messages.String, messages.EPISODE_END_TOPIC, self._on_end,
                                  messages.CONTROL_QOS)
@@ -94,19 +104,33 @@ class GraphPlant:
         return True
 
     def wait_for_robot(self, wait: float) -> None:
-        """Wait for ``/odom`` and a taker of ``/wheel_torques``; refuse a second driver."""
-        odom, torques = (self.node.resolve_topic_name(t) for t in
-                         (messages.ODOM_TOPIC, messages.TORQUE_TOPIC))
-        found = self._spin_until(lambda: self.odometry.get_publisher_count() > 0
-                                 and self.publisher.get_subscription_count() > 0, wait)
+        """Wait for the odometry and a taker of the torques; refuse a second driver."""
+        odom = self.odometry.topic_name
+        torques = self.node.resolve_topic_name(messages.TORQUE_TOPIC)
+        output = self.efforts if self.efforts is not None else self.publisher
+
+        def taken() -> bool:
+            return output.get_subscription_count() > 0
+        found = self._spin_until(lambda: self.odometry.get_publisher_count() > 0 and taken(),
+                                 wait)
         if not found:
             missing = [what for what, there in (
                 (f'a publisher of {odom}', self.odometry.get_publisher_count() > 0),
-                (f'a subscriber of {torques}', self.publisher.get_subscription_count() > 0))
-                if not there]
+                (f'a subscriber of {output.topic_name}', taken())) if not there]
             raise RunFailure(f'no robot found within {wait:g} s (missing {" and ".join(missing)})'
                              ': start one, e.g. `ros2 run diffdrive_pid simulator`')
         self._spin_until(lambda: self.reset_client.service_is_ready(), min(wait, 1.0))
+        # discovery goes on after the robot is found: let the drivers' count settle first
+        count, quiet_since = self.node.count_publishers(torques), time.monotonic()
+        while time.monotonic() - quiet_since < DISCOVERY_QUIET:
+            self._spin_until(lambda: False, SPIN_PERIOD)
+            if self.node.count_publishers(torques) != count:
+                count, quiet_since = self.node.count_publishers(torques), time.monotonic()
+        self.check_drivers()
+
+    def check_drivers(self) -> None:
+        """Raise ``RunFailure`` if another node publishes ``/wheel_torques``."""
+        torques = self.node.resolve_topic_name(messages.TORQUE_TOPIC)
         others = [f'{i.node_namespace.rstrip("/")}/{i.node_name}' for i in
                   self.node.get_publishers_info_by_topic(torques)
                   if i.node_name != self.node.get_name()]
@@ -179,7 +203,9 @@ class GraphPlant:
     def step(self, tau_right: float, tau_left: float) -> State:
         """Send the torques for the last ``/odom``; return the state of the next one."""
         stamp = self.stamps[-1]
-        self.publisher.publish(self.writer.message((tau_right, tau_left), stamp))
+        if len(self.stamps) % DRIVER_CHECK == 0:
+            self.check_drivers()  # a controller that joined mid-run: the data would be mixed
+        self._send((tau_right, tau_left), stamp)
         if not self._spin_until(lambda: self.latest[0] > stamp or bool(self.ended),
                                 self.timeout):
             raise PlantStopped(f'sent no newer {self.node.resolve_topic_name(messages.ODOM_TOPIC)}'
@@ -188,6 +214,13 @@ class GraphPlant:
             raise PlantStopped(self.ended)
         self.stamps.append(self.latest[0])
         return self.latest[1]
+
+    def _send(self, torques: tuple[float, float], stamp: int) -> None:
+        """Publish ``(tau_right, tau_left)`` on /wheel_torques and, if set, the efforts topic."""
+        self.publisher.publish(self.writer.message(torques, stamp))
+        if self.efforts is not None:
+            self.efforts.publish(messages.Float64MultiArray(
+                data=[float(torques[i]) for i in self.order]))
 
     def release(self) -> None:
         """
@@ -201,6 +234,6 @@ class GraphPlant:
         while time.monotonic() < deadline and not self.ended:
             stamp = self.latest[0] if self.latest is not None else 0
             if stamp != answered:
-                self.publisher.publish(self.writer.message((0.0, 0.0), stamp))
+                self._send((0.0, 0.0), stamp)
                 answered = stamp
             self.executor.spin_once(timeout_sec=SPIN_PERIOD)
