@@ -23,8 +23,8 @@ stable candidates through ``FastRunner.run`` (threaded), best of interleaved run
 process (``bench_fast_kernel.best_rates``); printed: episodes/s, the ratio to the circle, the
 diverged fraction (a diverged episode ends early, so it runs faster) and the time to build the
 runner (the reference table: a spline and its profile, once per trajectory). Goal: every shape
-at >= 90 % of the circle's rate. Two control rows (not judged) show that the rate follows the
-episode's dynamics: the circle at the square's 0.8 m/s, and the square with gentler corners.
+at >= 90 % of the circle's rate. Two control rows (not judged): the circle at the square's
+0.8 m/s and the square with gentler corners, to tell the shape from the speed and the corners.
 """
 
 from __future__ import annotations
@@ -66,8 +66,7 @@ def shapes(folder: str) -> dict:
                                'profile': 'trapezoidal', 'a_lat_max': 1.5},
         'waypoints random_1': {'shape': 'waypoints', 'file': str(PATHS / 'random_1.yaml')},
         'path (recorded)': {'shape': 'path', 'file': recording, 'profile': 'stamps'},
-        # controls: the square's speed on the circle, the square with gentler corners (the
-        # kernel's cost follows the episode's dynamics, not the reference table)
+        # controls: the square's speed on the circle, the square with gentler corners
         'circle at 0.8 m/s': {'shape': 'circle', 'v': 0.8},
         'square, radius 0.6': {'shape': 'square', 'scale': 3.0, 'corner_radius': 0.6, 'v': 0.8},
     }
