@@ -147,11 +147,9 @@ def excite_graph(scenario, settings: ExcitationSettings, args, ros: list[str]):
     from diffdrive_pid.tuning.stop import StopSignals
     from rclpy.signals import SignalHandlerOptions
     robot = scenario.robot
-    from diffdrive_pid.records.names import WHEEL_JOINTS
+    from diffdrive_pid.records.names import joint_order_indices
     joints = tuple(j.strip() for j in args.joint_order.split(','))
-    if sorted(joints) != sorted(WHEEL_JOINTS):
-        raise UsageError(f'--joint-order must name {" and ".join(WHEEL_JOINTS)} once each, got '
-                         f'{args.joint_order!r}')
+    joint_order_indices(joints, '--joint-order')
     with StopSignals(final=True) as stop:
         rclpy.init(args=['excite'] + namespace_clock_remap(ros),
                    signal_handler_options=SignalHandlerOptions.NO)

@@ -130,15 +130,16 @@ class ModelCheck:
 
     def __init__(self, scenarios, start, max_cross_track: float) -> None:
         from diffdrive_pid.tuning.safe import PREDICTED_SHARE
+        from diffdrive_pid.core.episode import EpisodeRunner
         self.scenarios = scenarios
+        self.runners = {id(s): EpisodeRunner(s) for s in scenarios}  # built once, not per call
         self.allowed = [max(PREDICTED_SHARE * max_cross_track, record['cross_track_max'] or 0.0)
                         for record in self.records(start)]
 
     def records(self, gains) -> list[dict]:
         """Return the model's record of ``gains`` on each scenario."""
-        from diffdrive_pid.physics import runner_factory
         from diffdrive_pid.tuning.robust import evaluate_scenarios
-        return evaluate_scenarios(self.scenarios, gains, runner_factory('model'))
+        return evaluate_scenarios(self.scenarios, gains, lambda s: self.runners[id(s)])
 
     def __call__(self, gains) -> str:
         """Return why the model expects ``gains`` to violate, or ``''``."""

@@ -59,3 +59,19 @@ RUN_METADATA = 'diffdrive_pid.run'
 TORQUE_LABELS = ('tau_right', 'tau_left')
 WHEEL_JOINTS = ('right_wheel_joint', 'left_wheel_joint')
 STAMP_PREFIX = 't_ns:'  # the layout label of a labelled array's stamp (``ros.messages``)
+
+
+def joint_order_indices(joint_order, where: str) -> list[int]:
+    """
+    Return the index in ``WHEEL_JOINTS`` of each joint of ``joint_order``, or raise.
+
+    The order must name both wheels once each (``UsageError`` naming ``where`` otherwise).
+    """
+    from diffdrive_pid.core.errors import UsageError
+    joints = list(joint_order)
+    unknown = [joint for joint in joints if joint not in WHEEL_JOINTS]
+    if unknown or sorted(joints) != sorted(WHEEL_JOINTS):
+        raise UsageError(f'{where} must name {" and ".join(WHEEL_JOINTS)} once each, got '
+                         f'{joints!r}' + (f' (unknown: {", ".join(map(repr, unknown))})'
+                                          if unknown else ''))
+    return [WHEEL_JOINTS.index(joint) for joint in joints]

@@ -37,6 +37,7 @@ import time
 from diffdrive_pid.core.errors import RunFailure
 from diffdrive_pid.core.plant import PlantStopped, State
 from diffdrive_pid.records.decode import read_pose
+from diffdrive_pid.records.names import joint_order_indices
 from diffdrive_pid.ros import messages
 from rcl_interfaces.msg import Parameter as ParameterMessage
 from rclpy.parameter import Parameter
@@ -63,7 +64,7 @@ class GraphPlant:
         # a ros2_control robot's effort controller: plain efforts in its joint order
         self.efforts = (node.create_publisher(messages.Float64MultiArray, efforts_topic,
                                               messages.CONTROL_QOS) if efforts_topic else None)
-        self.order = [messages.WHEEL_JOINTS.index(joint) for joint in joint_order]
+        self.order = joint_order_indices(joint_order, 'the joint order')
         self.odometry = node.create_subscription(messages.Odometry, odom_topic,
                                                  self._on_odom, messages.STREAM_QOS)
         node.create_subscription(messages.String, messages.EPISODE_END_TOPIC, self._on_end,

@@ -42,6 +42,7 @@ import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from diffdrive_pid.core.errors import UsageError
+from diffdrive_pid.records.names import joint_order_indices
 from diffdrive_pid.ros import messages
 from diffdrive_pid.ros.node_support import declare, describe, NON_NEGATIVE
 
@@ -76,20 +77,14 @@ class RobotOutput:
                                                  f'the joints of output.topic, in order '
                                                  f'(of {", ".join(messages.WHEEL_JOINTS)})',
                                                  read_only=True)).value)
-        unknown = [j for j in self.joint_order if j not in messages.WHEEL_JOINTS]
-        if unknown or sorted(self.joint_order) != sorted(messages.WHEEL_JOINTS):
-            raise UsageError(f'{node.get_name()}: output.joint_order must name '
-                             f'{" and ".join(messages.WHEEL_JOINTS)} once each, got '
-                             f'{self.joint_order!r}'
-                             + (f' (unknown: {", ".join(map(repr, unknown))})' if unknown
-                                else ''))
         self.odom_timeout = declare(node, 'watchdog.odom_timeout', 0.5, describe(
             'watchdog.odom_timeout', 0.5, 'odometry older than this (s, wall clock) zeroes '
             'the efforts of output.topic; 0 = off', NON_NEGATIVE)).value
         self.max_position_error = declare(node, 'watchdog.max_position_error', 0.5, describe(
             'watchdog.max_position_error', 0.5, 'a position error beyond this (m) zeroes the '
             'efforts of output.topic; 0 = off', NON_NEGATIVE)).value
-        self.order = [messages.WHEEL_JOINTS.index(j) for j in self.joint_order]
+        self.order = joint_order_indices(self.joint_order,
+                                         f'{node.get_name()}: output.joint_order')
         self.fault = ''            # why the efforts are held at zero, until a reset
         self.last_odom = None      # wall time of the last odometry
         self.speeds = (0.0, 0.0)   # its (v, theta_dot)

@@ -131,6 +131,20 @@ def nearer_the_safe(batch: np.ndarray, safe: Sequence, unsafe: Sequence) -> np.n
     return batch[to_safe < to_unsafe]
 
 
+def _choose(batch, safe_points, unsafe_points, deficit, predict, predicted_violation):
+    """Return ``(gains, predicted cost, '')`` of the candidate to run, or ``(None, None, why)``."""
+    batch = nearer_the_safe(batch, safe_points, unsafe_points)
+    safe = np.asarray([row for row in batch if deficit(row) == 0.0])
+    if not len(safe):
+        return None, None, 'no candidate near the best gains meets the margins'
+    costs = np.asarray(predict(safe), dtype=float)
+    for index in np.argsort(costs, kind='stable')[:CHECKED]:
+        gains = [float(g) for g in safe[int(index)]]
+        if not predicted_violation(gains):
+            return gains, float(costs[int(index)]), ''
+    return None, None, 'the model expects every candidate near the best to violate'
+
+
 def safe_search(start: Sequence[float], live: Callable[[list[float]], dict],
                 predict: Callable[[np.ndarray], np.ndarray],
                 deficit: Callable[[Sequence[float]], float], settings: SafeSettings,
@@ -163,31 +177,18 @@ def safe_search(start: Sequence[float], live: Callable[[list[float]], dict],
         if stopped():
             result.status, result.message = 'interrupted', 'stopped'
             return result
-        batch = proposals_around(result.best, radius, settings.proposals, rng, lower, upper)
-        batch = nearer_the_safe(batch, safe_points, unsafe_points)
-        safe = [row for row in batch if deficit(row) == 0.0]
-        if not safe:
+        gains, predicted, why_none = _choose(
+            proposals_around(result.best, radius, settings.proposals, rng, lower, upper),
+            safe_points, unsafe_points, deficit, predict, predicted_violation)
+        if gains is None:
             radius /= 2.0
             if radius < settings.min_radius:
-                result.status = 'no_safe_proposal'
-                result.message = 'no candidate near the best gains meets the margins'
+                result.status, result.message = 'no_safe_proposal', why_none
                 return result
             continue
-        safe = np.asarray(safe)
-        costs = np.asarray(predict(safe), dtype=float)
-        choice = next((int(i) for i in np.argsort(costs, kind='stable')[:CHECKED]
-                       if not predicted_violation([float(g) for g in safe[int(i)]])), None)
-        if choice is None:
-            radius /= 2.0
-            if radius < settings.min_radius:
-                result.status = 'no_safe_proposal'
-                result.message = 'the model expects every candidate near the best to violate'
-                return result
-            continue
-        gains = [float(g) for g in safe[choice]]
         record = live(gains)
         problem = violation_of(record, settings.max_cross_track)
-        result.episodes.append(SafeEpisode(gains, record, problem, float(costs[choice]),
+        result.episodes.append(SafeEpisode(gains, record, problem, predicted,
                                            radius))
         if problem:
             radius = max(settings.min_radius, radius / 2.0)
