@@ -20,7 +20,9 @@ pytest-xdist each worker (``gw0``, ``gw1``, ...) has its own domain: the run's i
 first, the worker's number the offset, so two workers of one run never share a domain.
 """
 
+import atexit
 import os
+import shutil
 import tempfile
 import zlib
 
@@ -36,5 +38,7 @@ def ros_domain_id() -> int:
 
 os.environ['ROS_DOMAIN_ID'] = str(ros_domain_id())
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-os.environ.setdefault('ROS_LOG_DIR', tempfile.mkdtemp(prefix='diffdrive_pid_roslog_'))
+if 'ROS_LOG_DIR' not in os.environ:
+    os.environ['ROS_LOG_DIR'] = tempfile.mkdtemp(prefix='diffdrive_pid_roslog_')
+    atexit.register(shutil.rmtree, os.environ['ROS_LOG_DIR'], ignore_errors=True)
 os.environ.setdefault('HOME', tempfile.gettempdir())

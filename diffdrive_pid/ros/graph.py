@@ -73,7 +73,10 @@ SINGLE_ENDPOINTS = (
     ('server', messages.CONTROLLER_RESET, 'controller'),
     ('publisher', messages.REFERENCE_TOPIC, 'trajectory'))
 UNKNOWN_NAMESPACE, UNKNOWN_NODE = '_NODE_NAMESPACE_UNKNOWN_', '_NODE_NAME_UNKNOWN_'  # rmw's
-NAME_WAIT = 2.0  # how long a duplicate's owner may stay unnamed before it is shown so, s
+# How long a duplicate's owner may stay unnamed before it is shown so, s: a node's name comes
+# on ros_discovery_info after its endpoints, later still on a loaded machine (2 s was too short
+# beside a CPU hog); only a refusal waits for it.
+NAME_WAIT = 5.0
 # Discovery reaches a new participant one peer at a time (DESIGN.md: typically under 150 ms,
 # sometimes 2.6 s): once the three nodes are found, wait until the graph has not changed for
 # DISCOVERY_QUIET s (at most DISCOVERY_SETTLE s), so that a second graph or a stray publisher
