@@ -218,3 +218,34 @@ def test_an_uncertified_gains_file_is_refused_unless_asked(tmp_path):
     finally:
         os.killpg(process.pid, 2)
         process.wait(timeout=10)
+
+
+def test_stop_holds_zero_effort_until_a_reset(graph):
+    """``/controller/stop``: zero on both outputs, ERROR on /diagnostics, until ``reset``."""
+    from std_srvs.srv import Trigger
+    robot, controller = graph
+    drive(robot, 3, offset=0.02)
+    assert robot.efforts[-1] != [0.0, 0.0]
+
+    def call(service):
+        client = robot.node.create_client(
+            Trigger, f'{controller.get_namespace()}/controller/{service}')
+        assert client.wait_for_service(timeout_sec=5.0)
+        future = client.call_async(Trigger.Request())
+        assert robot.spin_until(future.done) and future.result().success
+    call('stop')
+    assert robot.efforts[-1] == [0.0, 0.0]
+    count = len(robot.efforts)
+    assert robot.spin_until(lambda: len(robot.torques) >= 3)
+    torques = len(robot.torques)
+    for k in (3, 4):
+        robot.send(round(k * 0.01 * 1e9), 0.0, 0.02, 0.0, 1.0, 1.0)
+    assert robot.spin_until(lambda: len(robot.torques) >= torques + 2)
+    assert len(robot.efforts) == count  # held at zero: nothing more goes to the robot
+    assert all(values == (0.0, 0.0) for _, values in robot.torques[torques:])
+    assert robot.spin_until(lambda: any('stopped by' in s.message and
+                                        s.level == DiagnosticStatus.ERROR
+                                        for s in robot.diagnostics), 3.0)
+    call('reset')
+    drive(robot, 2, offset=0.02)
+    assert len(robot.efforts) == count + 2 and robot.efforts[-1] != [0.0, 0.0]

@@ -124,6 +124,82 @@ def test_bad_settings_and_records():
     assert violation_of({'outcome': 'limit_cycle'}, 0.1) == 'outcome limit_cycle'
 
 
+def test_an_improvement_that_fails_certification_never_becomes_the_best():
+    """Only certified gains are the centre: after a violation the search is back at them."""
+    plant, asked = Plant(), []
+
+    def certified(gains):
+        asked.append(list(gains))
+        return 'phase margin' if gains[4] > 4.3 else ''
+    result = safe_search(START, plant, lambda batch: [score(g) for g in batch], deficit,
+                         SafeSettings(budget=30, max_cross_track=1.0, radius=0.5), LOWER,
+                         UPPER, predicted_violation=lambda g: 'lost' * (g[0] >= 6.5),
+                         certified=certified)
+    refused = [e for e in result.episodes if e.uncertified]
+    assert refused and all(e.gains[4] > 4.3 for e in refused)
+    assert result.violations, 'the model is wrong beyond kp1 5.5: a violation must happen'
+    assert not certified(result.best) and result.best_score < score(START)
+    centre = START
+    for episode in result.episodes[1:]:
+        ratio = np.asarray(episode.gains) / np.asarray(centre)
+        assert np.all(np.abs(np.log(ratio[np.asarray(centre) > 0])) <= episode.radius + 1e-12)
+        if not episode.violation and not episode.uncertified and \
+                episode.record['cross_track_rms'] < score(centre):
+            centre = episode.gains
+    assert result.best == centre
+    # certification is asked of safe improvements only, never of a violation
+    violated = [e.gains for e in result.episodes if e.violation]
+    assert not any(gains in violated for gains in asked)
+
+
+@pytest.fixture(scope='module')
+def ros():
+    import rclpy
+    rclpy.init()
+    yield
+    rclpy.shutdown()
+
+
+def test_an_episode_beyond_the_bound_is_aborted_with_zero_effort(ros):
+    """The client ends the episode at the bound; the controller then holds zero torque."""
+    import time
+
+    from diffdrive_pid.core.scenario import load_scenario, merge, scenario_from_dict
+    from diffdrive_pid.ros import messages
+    from diffdrive_pid.ros.graph import InProcessGraph
+    import rclpy
+    scenario = scenario_from_dict(merge(load_scenario().to_dict(),
+                                        {'trajectory': {'t_end': 2.0}}))
+    gains = [158.51, 30.15, 3.4, 51.19, 196.89, 0.65]
+    with InProcessGraph(scenario, quiet=True, namespace='/safe_abort') as graph:
+        client = graph.client(abort_cross_track=2e-4)
+        client.wait_for_graph()
+        efforts = []
+        probe = rclpy.create_node('effort_probe', namespace='/safe_abort')
+        graph.add_node(probe)
+        probe.create_subscription(messages.JointState, messages.JOINT_STATES_TOPIC,
+                                  lambda m: efforts.append(messages.read_wheel_efforts(m)),
+                                  messages.STREAM_QOS)
+        record = client.run(gains)
+        assert record['outcome'] == 'aborted', record
+        assert 0.0 < record['aborted_at'] < 2.0 and record['cross_track_max'] > 2e-4
+        assert 'beyond 0.0002 m' in record['aborted']
+        from diffdrive_pid.tuning.safe import violation_of
+        assert violation_of(record, 0.1).startswith('aborted: cross-track error')
+        # the simulator runs on to its end with the torques the stopped controller sends: 0
+        aborted_ns = round(record['aborted_at'] * 1e9)
+        deadline = time.monotonic() + 30.0
+        while time.monotonic() < deadline and not any(
+                stamp > aborted_ns + round(0.2e9) for stamp, _, _ in efforts):
+            graph.spin_once(0.05)
+        late = [(right, left) for stamp, right, left in efforts
+                if stamp > aborted_ns + round(0.1e9)]
+        assert late and all(pair == (0.0, 0.0) for pair in late)
+        client.abort_cross_track = None  # the next episode is whole: the reset ends the hold
+        again = client.run(gains)
+        assert again['outcome'] == 'tracked' and again['cross_track_max'] > 2e-4
+
+
 def tuner(*args, timeout=300):
     return subprocess.run([sys.executable, '-m', 'diffdrive_pid', 'tuner', *args],
                           capture_output=True, text=True, timeout=timeout,

@@ -21,16 +21,20 @@ certificate beside it), runs at most ``--safe-budget`` episodes on the running g
 robot's scenario), proposes only gains that meet the margins (phase 30 deg, delay one sample)
 on the model and lie in the trust region of gains already run without a violation; the model
 that predicts is the ``--scenarios`` set's (``identified_set.yaml`` of ``identify``), else the
-scenario's. An episode that is not ``tracked`` or leaves ``--max-cross-track`` is a violation:
-the search shrinks and stays at the best safe gains. At the end the best gains are certified
-(``certify``'s checks on the set, or ``robust_default``): they are written as ``gains.yaml``
-only if they pass; otherwise ``gains.yaml`` holds the certified start again, and the summary
-says so. ``summary.json`` lists every live episode (gains, cross-track RMS and maximum,
-outcome, violation, trust radius).
+scenario's. An episode that is not ``tracked`` or leaves ``--max-cross-track`` is a violation;
+one that leaves it is ended there (``/controller/stop`` holds zero effort until the next
+episode). After a violation the search shrinks and goes back to the best certified gains: a
+safe improvement is certified before it becomes the best. At the end the best gains are
+certified again (``certify``'s checks on the set, or ``robust_default``): they are written as
+``gains.yaml`` only if they pass; otherwise ``gains.yaml`` holds the certified start again, and
+the summary says so. ``summary.json`` lists every live episode (gains, cross-track RMS and
+maximum, outcome, violation, why an improvement was not certified, where one was aborted,
+trust radius).
 """
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 from typing import Any
 
@@ -76,47 +80,58 @@ def run_safe(node, options: dict[str, Any], settings, scenario_set, output: Path
     nominal = scenario_set.nominal if scenario_set is not None else [live_scenario]
     constraints = MarginConstraints(30.0, min(s.sampling.dt for s in nominal))
     from diffdrive_pid.cli.tuner import build_backend
-    live_backend = build_backend(dict(options, min_phase_margin=0.0, min_delay_margin=0.0),
+    live_backend = build_backend(dict(options, min_phase_margin=0.0, min_delay_margin=0.0,
+                                      abort_cross_track=safe.max_cross_track),
                                  live_scenario, space, node, stop, None)
     model_backend = build_backend(dict(options, backend='model', plant='model'),
                                   scenario_set.training[0] if scenario_set else live_scenario,
                                   space, node, stop, scenario_set)
     lower, upper = space.bounds()
     modelled = scenario_set.training if scenario_set is not None else [live_scenario]
+    set_file = resolve_set_path(options['scenarios'] or DEFAULT_SET)
+    certify_set = scenario_set or load_scenario_set(set_file)
+    thresholds = load_thresholds(None)
+
+    def certified(gains) -> str:
+        certificate = certify(gains, certify_set, set_file, thresholds, 'model', 'gains.yaml')
+        return '' if certificate['verdict'] == 'pass' else '; '.join(certificate['failed'])
     try:
         result = safe_search(start, lambda gains: live_backend.problem.episode(gains),
                              model_backend.problem.evaluate,
                              lambda gains: margin_deficit(nominal, gains, constraints), safe,
                              lower, upper, stopped=lambda: stop.requested,
                              predicted_violation=ModelCheck(modelled, start,
-                                                            safe.max_cross_track))
+                                                            safe.max_cross_track),
+                             certified=certified)
     except StopOptimization as stopped:
         raise UsageError(f'--safe: the graph failed: {stopped.message}') from None
     finally:
         live_backend.close()
         model_backend.close()
-    set_file = resolve_set_path(options['scenarios'] or DEFAULT_SET)
-    certify_set = scenario_set or load_scenario_set(set_file)
-    certificate = certify(result.best, certify_set, set_file, load_thresholds(None), 'model',
+    certificate = certify(result.best, certify_set, set_file, thresholds, 'model',
                           'gains.yaml')
     kept = result.best
     if certificate['verdict'] != 'pass':
         print_warning('the best safe gains failed certification ('
                       + '; '.join(certificate['failed']) + '): gains.yaml keeps the start')
         kept = start
-        certificate = certify(kept, certify_set, set_file, load_thresholds(None), 'model',
-                              'gains.yaml')
+        certificate = certify(kept, certify_set, set_file, thresholds, 'model', 'gains.yaml')
     data = safe_summary(result, start, kept, certificate, options)
     write_results(output, kept, data, live_scenario.to_dict()['controller'],
                   certificate_files(certificate))
     first = result.episodes[0].record.get('cross_track_rms')
     print(f'safe tuning: {len(result.episodes)} live episodes, {result.violations} '
-          f'violations; cross-track RMS {1e3 * first:.2f} mm at the start, '
-          f'{1e3 * result.best_score:.2f} mm at the best ({result.status}); '
+          f'violations; cross-track RMS {millimetres(first)} at the start, '
+          f'{millimetres(result.best_score)} at the best ({result.status}); '
           f'certificate: {certificate["verdict"]} -> {output}/gains.yaml')
     if result.status == 'unsafe_start':
         print_warning(result.message)
     return stop.exit_status if result.status == 'interrupted' else EXIT_NOT_IMPROVED
+
+
+def millimetres(metres: float | None) -> str:
+    """Return ``metres`` as millimetres for a line of text (``-`` when not measured)."""
+    return f'{1e3 * metres:.2f} mm' if metres is not None and math.isfinite(metres) else '-'
 
 
 class ModelCheck:
@@ -155,9 +170,10 @@ def safe_summary(result, start, kept, certificate: dict, options: dict[str, Any]
     """Return ``summary.json`` of a safe search."""
     from diffdrive_pid.core.control import ALL_GAIN_NAMES
     episodes = [{'gains': episode.gains, 'violation': episode.violation,
+                 'uncertified': episode.uncertified,
                  'predicted_cost': episode.predicted, 'radius': episode.radius,
                  **{key: episode.record.get(key) for key in (
-                     'outcome', 'cross_track_rms', 'cross_track_max', 'mse')}}
+                     'outcome', 'cross_track_rms', 'cross_track_max', 'mse', 'aborted')}}
                 for episode in result.episodes]
     start_rms = result.episodes[0].record.get('cross_track_rms')
     return {'algorithm': 'safe', 'status': result.status, 'message': result.message,

@@ -329,7 +329,8 @@ def build_backend(options: dict[str, Any], scenario, space: SearchSpace, node,
         namespaces, count = graph_list(options)
         graph = GraphProblem(node, scenario, lower, upper, stop=stop,
                              inprocess=options['graph'] == 'inprocess', plant=options['plant'],
-                             namespaces=namespaces, count=count)
+                             namespaces=namespaces, count=count,
+                             abort_cross_track=options.get('abort_cross_track'))
         problem = graph if single else robust_problem(
             options, scenario, space, scenario_set, constraints, graph.views(
                 scenario_set.training if scenario_set is not None else [scenario]))

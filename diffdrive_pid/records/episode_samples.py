@@ -27,7 +27,7 @@ from __future__ import annotations
 
 from typing import Sequence
 
-from diffdrive_pid.core.control import distance_error_mode, tracking_errors
+from diffdrive_pid.core.control import cross_track_error, distance_error_mode, tracking_errors
 from diffdrive_pid.core.metrics import metrics_from_traces, sample_diverged
 from diffdrive_pid.core.references import reference
 from diffdrive_pid.core.scenario import Scenario
@@ -48,14 +48,19 @@ class EpisodeSamples:
     ``t_end``, ``substeps`` and ``distance_error`` override its values (a recording without
     its scenario). ``tolerance_ns``: how far off the grid a stamp may be (0: exactly on it).
     ``from_start`` (a live graph): a kind's samples count from its first stamp 0 on, so that
-    messages of the previous episode still in flight are ignored.
+    messages of the previous episode still in flight are ignored. ``abort_beyond`` (m): the
+    first sample whose cross-track error passes it is noted (``aborted_at``), for a client that
+    ends the episode there (``aborted_record``).
     """
 
     def __init__(self, scenario: Scenario, *, dt: float | None = None,
                  t_end: float | None = None, substeps: int | None = None,
                  distance_error: str | None = None, tolerance_ns: int = 0,
-                 from_start: bool = True) -> None:
+                 from_start: bool = True, abort_beyond: float | None = None) -> None:
         self.scenario = scenario
+        self.abort_beyond = abort_beyond
+        self.aborted_at: int | None = None
+        self.aborted_cross_track = 0.0
         self.dt = scenario.sampling.dt if dt is None else dt
         self.substeps = scenario.sampling.substeps if substeps is None else substeps
         self.control_dt = scenario.control_dt if dt is None and substeps is None \
@@ -159,6 +164,10 @@ class EpisodeSamples:
             if sample_diverged(error_x, error_y, error_theta) and \
                     (self.diverged_at is None or index < self.diverged_at):
                 self.diverged_at = index
+            if self.abort_beyond is not None and self.aborted_at is None:
+                cross = abs(cross_track_error(error_x, error_y, self.reference[index, 2]))
+                if not cross <= self.abort_beyond:
+                    self.aborted_at, self.aborted_cross_track = index, float(cross)
 
     def needed(self, end: dict | None) -> dict[str, int]:
         """
@@ -264,6 +273,14 @@ class EpisodeSamples:
                                    scenario.saturation_limit, scenario.cost.effort_weight,
                                    scenario.cost.smoothness_weight, scenario.cost,
                                    self.control_dt)
+
+    def aborted_record(self) -> dict:
+        """Return the record of an episode ended at ``aborted_at`` (outcome ``aborted``)."""
+        at = self.aborted_at * self.dt
+        return {'outcome': 'aborted', 'diverged': False, 'mse': None, 'cross_track_rms': None,
+                'cross_track_max': self.aborted_cross_track, 'aborted_at': at,
+                'aborted': f'cross-track error {self.aborted_cross_track:.3f} m beyond '
+                           f'{self.abort_beyond:g} m at t = {at:.2f} s'}
 
     def record(self, end: dict | None) -> tuple[dict, dict]:
         """Return the metrics object and the traces of the samples used."""

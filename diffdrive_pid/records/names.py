@@ -39,6 +39,7 @@ TOPICS = {
 SERVICES = {
     'simulator_reset': 'simulator/reset',
     'controller_reset': 'controller/reset',
+    'controller_stop': 'controller/stop',
 }
 
 

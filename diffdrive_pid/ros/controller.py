@@ -30,7 +30,9 @@ of eqs 10, 11 for that pose and reference (``ed`` is loop 1's input; ``etheta`` 
 0). A stamp it has already answered is answered again with the same message, without stepping
 the PIDs. A step stamped 0 starts an episode: the integrators and previous errors are cleared,
 as ``/controller/reset`` does. Non-finite input is logged and answered with zero torque (and
-NaN errors).
+NaN errors). ``/controller/stop`` (``std_srvs/Trigger``) answers every step with zero torque
+(and zeroes ``output.topic``) until the next ``/controller/reset``: how a safe tuner ends an
+episode that leaves its bounds.
 
 Parameters, all changeable at any time and validated: ``velocity.kp/ki/kd`` (loop 1, on
 ``e_d``), ``azimuth.kp/ki/kd`` (loop 2, on ``e_theta``) (finite, >= 0), ``distance_error``
@@ -167,6 +169,8 @@ class ControllerNode(Node):
         self.create_subscription(PoseStamped, messages.REFERENCE_TOPIC, self._on_reference,
                                  messages.CONTROL_QOS)
         self.create_service(Trigger, '~/reset', self._on_reset)
+        self.create_service(Trigger, '~/stop', self._on_stop)
+        self.held = ''  # why /controller/stop holds zero effort until the next reset
         self.torque_writer = messages.LabelledArrayWriter(messages.TORQUE_LABELS)
         self.error_writer = messages.LabelledArrayWriter(messages.ERROR_LABELS)
         self.pose = None
@@ -213,9 +217,19 @@ class ControllerNode(Node):
         self.pair.reset()
         self.references.clear()
         self.pose = self.reference = self.answered = self.started_at = None
+        self.held = ''
         self.robot.reset()
         response.success = True
         response.message = 'controller reset'
+        return response
+
+    def _on_stop(self, request, response):
+        self.held = f'stopped by {self.get_fully_qualified_name()}/stop'
+        self.get_logger().info(f'{self.held}: commanding zero effort until reset')
+        if self.robot.drives_a_robot and not self.robot.fault:
+            self.robot.stop(self.held)
+        response.success = True
+        response.message = 'controller holds zero effort until reset'
         return response
 
     def _on_odom(self, msg) -> None:
@@ -255,6 +269,8 @@ class ControllerNode(Node):
         elif not resend:
             return
         _, torques, errors = self.answered
+        if self.held:
+            torques = (0.0, 0.0)
         self.torque_publisher.publish(self.torque_writer.message(torques, stamp))
         self.robot.command(torques, errors)
         index = messages.step_index(stamp, self.control_dt)

@@ -210,12 +210,16 @@ class EpisodeClient:
     call at least ``ANSWER_TIMEOUT``) before the graph is declared broken. Failures raise
     ``GraphError``; ``stop`` (an object with ``requested`` and ``reason``, e.g.
     ``diffdrive_pid.tuning.stop.StopSignals``) ends any wait with ``EpisodeInterrupted`` once
-    it is requested.
+    it is requested. ``abort_cross_track`` (m, ``None``: off): an episode whose cross-track
+    error passes it is ended at that sample: ``/controller/stop`` holds zero effort until the
+    next episode, and its record's outcome is ``aborted`` (``EpisodeSamples.aborted_record``).
     """
 
     def __init__(self, node, scenario: Scenario | None = None, executor=None,
-                 timeout: float = 60.0, stall_timeout: float = 5.0, stop=None) -> None:
+                 timeout: float = 60.0, stall_timeout: float = 5.0, stop=None,
+                 abort_cross_track: float | None = None) -> None:
         self.node = node
+        self.abort_cross_track = abort_cross_track
         self.stop = stop
         self.scenario = scenario
         self.timeout = float(timeout)
@@ -239,6 +243,7 @@ class EpisodeClient:
                                      self._on_joint_states, messages.STREAM_QOS)]
         self._resets = {'simulator': node.create_client(Trigger, messages.SIMULATOR_RESET),
                         'controller': node.create_client(Trigger, messages.CONTROLLER_RESET)}
+        self._stop_client = node.create_client(Trigger, messages.CONTROLLER_STOP)
         before = set(node.clients)
         self._parameters = {name: AsyncParameterClient(node, name) for name in NODE_NAMES}
         self._parameter_service_clients = [c for c in node.clients if c not in before]
@@ -584,7 +589,7 @@ class EpisodeClient:
         self._started = time.monotonic()
         self.set_gains(gains)
         self._reset('controller')
-        collection = EpisodeSamples(self.scenario)
+        collection = EpisodeSamples(self.scenario, abort_beyond=self.abort_cross_track)
         self._collection = collection
         self._ends.clear()
         try:
@@ -616,7 +621,10 @@ class EpisodeClient:
             self._collection = None
         # a second simulator or controller that joined during the episode may have mixed in
         self._refuse_duplicates(f'episode {collection.number} not scored')
-        record, self.last_traces = collection.record(end)
+        if collection.aborted_at is not None:
+            record, self.last_traces = collection.aborted_record(), None
+        else:
+            record, self.last_traces = collection.record(end)
         notes = list(collection.notes.values())
         if end is not None and end.get('cause'):
             notes.append(f'the simulator ended it: {end["cause"]}')
@@ -632,6 +640,13 @@ class EpisodeClient:
         """Spin until the metrics can be computed; returns the episode end (or ``None``)."""
         progress_at, received, ended_at = time.monotonic(), -1, None
         while True:
+            if collection.aborted_at is not None:
+                response = self._result(lambda: self._stop_client.call_async(Trigger.Request()),
+                                        self._full('controller') + '/stop')
+                if not response.success:
+                    raise GraphError(f'{self._full("controller")}/stop failed: '
+                                     f'{response.message}')
+                return None
             end = self._ends.get(collection.number)
             if end is not None and end['reason'] == 'interrupted':
                 raise GraphError(f'episode {collection.number} was interrupted by another '
@@ -675,7 +690,7 @@ class EpisodeClient:
         """Drop the client's subscriptions and reset clients (and its own executor)."""
         for subscription in self._subscriptions:
             self.node.destroy_subscription(subscription)
-        for client in self._resets.values():
+        for client in list(self._resets.values()) + [self._stop_client]:
             self.node.destroy_client(client)
         for client in self._parameter_service_clients:
             self.node.destroy_client(client)

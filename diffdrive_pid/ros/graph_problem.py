@@ -63,14 +63,16 @@ class GraphProblem:
     ``/clock`` remapped there, or on its own machine: DDS carries it), and ``inprocess`` with
     ``count`` K starts K graphs here; a batch is then scored in waves of one candidate per
     graph, the episodes of a wave running at once. Each episode depends only on its gains and
-    scenario, so the costs are those of one graph.
+    scenario, so the costs are those of one graph. ``abort_cross_track`` (m): episodes are
+    ended where their cross-track error passes it (``EpisodeClient``; safe tuning).
     """
 
     def __init__(self, node, scenario: Scenario, lower: float | np.ndarray = GAIN_BOUNDS[0],
                  upper: float | np.ndarray = GAIN_BOUNDS[1],
                  stop: Any = None, inprocess: bool = False, episode_timeout: float = 60.0,
                  stall_timeout: float = 5.0, plant: str = 'model',
-                 namespaces: Sequence[str] = (), count: int = 1) -> None:
+                 namespaces: Sequence[str] = (), count: int = 1,
+                 abort_cross_track: float | None = None) -> None:
         self.scenario = scenario
         self.lower, self.upper = problem_bounds(lower, upper)  # 6, or 7 with k_lat
         self.n_var = self.lower.size
@@ -78,7 +80,8 @@ class GraphProblem:
         self.graphs: list[InProcessGraph] = []
         self.clients: list[EpisodeClient] = []
         self._client_nodes = []
-        options = {'timeout': episode_timeout, 'stall_timeout': stall_timeout, 'stop': stop}
+        options = {'timeout': episode_timeout, 'stall_timeout': stall_timeout, 'stop': stop,
+                   'abort_cross_track': abort_cross_track}
         if inprocess:
             self.executor = make_executor()
             self.executor.add_node(node)

@@ -68,6 +68,7 @@ PROGRESS_TOPIC = TOPICS['progress']
 PLAN_TOPIC = TOPICS['plan']
 SIMULATOR_RESET = SERVICES['simulator_reset']
 CONTROLLER_RESET = SERVICES['controller_reset']
+CONTROLLER_STOP = SERVICES['controller_stop']
 
 ODOM_FRAME = 'odom'
 BASE_FRAME = 'base_link'

@@ -18,16 +18,18 @@ Safe tuning on a live plant: a trust region around gains already run without a v
 The search (after SafeOpt's idea, without its Gaussian process: the model of the robot is the
 prediction, and the live episodes are few) starts from certified gains and spends a budget of
 live episodes. Before each episode it draws ``proposals`` candidates in the trust region
-around the best safe gains (each gain scaled by ``exp(u)``, ``|u| <= radius``; a gain at 0
-stays 0), keeps those that meet the margin constraints on the model (``deficit == 0``) and
-those nearer to gains run safely than to any violation, and runs the one the model predicts
-best among the few it also predicts safe (``predicted_violation``). An episode is a violation
-when its outcome is not ``tracked`` or its cross-track error passes ``max_cross_track``: the
-region halves and the search stays at the best safe gains. A safe episode that improves the
-live cross-track RMS becomes the new centre and the region grows by half (up to
-``max_radius``). Why not a
-library: SafeOpt's package is unmaintained and needs a GP per constraint; the prediction here
-is the identified model itself, which the tuner already has.
+around the best certified safe gains (each gain scaled by ``exp(u)``, ``|u| <= radius``; a
+gain at 0 stays 0), keeps those that meet the margin constraints on the model (``deficit ==
+0``) and those nearer to gains run safely than to any violation, and runs the one the model
+predicts best among the few it also predicts safe (``predicted_violation``). An episode is a
+violation when its outcome is not ``tracked`` (``aborted`` included: ended where it passed
+the bound) or its cross-track error passes ``max_cross_track``: the region halves and the
+search goes back to the best certified gains. A safe episode that improves the live
+cross-track RMS is certified (``certified``) and, when it passes, becomes the new centre and
+the region grows by half (up to ``max_radius``); gains that fail certification are never the
+centre nor the result, so every centre and the result are certified gains run without a
+violation. Why not a library: SafeOpt's package is unmaintained and needs a GP per
+constraint; the prediction here is the identified model itself, which the tuner already has.
 """
 
 from __future__ import annotations
@@ -80,11 +82,12 @@ class SafeEpisode:
     violation: str            # '' when safe
     predicted: float | None   # the model's cost of these gains (None: the start)
     radius: float
+    uncertified: str = ''     # why a safe improvement failed certification ('' otherwise)
 
 
 @dataclass
 class SafeResult:
-    """What a safe search did: every live episode, the best safe gains, how it ended."""
+    """What a safe search did: every live episode, the best certified safe gains, how it ended."""
 
     best: list[float]
     best_score: float
@@ -101,6 +104,8 @@ class SafeResult:
 def violation_of(record: dict, max_cross_track: float) -> str:
     """Return why a live episode's record violates the bounds, or ``''``."""
     outcome = record.get('outcome')
+    if outcome == 'aborted':
+        return f'aborted: {record.get("aborted")}'
     if outcome != 'tracked':
         return f'outcome {outcome}'
     cross = record.get('cross_track_max')
@@ -150,7 +155,8 @@ def safe_search(start: Sequence[float], live: Callable[[list[float]], dict],
                 deficit: Callable[[Sequence[float]], float], settings: SafeSettings,
                 lower: np.ndarray, upper: np.ndarray,
                 stopped: Callable[[], bool] = lambda: False,
-                predicted_violation: Callable[[list[float]], str] = lambda gains: ''
+                predicted_violation: Callable[[list[float]], str] = lambda gains: '',
+                certified: Callable[[list[float]], str] = lambda gains: ''
                 ) -> SafeResult:
     """
     Run the safe search from ``start`` (module doc).
@@ -158,8 +164,9 @@ def safe_search(start: Sequence[float], live: Callable[[list[float]], dict],
     ``live(gains)`` runs one episode on the plant and returns its record; ``predict(batch)``
     the model's cost of each row; ``deficit(gains)`` how far the gains miss the margins (0:
     met); ``predicted_violation(gains)`` why the model expects a violation, or ``''`` (asked
-    of the best-predicted candidates in turn, at most ``CHECKED`` of them). ``stopped()`` is
-    asked before each episode.
+    of the best-predicted candidates in turn, at most ``CHECKED`` of them); ``certified(gains)``
+    why gains fail certification, or ``''`` (asked of each safe improvement; ``start`` is
+    certified). ``stopped()`` is asked before each episode.
     """
     settings = settings.checked()
     rng = np.random.default_rng(settings.seed)
@@ -197,6 +204,8 @@ def safe_search(start: Sequence[float], live: Callable[[list[float]], dict],
         safe_points.append(gains)
         score = float(record.get(LIVE_SCORE) or math.inf)
         if score < result.best_score:
-            result.best, result.best_score = gains, score
-            radius = min(settings.max_radius, radius * 1.5)
+            result.episodes[-1].uncertified = certified(gains)
+            if not result.episodes[-1].uncertified:
+                result.best, result.best_score = gains, score
+                radius = min(settings.max_radius, radius * 1.5)
     return result
