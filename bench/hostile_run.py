@@ -76,6 +76,8 @@ def inputs() -> dict:
         'garbage': write('garbage.mcap', os.urandom(4096)),
         'recording': write('rec.mcap', b'precious'),
     }
+    os.mkfifo(WORK / 'nobody_writes.fifo')  # a named pipe with no writer: open() would block
+    files['fifo'] = str(WORK / 'nobody_writes.fifo')
     (WORK / 'dirout' / 'summary.json').mkdir(parents=True)
     (WORK / 'adir.mcap').mkdir()
     with McapWriter(WORK / 'deep.mcap') as writer:
@@ -102,6 +104,9 @@ def cases(f: dict) -> list:
         ('evaluate 50k-deep YAML', ga + ['--config', f['deep']]),
         ('evaluate --config /dev/zero', ga + ['--config', '/dev/zero']),
         ('evaluate --config a folder', ga + ['--config', str(WORK)]),
+        ('evaluate --config a FIFO nobody writes', ga + ['--config', f['fifo']]),
+        ('certify --thresholds a FIFO', ['certify', f['fifo'], '--thresholds', f['fifo']]),
+        ('controller --gains-file a FIFO', ['controller', '--gains-file', f['fifo']]),
         ('evaluate --gains-file bomb', ['evaluate', '--gains-file', f['bomb']]),
         ('evaluate --gains-file wrong keys', ['evaluate', '--gains-file', f['wrong_keys']]),
         ('evaluate --gains nan', ['evaluate', '--gains'] + gains),

@@ -226,6 +226,28 @@ def test_a_directory_is_not_readable(tmp_path):
         read_yaml(tmp_path)
 
 
+def test_a_named_pipe_is_read_when_written_and_refused_when_not(tmp_path, monkeypatch):
+    import os
+    import threading
+
+    from diffdrive_pid.core import scenario as scenario_module
+    pipe = tmp_path / 'config.fifo'
+    os.mkfifo(pipe)
+    monkeypatch.setattr(scenario_module, 'PIPE_WAIT', 0.5)
+    with pytest.raises(UsageError, match='a named pipe that nothing wrote and closed within '
+                                         '0.5 s'):
+        read_yaml(pipe)  # no writer: open() alone would wait for ever
+
+    def write():
+        with open(pipe, 'w') as stream:
+            stream.write('trajectory: {t_end: 1.5}\n')
+    monkeypatch.setattr(scenario_module, 'PIPE_WAIT', 30.0)  # a loaded machine's thread start
+    writer = threading.Thread(target=write)
+    writer.start()
+    assert read_yaml(pipe) == {'trajectory': {'t_end': 1.5}}  # what `--config <(...)` gives
+    writer.join(timeout=5)
+
+
 def test_unknown_preset_and_shape():
     with pytest.raises(UsageError, match="unknown preset 'fast' \\(known: default, "):
         load_scenario('fast')

@@ -46,6 +46,9 @@ import math
 import os
 from pathlib import Path
 import reprlib
+import select
+import stat
+import time
 from typing import Any
 
 from diffdrive_pid.core import paths
@@ -65,6 +68,7 @@ SIMULATOR, MUJOCO_SIMULATOR = 'simulator', 'mujoco_simulator'
 ROBOT_NODES = (SIMULATOR, MUJOCO_SIMULATOR)  # the nodes of the robot: the two simulators
 QUOTE_LIMIT = 60  # at most this many characters of a user value in a message
 MAX_YAML_BYTES = 16 * 2 ** 20  # a config or set file larger than this is refused
+PIPE_WAIT = 5.0  # s a named pipe given as a file may take to be written and closed
 # Nodes a YAML document may expand to, aliases counted as the nodes they repeat: a large
 # scenario set has a few thousand; PyYAML needs about 1 kB per node.
 MAX_YAML_NODES = 200_000
@@ -174,8 +178,11 @@ def read_yaml(path: str | os.PathLike) -> Any:
     try:
         if path.is_dir():
             raise UsageError(f'{path}: a folder, not a config file')
-        with open(path, 'rb') as stream:  # at most the limit: /dev/zero or a pipe too
-            data = stream.read(MAX_YAML_BYTES + 1)
+        if stat.S_ISFIFO(path.stat().st_mode):  # open() would wait for a writer for ever
+            data = _read_pipe(path)
+        else:
+            with open(path, 'rb') as stream:  # at most the limit: /dev/zero too
+                data = stream.read(MAX_YAML_BYTES + 1)
         if len(data) > MAX_YAML_BYTES:
             raise UsageError(f'{path}: larger than {MAX_YAML_BYTES // 2 ** 20} MiB: not a '
                              'config file')
@@ -197,6 +204,26 @@ def read_yaml(path: str | os.PathLike) -> Any:
         raise UsageError(f'{path}: malformed YAML{where}: {problem}') from None
     except (ValueError, RecursionError) as error:  # a number past int's digit limit, deep nesting
         raise UsageError(f'{path}: malformed YAML: {str(error)[:QUOTE_LIMIT]}') from None
+
+
+def _read_pipe(path: Path) -> bytes:
+    """Read a named pipe to its end (at most the limit + 1 bytes) within ``PIPE_WAIT`` s."""
+    descriptor = os.open(path, os.O_RDONLY | os.O_NONBLOCK)
+    try:
+        data, deadline = b'', time.monotonic() + PIPE_WAIT
+        while len(data) <= MAX_YAML_BYTES:
+            left = max(0.0, deadline - time.monotonic())
+            ready, _, _ = select.select([descriptor], [], [], left)
+            if not ready:
+                raise UsageError(f'{path}: a named pipe that nothing wrote and closed within '
+                                 f'{PIPE_WAIT:g} s')
+            chunk = os.read(descriptor, 1 << 16)
+            if not chunk:
+                break
+            data += chunk
+        return data
+    finally:
+        os.close(descriptor)
 
 
 def merge(base: dict, update: dict) -> dict:
