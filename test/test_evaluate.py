@@ -161,6 +161,18 @@ def test_the_real_process_prints_no_traceback():
                                      '(kp1 ki1 kd1 kp2 ki2 kd2) or 7 (and k_lat), got 1')
 
 
+@pytest.mark.parametrize('executable', ['evaluate', 'episode', 'excite', 'identify',
+                                        'reproduce', 'tuner'])
+def test_help_names_every_shipped_preset(capsys, executable):
+    from diffdrive_pid.core.scenario import presets
+    with pytest.raises(SystemExit) as exit_status:
+        dispatch([executable, '--help'])
+    assert exit_status.value.code == 0
+    text = ' '.join(capsys.readouterr().out.split())  # argparse wraps the help
+    assert 'realistic' in presets()
+    assert ' | '.join(presets()) in text, text
+
+
 def test_unknown_executable_is_named(capsys):
     assert dispatch(['simulate']) == 2
     assert "unknown executable 'simulate'" in capsys.readouterr().err

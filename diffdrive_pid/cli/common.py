@@ -25,6 +25,15 @@ from diffdrive_pid.core.errors import (EXIT_FAILED, EXIT_INTERRUPTED, EXIT_USAGE
                                        RunFailure, UsageError)
 
 
+def add_preset_option(parser: argparse.ArgumentParser, default: str | None = 'default',
+                      what: str = 'scenario preset') -> None:
+    """Add ``--preset`` naming the presets shipped in ``config/presets``."""
+    from diffdrive_pid.core.scenario import presets
+    shown = 'the running graph\'s scenario' if default is None else default
+    parser.add_argument('--preset', default=default, metavar='PRESET',
+                        help=f'{what}: {" | ".join(presets())} (default: {shown})')
+
+
 def print_error(message: str) -> None:
     """Print ``<prog>: error: message`` on stderr."""
     print(f'{Path(sys.argv[0]).name}: error: {message}', file=sys.stderr, flush=True)

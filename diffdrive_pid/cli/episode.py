@@ -36,8 +36,8 @@ from __future__ import annotations
 import argparse
 import sys
 
-from diffdrive_pid.cli.common import (ArgumentParser, EXIT_INTERRUPTED, fail, print_error,
-                                      print_warning, ros_args_split, run_main)
+from diffdrive_pid.cli.common import (add_preset_option, ArgumentParser, EXIT_INTERRUPTED, fail,
+                                      print_error, print_warning, ros_args_split, run_main)
 from diffdrive_pid.cli.evaluate import add_gains_arguments, gains_from_arguments, print_record
 from diffdrive_pid.core.scenario import load_scenario
 from diffdrive_pid.tuning.stop import StopSignals
@@ -54,7 +54,7 @@ def build_parser() -> ArgumentParser:
     parser.add_argument('--trajectory', metavar='SHAPE',
                         help="reference shape: circle | sine (default: the running graph's)")
     parser.add_argument('--config', metavar='FILE', help='scenario YAML merged over the preset')
-    parser.add_argument('--preset', help='scenario preset: default | paper_literal')
+    add_preset_option(parser, None)
     parser.add_argument('--json', action='store_true', help='print one JSON object')
     parser.add_argument('--timeout', type=float, default=60.0, metavar='S',
                         help='longest episode in wall seconds (default: 60)')

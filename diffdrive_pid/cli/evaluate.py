@@ -44,7 +44,7 @@ import argparse
 import json
 import sys
 
-from diffdrive_pid.cli.common import ArgumentParser, run_main
+from diffdrive_pid.cli.common import add_preset_option, ArgumentParser, run_main
 from diffdrive_pid.core.errors import RunFailure, UsageError
 from diffdrive_pid.core.gains import check_gains, gains_from_parameter_file, paper_gains
 from diffdrive_pid.core.report_format import format_gains, format_metrics_table
@@ -58,8 +58,7 @@ def add_scenario_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--trajectory', metavar='SHAPE',
                         help="reference shape: circle | sine (default: the scenario's)")
     parser.add_argument('--config', metavar='FILE', help='scenario YAML merged over the preset')
-    parser.add_argument('--preset', default='default',
-                        help='scenario preset: default | paper_literal (default: default)')
+    add_preset_option(parser)
 
 
 def add_gains_arguments(parser: argparse.ArgumentParser, rule: bool = False) -> None:

@@ -50,7 +50,8 @@ import argparse
 from dataclasses import replace
 import sys
 
-from diffdrive_pid.cli.common import ArgumentParser, print_warning, ros_args_split, run_main
+from diffdrive_pid.cli.common import (add_preset_option, ArgumentParser, print_warning,
+                                      ros_args_split, run_main)
 from diffdrive_pid.core.errors import RunFailure, UsageError
 from diffdrive_pid.core.excitation import ExcitationSettings, PARTS
 from diffdrive_pid.core.scenario import load_scenario, MAX_SEED
@@ -81,7 +82,7 @@ def build_parser() -> ArgumentParser:
                         metavar='J1,J2', help='--graph: the joints of --efforts-topic '
                                               '(default: left_wheel_joint,right_wheel_joint)')
     parser.add_argument('--config', metavar='FILE', help='scenario YAML merged over the preset')
-    parser.add_argument('--preset', default='default', help='scenario preset (default: default)')
+    add_preset_option(parser)
     parser.add_argument('--duration', type=float, default=defaults.duration,
                         help=f'seconds (default: {defaults.duration:g})')
     parser.add_argument('--amplitude', type=float, default=defaults.amplitude,

@@ -43,7 +43,7 @@ import argparse
 import json
 import sys
 
-from diffdrive_pid.cli.common import ArgumentParser, print_warning, run_main
+from diffdrive_pid.cli.common import add_preset_option, ArgumentParser, print_warning, run_main
 from diffdrive_pid.core.errors import UsageError
 from diffdrive_pid.core.identify import DEFAULT_PARAMETERS
 from diffdrive_pid.core.scenario import load_scenario, MAX_SEED, read_yaml
@@ -57,7 +57,7 @@ def build_parser() -> ArgumentParser:
                             epilog=__doc__.split('\n\n', 2)[2])
     parser.add_argument('recording', metavar='RUN.mcap', help='a ROS 2 MCAP recording')
     parser.add_argument('--config', metavar='FILE', help='base scenario YAML over the preset')
-    parser.add_argument('--preset', default='default', help='base preset (default: default)')
+    add_preset_option(parser, what='base preset')
     parser.add_argument('--params', default=','.join(DEFAULT_PARAMETERS),
                         help='the parameters to fit, comma-separated (default: m,I,c,d)')
     parser.add_argument('-o', '--output', default='', metavar='DIR',

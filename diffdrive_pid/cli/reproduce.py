@@ -40,7 +40,8 @@ import argparse
 import shlex
 import sys
 
-from diffdrive_pid.cli.common import ArgumentParser, EXIT_INTERRUPTED, print_error, run_main
+from diffdrive_pid.cli.common import (add_preset_option, ArgumentParser, EXIT_INTERRUPTED,
+                                      print_error, run_main)
 from diffdrive_pid.core.errors import UsageError
 from diffdrive_pid.tuning.cluster import add_cluster_arguments, check_cluster
 from diffdrive_pid.tuning.optimizers import StopOptimization
@@ -58,7 +59,7 @@ def build_parser() -> ArgumentParser:
                             formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument('--seeds', type=int, default=None,
                         help='seeds per algorithm and path (default: 10; the study: 30)')
-    parser.add_argument('--preset', default='default', help='scenario preset to tune under')
+    add_preset_option(parser, what='scenario preset to tune under')
     parser.add_argument('--scenarios', default='', metavar='FILE',
                         help='a scenario set: add the nominal- against robust-tuned section '
                              '(with --algorithms: study the robust cost over the set)')

@@ -79,7 +79,8 @@ from pathlib import Path
 import sys
 from typing import Any
 
-from diffdrive_pid.cli.common import ArgumentParser, fail, print_error, ros_args_split, run_main
+from diffdrive_pid.cli.common import (add_preset_option, ArgumentParser, fail, print_error,
+                                      ros_args_split, run_main)
 from diffdrive_pid.cli.tuner_output import (ProgressPrinter, report, report_checks,
                                             required_margins, result_has_gains, robust_results,
                                             start_line)
@@ -120,7 +121,7 @@ def build_parser() -> ArgumentParser:
                         help="reference shape: circle | sine (default: the scenario's, circle)")
     parser.add_argument('--config', default='', metavar='FILE',
                         help='scenario YAML merged over the preset')
-    parser.add_argument('--preset', default='default', help='scenario preset (default: default)')
+    add_preset_option(parser)
     parser.add_argument('--algo-config', default='', metavar='FILE',
                         help='algorithm settings YAML (default: config/<algo>.yaml)')
     parser.add_argument('--seed', type=int, default=0, help='random seed (default: 0)')
