@@ -29,7 +29,7 @@ def add_preset_option(parser: argparse.ArgumentParser, default: str | None = 'de
                       what: str = 'scenario preset') -> None:
     """Add ``--preset`` naming the presets shipped in ``config/presets``."""
     from diffdrive_pid.core.scenario import presets
-    shown = 'the running graph\'s scenario' if default is None else default
+    shown = "the running graph's scenario" if default is None else default
     parser.add_argument('--preset', default=default, metavar='PRESET',
                         help=f'{what}: {" | ".join(presets())} (default: {shown})')
 
