@@ -104,3 +104,15 @@ def test_the_tuner_options_are_read_only():
         node.destroy_node()
     finally:
         rclpy.shutdown(context=context)
+
+
+def test_the_controller_parameter_file_holds_the_node_defaults():
+    """``config/controller.yaml`` says it is the node's defaults: every non-gain key is one."""
+    from diffdrive_pid.core.scenario import config_dir, read_yaml
+    parameters = read_yaml(config_dir() / 'controller.yaml')['/**']['ros__parameters']
+    defaults = load_scenario().controller
+    others = {key: value for key, value in parameters.items()
+              if key not in ('velocity', 'azimuth')}
+    assert others, 'the file sets more than the gains'
+    for key, value in others.items():
+        assert getattr(defaults, key) == value, key
