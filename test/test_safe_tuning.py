@@ -200,6 +200,25 @@ def test_an_episode_beyond_the_bound_is_aborted_with_zero_effort(ros):
         assert again['outcome'] == 'tracked' and again['cross_track_max'] > 2e-4
 
 
+def test_the_graph_problem_counts_an_aborted_episode(ros):
+    """What the safe tuner runs live: an aborted episode is a record, its samples counted."""
+    from diffdrive_pid.core.scenario import load_scenario, merge, scenario_from_dict
+    from diffdrive_pid.ros.graph_problem import GraphProblem
+    from diffdrive_pid.tuning.safe import violation_of
+    import rclpy
+    scenario = scenario_from_dict(merge(load_scenario().to_dict(),
+                                        {'trajectory': {'t_end': 2.0}}))
+    node = rclpy.create_node('safe_abort_problem')
+    problem = GraphProblem(node, scenario, inprocess=True, abort_cross_track=2e-4)
+    try:
+        record = problem.episode([158.51, 30.15, 3.4, 51.19, 196.89, 0.65])
+        assert record['outcome'] == 'aborted' and violation_of(record, 0.1).startswith('aborted')
+        assert 0 < problem.samples <= round(record['aborted_at'] / scenario.sampling.dt) + 1
+    finally:
+        problem.close()
+        node.destroy_node()
+
+
 def tuner(*args, timeout=300):
     return subprocess.run([sys.executable, '-m', 'diffdrive_pid', 'tuner', *args],
                           capture_output=True, text=True, timeout=timeout,

@@ -50,7 +50,7 @@ class EpisodeSamples:
     ``from_start`` (a live graph): a kind's samples count from its first stamp 0 on, so that
     messages of the previous episode still in flight are ignored. ``abort_beyond`` (m): the
     first sample whose cross-track error passes it is noted (``aborted_at``), for a client that
-    ends the episode there (``aborted_record``).
+    ends the episode there (``aborted``).
     """
 
     def __init__(self, scenario: Scenario, *, dt: float | None = None,
@@ -274,13 +274,25 @@ class EpisodeSamples:
                                    scenario.cost.smoothness_weight, scenario.cost,
                                    self.control_dt)
 
-    def aborted_record(self) -> dict:
-        """Return the record of an episode ended at ``aborted_at`` (outcome ``aborted``)."""
-        at = self.aborted_at * self.dt
-        return {'outcome': 'aborted', 'diverged': False, 'mse': None, 'cross_track_rms': None,
-                'cross_track_max': self.aborted_cross_track, 'aborted_at': at,
-                'aborted': f'cross-track error {self.aborted_cross_track:.3f} m beyond '
-                           f'{self.abort_beyond:g} m at t = {at:.2f} s'}
+    def aborted(self) -> tuple[dict, dict]:
+        """
+        Return the record and traces of an episode ended at ``aborted_at`` (``aborted``).
+
+        Not scored (its metrics need the whole episode): the record holds the outcome, where
+        and why it was ended; the traces hold the samples up to that one (NaN where one of a
+        sample's messages had not come).
+        """
+        at, m = self.aborted_at * self.dt, self.aborted_at + 1
+        record = {'outcome': 'aborted', 'diverged': False, 'mse': None, 'cross_track_rms': None,
+                  'cross_track_max': self.aborted_cross_track, 'aborted_at': at,
+                  'aborted': f'cross-track error {self.aborted_cross_track:.3f} m beyond '
+                             f'{self.abort_beyond:g} m at t = {at:.2f} s'}
+        errors, torques = self.errors[:m], self.torques[:self.aborted_at * self.substeps]
+        traces = {'t': np.arange(m) * self.dt, 'e_x': errors[:, 0].copy(),
+                  'e_y': errors[:, 1].copy(), 'e_theta': errors[:, 2].copy(),
+                  'e_d': self.distance_error[:m].copy(), 'theta': self.truth[:m, 2].copy(),
+                  'tau_right': torques[:, 0].copy(), 'tau_left': torques[:, 1].copy()}
+        return record, traces
 
     def record(self, end: dict | None) -> tuple[dict, dict]:
         """Return the metrics object and the traces of the samples used."""

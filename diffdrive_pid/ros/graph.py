@@ -212,7 +212,7 @@ class EpisodeClient:
     ``diffdrive_pid.tuning.stop.StopSignals``) ends any wait with ``EpisodeInterrupted`` once
     it is requested. ``abort_cross_track`` (m, ``None``: off): an episode whose cross-track
     error passes it is ended at that sample: ``/controller/stop`` holds zero effort until the
-    next episode, and its record's outcome is ``aborted`` (``EpisodeSamples.aborted_record``).
+    next episode, and its record's outcome is ``aborted`` (``EpisodeSamples.aborted``).
     """
 
     def __init__(self, node, scenario: Scenario | None = None, executor=None,
@@ -622,7 +622,7 @@ class EpisodeClient:
         # a second simulator or controller that joined during the episode may have mixed in
         self._refuse_duplicates(f'episode {collection.number} not scored')
         if collection.aborted_at is not None:
-            record, self.last_traces = collection.aborted_record(), None
+            record, self.last_traces = collection.aborted()
         else:
             record, self.last_traces = collection.record(end)
         notes = list(collection.notes.values())
