@@ -450,3 +450,37 @@ def test_collection_skips_the_previous_episode_and_takes_the_simulators_divergen
     record = collection.record(None)[0]
     assert record['t_diverged'] == pytest.approx(2 * dt)
     assert record['peak_torque'] == pytest.approx(0.1)  # the torques of steps 0 and 1
+
+
+def test_joint_states_carry_the_wheel_angles_from_zero(ros):
+    """/joint_states has positions (robot_state_publisher's input): 0 at t = 0, then the turns."""
+    scenario = scenario_from_dict(merge(load_scenario().to_dict(), {'trajectory': {'t_end': 1.0}}))
+    with InProcessGraph(scenario, quiet=True, namespace='/wheel_angles') as graph:
+        client = graph.client()
+        client.wait_for_graph()
+        states = []
+        probe = rclpy.create_node('joint_probe', namespace='/wheel_angles')
+        graph.add_node(probe)
+        probe.create_subscription(messages.JointState, messages.JOINT_STATES_TOPIC,
+                                  lambda m: states.append((m.header.stamp.sec * 10**9
+                                                           + m.header.stamp.nanosec,
+                                                           list(m.position), list(m.velocity))),
+                                  messages.STREAM_QOS)
+        deadline = time.monotonic() + 10.0
+        while not probe.count_publishers(
+                probe.resolve_topic_name(messages.JOINT_STATES_TOPIC)) and \
+                time.monotonic() < deadline:
+            graph.spin_once(0.05)
+        client.run(STABLE['tuned'])
+        deadline = time.monotonic() + 10.0
+        while len(states) < scenario.n_steps * scenario.sampling.substeps and \
+                time.monotonic() < deadline:
+            graph.spin_once(0.05)
+    states = sorted(s for s in states if s[1])
+    first, last = states[0], states[-1]
+    assert first[0] == 0 and first[1] == [0.0, 0.0]
+    # the robot drove about v t along the circle: the wheels' mean arc is that distance
+    robot = scenario.robot
+    travelled = robot.R * (last[1][0] + last[1][1]) / 2.0
+    assert travelled == pytest.approx(scenario.trajectory.v * last[0] * 1e-9, rel=0.05)
+    assert last[1][0] > last[1][1]  # a left turn: the right wheel goes further

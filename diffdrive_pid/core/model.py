@@ -66,6 +66,16 @@ def body_velocity(omega_right: float, omega_left: float, p: np.ndarray) -> tuple
     return v, theta_dot
 
 
+def wheel_turn(h, omega_before, omega_after):
+    """
+    Return how far a wheel turns over a step of ``h`` s (rad): the trapezoid rule.
+
+    The state (eq 8) holds the wheel speeds, not their angles; ``/joint_states`` and
+    recordings give the angles as the sum of these turns from 0 at ``t = 0``. Floats or arrays.
+    """
+    return h * (omega_before + omega_after) / 2.0
+
+
 @njit(cache=True, error_model='numpy')
 def state_derivative(theta, omega_right, omega_left, tau_right, tau_left, p):
     """Time derivative of the state: eq 5 for the pose, eq 8 solved for the wheel speeds."""

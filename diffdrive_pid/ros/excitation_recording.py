@@ -29,6 +29,7 @@ import os
 from pathlib import Path
 
 from diffdrive_pid.core.excitation import ExcitationRun, ExcitationSettings
+from diffdrive_pid.core.model import wheel_turn
 from diffdrive_pid.records.names import RECORDED, RUN_METADATA
 from diffdrive_pid.ros import messages
 from diffdrive_pid.ros.mcap_ros2 import McapWriter, RecordError
@@ -46,8 +47,8 @@ def write_excitation(path: str | os.PathLike, run: ExcitationRun, scenario,
         raise RecordError(f'{path} is a directory')
     temporary = path.with_name(f'.{path.name}.partial')
     robot = scenario.robot
-    angles = np.vstack([np.zeros((1, 2)), np.cumsum(
-        np.diff(run.t)[:, None] * (run.state[1:, 3:5] + run.state[:-1, 3:5]) / 2.0, axis=0)])
+    angles = np.vstack([np.zeros((1, 2)), np.cumsum(wheel_turn(
+        np.diff(run.t)[:, None], run.state[:-1, 3:5], run.state[1:, 3:5]), axis=0)])
     odometry, joints = messages.OdometryWriter(), messages.JointStateWriter()
     try:
         with McapWriter(temporary) as writer:

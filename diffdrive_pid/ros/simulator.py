@@ -25,7 +25,8 @@ Lockstep: control step ``j`` (period ``h = dt / substeps``) is published as ``/c
 ago plus the scenario's fixed noise sequence, as the core's kernel sees it);
 ``/simulator/ground_truth`` (nav_msgs/Odometry) is the true state of step ``j``, and
 ``/joint_states`` (sensor_msgs/JointState, ``right_wheel_joint``, ``left_wheel_joint``) the
-wheel speeds and the torques applied over step ``j``, published as the plant takes the step.
+wheel angles (from 0 at the episode's start, ``core.model.wheel_turn``), the wheel speeds and
+the torques applied over step ``j``, published as the plant takes the step.
 If no torque arrives within ``retry_timeout`` wall seconds the same step is published again.
 After the last sample ``N = t_end / dt`` the episode ends (no torque is applied after it).
 Real time: a wall timer of period ``h`` steps the plant with the last torque received.
@@ -42,7 +43,7 @@ import math
 import time
 
 from diffdrive_pid.core.errors import UsageError
-from diffdrive_pid.core.model import body_velocity, limit_torque
+from diffdrive_pid.core.model import body_velocity, limit_torque, wheel_turn
 from diffdrive_pid.core.plant import ModelPlant, Plant
 from diffdrive_pid.core.scenario import Scenario
 from diffdrive_pid.core.sensing import pose_covariance, PoseSensor
@@ -110,6 +111,7 @@ class SimulatorNode(Node):
         self.running = False
         self.step = 0
         self.state = (0.0,) * 5
+        self.wheel_angles = [0.0, 0.0]  # right, left (rad) since the episode's start
         self.held_torques = (0.0, 0.0)
         self.held_stamp = None
         self.stale_torques = 0
@@ -179,6 +181,7 @@ class SimulatorNode(Node):
         self.running = True
         self.step = 0
         self.state = self.plant.reset(self.initial)
+        self.wheel_angles = [0.0, 0.0]
         self.seen = self.sensor.measure(0, self.state)
         self.held_torques = (0.0, 0.0)
         self.held_stamp = None
@@ -225,8 +228,11 @@ class SimulatorNode(Node):
         tau_left = limit_torque(tau_left, self.tau_max)
         self.joint_publisher.publish(self.joints.message(
             messages.stamp_ns(self.step, self.control_dt), self.state[3], self.state[4],
-            tau_right, tau_left))
+            tau_right, tau_left, position=self.wheel_angles))
+        before = self.state
         self.state = self.plant.step(tau_right, tau_left)
+        self.wheel_angles = [angle + wheel_turn(self.control_dt, before[3 + k], self.state[3 + k])
+                             for k, angle in enumerate(self.wheel_angles)]
         self.step += 1
         self.seen = self.sensor.measure(self.step, self.state)
         self._publish_step()
