@@ -71,6 +71,8 @@ def test_two_graphs_in_other_processes_under_namespaces(tmp_path):
     (['--backend', 'graph', '--graphs', 'robot1'], "'robot1' is not a ROS namespace"),
     (['--backend', 'graph', '--graphs', '/a,/a'], 'names a namespace twice'),
     (['--graphs', '/a,/b'], '--graphs needs --backend graph'),
+    (['--backend', 'graph', '--graphs', '2'], '--graphs 2: a count of graphs needs --graph '
+                                              'inprocess'),
 ])
 def test_bad_graph_lists_are_one_line_and_exit_2(tmp_path, argv, message):
     result = subprocess.run([sys.executable, '-m', 'diffdrive_pid', 'tuner', *ARGV,
