@@ -190,11 +190,13 @@ def test_episode_cli_with_an_injector_on_episode_end_is_one_line(ros, tmp_path):
         # episode before the injector exists)
         assert publishers_seen('/simulator/episode_end', 2)
         # The episode process discovers the injector on its own: found after the client's
-        # settle, it is refused at the episode's end, so the episode lasts long enough (15 s
-        # of simulated time, some 5 s of wall time on a quiet machine) for a loaded machine's
-        # discovery (DESIGN.md: up to 2.6 s seen) to have found it by then.
+        # settle, it is refused at the episode's end, so the episode lasts long enough for
+        # discovery to have found it by then (DESIGN.md: up to 2.6 s seen; a participant that
+        # missed the first announcements waits for the next, some 3 s later). 15 s of
+        # simulated time ran in under 2 s of lockstep on a quiet machine and missed it once
+        # (fresh-clone CI, 2026-12-25): 45 s lasts some 5 s quiet, 15 s beside a CPU hog.
         longer = tmp_path / 'longer.yaml'
-        longer.write_text('trajectory:\n  t_end: 15.0\n')
+        longer.write_text('trajectory:\n  t_end: 45.0\n')
         result = subprocess.run(
             [sys.executable, '-m', 'diffdrive_pid', 'episode', '--gains', '50', '1', '0.5',
              '30', '0', '0.5', '--wait', '30', '--config', str(longer)],
