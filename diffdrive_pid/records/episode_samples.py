@@ -287,12 +287,9 @@ class EpisodeSamples:
                   'cross_track_max': self.aborted_cross_track, 'aborted_at': at,
                   'aborted': f'cross-track error {self.aborted_cross_track:.3f} m beyond '
                              f'{self.abort_beyond:g} m at t = {at:.2f} s'}
-        errors, torques = self.errors[:m], self.torques[:self.aborted_at * self.substeps]
-        traces = {'t': np.arange(m) * self.dt, 'e_x': errors[:, 0].copy(),
-                  'e_y': errors[:, 1].copy(), 'e_theta': errors[:, 2].copy(),
-                  'e_d': self.distance_error[:m].copy(), 'theta': self.truth[:m, 2].copy(),
-                  'tau_right': torques[:, 0].copy(), 'tau_left': torques[:, 1].copy()}
-        return record, traces
+        return record, self._traces(self.errors[:m].copy(), self.truth[:m, 2].copy(),
+                                    self.distance_error[:m],
+                                    self.torques[:self.aborted_at * self.substeps])
 
     def record(self, end: dict | None) -> tuple[dict, dict]:
         """Return the metrics object and the traces of the samples used."""
@@ -307,10 +304,14 @@ class EpisodeSamples:
         distance_error = self.distance_error[:m]
         torques = self.torques[:needed['torques']]
         record = self.score(errors, theta, distance_error, torques)
-        traces = {'t': np.arange(m) * self.dt, 'e_x': errors[:, 0], 'e_y': errors[:, 1],
-                  'e_theta': errors[:, 2], 'e_d': distance_error.copy(), 'theta': theta,
-                  'tau_right': torques[:, 0].copy(), 'tau_left': torques[:, 1].copy()}
-        return record, traces
+        return record, self._traces(errors, theta, distance_error, torques)
+
+    def _traces(self, errors: np.ndarray, theta: np.ndarray, distance_error: np.ndarray,
+                torques: np.ndarray) -> dict:
+        """Return the traces of these samples (``errors`` and ``theta`` the caller's own)."""
+        return {'t': np.arange(len(theta)) * self.dt, 'e_x': errors[:, 0], 'e_y': errors[:, 1],
+                'e_theta': errors[:, 2], 'e_d': distance_error.copy(), 'theta': theta,
+                'tau_right': torques[:, 0].copy(), 'tau_left': torques[:, 1].copy()}
 
 
 def late_note(end: dict, filled: dict) -> str:
