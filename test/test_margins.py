@@ -35,6 +35,11 @@ SMALL = [10.0, 0.0, 1.0, 5.0, 0.0, 0.5]
 RTOL = 1e-6
 
 
+def as_control(loop):
+    """Return a ``DiscreteLoop`` as python-control's transfer function, to check against it."""
+    return control.tf(loop.num, loop.den, loop.dt)
+
+
 def zoh_plant(b, a, h, z):
     """ZOH of ``b / (s (s + a))`` at ``z``, from the textbook z-transform (no python-control)."""
     if a == 0.0:
@@ -358,7 +363,7 @@ def test_stability_agrees_with_python_control_feedback():
     b_th, a_th = loop_plants(scenario)['azimuth']
     for gains in ((5.0, 0.0, 0.5), (200.0, 0.0, 9.0333), (5.0, 1.0, 0.5)):
         loop = pid_loop(b_th, a_th, *gains, 0.01, tf=0.005, delay=1)
-        poles = control.feedback(loop, 1).poles()
+        poles = control.feedback(as_control(loop), 1).poles()
         assert margins_of(loop)['max_pole_modulus'] == pytest.approx(np.max(np.abs(poles)))
 
 
@@ -420,8 +425,8 @@ def test_crossover_margins_are_python_controls_stability_margins():
                         delay=int(rng.integers(0, 3)))
         with warnings.catch_warnings():
             warnings.simplefilter('ignore', RuntimeWarning)
-            gms, pms, _, w_phase, w_gain, _ = control.stability_margins(loop, returnall=True,
-                                                                        method='poly')
+            gms, pms, _, w_phase, w_gain, _ = control.stability_margins(
+                as_control(loop), returnall=True, method='poly')
             mine = crossover_margins(loop)
         for ours, theirs in zip(mine, (gms, pms, w_phase, w_gain)):
             np.testing.assert_array_equal(ours, np.asarray(theirs, dtype=float))
@@ -546,3 +551,58 @@ def test_bad_lateral_gains_are_value_errors():
             loop_margins(scenario, gains)
     with pytest.raises(ValueError):
         pid_loop_polynomials(1.0, 0.0, 1.0, 0.0, 0.0, 0.01, lateral=-0.5)
+
+
+@pytest.mark.parametrize('integrators', [1, 2])
+def test_the_zoh_is_python_controls_sample_system(integrators):
+    """The numpy hold (expm of the state space) is control.sample_system's, to 1e-12."""
+    from diffdrive_pid.tuning.margins import _zoh_polynomials
+    rng = np.random.default_rng(11)
+    for _ in range(30):
+        b, a = 10 ** rng.uniform(-1, 3), float(rng.choice([0.0, 10 ** rng.uniform(-3, 2)]))
+        h = float(rng.choice([0.001, 0.005, 0.01, 0.02]))
+        sampled = control.sample_system(control.tf([b], [1.0, a] + [0.0] * integrators), h,
+                                        method='zoh')
+        num, den = _zoh_polynomials(b, a, h, integrators)
+        theirs_num, theirs_den = sampled.num[0][0], sampled.den[0][0]
+        assert len(num) == len(theirs_num) and len(den) == len(theirs_den)
+        np.testing.assert_allclose(den, theirs_den, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(num, theirs_num, rtol=1e-12,
+                                   atol=1e-12 * np.max(np.abs(theirs_num)))
+
+
+def test_loop_margins_are_those_of_python_controls_loop():
+    """Margins of the numpy loop equal those of the loop python-control builds, to 1e-9."""
+    from diffdrive_pid.tuning.margins import pid_polynomials
+    rng = np.random.default_rng(12)
+    scenario = load_scenario('realistic')
+    compared = 0
+    for _ in range(40):
+        name = 'azimuth' if rng.random() < 0.5 else 'velocity'
+        b, a = loop_plants(scenario)[name]
+        kp, ki, kd = 10 ** rng.uniform(-2, 1.5, 3)
+        h, tf, delay = 0.01, float(rng.choice([0.0, 0.02])), int(rng.integers(0, 3))
+        lateral = float(rng.choice([0.0, 10 ** rng.uniform(-1, 0.5)])) if name == 'azimuth' \
+            else 0.0
+        ours = margins_of(pid_loop(b, a, kp, ki, kd, h, tf=tf, delay=delay, lateral=lateral))
+        plant = control.sample_system(control.tf([b], [1.0, a, 0.0]), h, method='zoh')
+        plant_num, plant_den = plant.num[0][0], plant.den[0][0]
+        if lateral:  # ZOH[G] + k_lat v ZOH[G / s] over the latter's denominator, (z - 1) den
+            integrated = control.sample_system(control.tf([b], [1.0, a, 0.0, 0.0]), h,
+                                               method='zoh')
+            plant_num = np.polyadd(np.polymul(plant_num, [1.0, -1.0]),
+                                   lateral * integrated.num[0][0])
+            plant_den = integrated.den[0][0]
+        pid_num, pid_den = pid_polynomials(kp, ki, kd, h, tf)
+        num = np.polymul(pid_num, plant_num)
+        den = np.concatenate([np.polymul(pid_den, plant_den), np.zeros(delay)])
+        theirs = margins_of(control.tf(num / den[0], den / den[0], h))  # python-control's hold
+        assert ours['stable'] == theirs['stable']
+        for key in ('gain_margin', 'phase_margin_deg', 'delay_margin_s', 'crossover_rad_s',
+                    'phase_crossover_rad_s', 'max_pole_modulus'):
+            if math.isfinite(theirs[key]):
+                assert ours[key] == pytest.approx(theirs[key], rel=1e-9, abs=1e-12), key
+            else:
+                assert not math.isfinite(ours[key]), key
+        compared += ours['stable']
+    assert compared > 10

@@ -91,7 +91,6 @@ from diffdrive_pid.core.scenario_set import load_scenario_set, parse_aggregate
 from diffdrive_pid.physics import check_plant, episode_runner
 from diffdrive_pid.tuning.backends import Backend
 from diffdrive_pid.tuning.cluster import add_cluster_arguments, check_cluster
-from diffdrive_pid.tuning.margins import python_control
 from diffdrive_pid.tuning.optimizers import ALGORITHMS, StopOptimization
 from diffdrive_pid.tuning.runs import (algorithm_settings, BACKENDS, default_output_dir,
                                        ITERATION_KEYS, prepare_run_dir, summary, TuningRun,
@@ -514,7 +513,6 @@ def run_tuning(node, options: dict[str, Any], algorithm: str, search, scenario, 
         print(f'tuner: {stopped.message} before the search started: nothing written',
               file=sys.stderr, flush=True)
         return stop.exit_status
-    python_control()  # now, not in the margins after a signal (2 s on a quiet machine)
     lateral = scenario.controller.lateral_gain  # k_lat when it is not searched
     recording = result = None
     try:

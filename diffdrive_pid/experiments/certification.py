@@ -110,11 +110,11 @@ def load_thresholds(path: str | os.PathLike | None) -> dict[str, float]:
 
 
 def disk_margin(loop) -> float:
-    """Return the balanced disk margin ``alpha`` of a discrete SISO open loop (0: unstable)."""
-    import control
+    """Return the balanced disk margin ``alpha`` of a ``DiscreteLoop`` (0: unstable)."""
+    import control  # python-control's disk margins; imported by certification only
     h = float(loop.dt)
     frequencies = np.logspace(-2, math.log10(0.999 * math.pi / h), DISK_GRID)
-    alpha, _, _ = control.disk_margins(loop, frequencies)
+    alpha, _, _ = control.disk_margins(control.tf(loop.num, loop.den, h), frequencies)
     return float(alpha)
 
 

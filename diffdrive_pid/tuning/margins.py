@@ -13,7 +13,7 @@
 # limitations under the License.
 
 """
-Stability margins of the two linearised, sampled PID loops, computed with python-control.
+Stability margins of the two linearised, sampled PID loops (numpy; python-control's method).
 
 Each loop is analysed on its own (loop-at-a-time): the cross-coupling between the loops is
 neglected (linearised, ``mc d theta_dot^2`` in the ``v`` equation gives
@@ -32,7 +32,9 @@ operating point at ``t = 0`` (``v0 = v_d(0)``)::
         J = I + 2 Iw L^2/R^2                      (b_th equals RobotParams.azimuth_gain)
 
 Each is discretised with a zero-order hold at the control period ``h = scenario.control_dt``
-(``control.sample_system``, ``'zoh'``). The controller is the core's discrete PID exactly::
+(the matrix exponential of the plant's state space, ``scipy.linalg.expm``, as
+``control.sample_system(..., 'zoh')`` computes it through scipy). The controller is the core's
+discrete PID exactly::
 
     C(z) = kp + ki h z/(z - 1) + kd (z - 1)/((Tf + h) z - Tf)
 
@@ -72,31 +74,35 @@ gives the largest ``k_lat v``, the most phase lag at the crossover: the worst ca
 for the phase and delay margins. A gains vector has 6 entries (``k_lat`` is then the
 scenario's ``controller.lateral_gain``) or 7 (``k_lat`` last).
 
-Margins (``control.stability_margins``): the gain margin as a ratio, chosen as python-control
-chooses it (the phase crossover whose margin is nearest 1 in log: above 1 the gain may grow by
-that factor, below 1 it is a lower margin); the phase margin in degrees at the gain crossover
-python-control picks (smallest ``|PM|``); the delay margin in seconds, ``PM (rad) / w_c``
-with ``PM`` taken in [0, 360), the smallest over all gain crossovers (with several it need not
-be the one of the reported PM; a loop that is not stable has 0); crossover frequencies in
-rad/s. The -180 deg crossing that the integrators put at ``w = 0`` is not a phase crossover
-here (``PHASE_CROSSOVER_FLOOR``). No crossover gives an infinite margin (and a nan
-frequency). ``stable`` means every
-pole of ``feedback(L, 1)`` has modulus below ``1 - STABILITY_TOLERANCE``: a pole on the unit
-circle (pure D on an integrating plant leaves one at ``z = 1``) is not stable.
+Margins (``control.stability_margins(L, method='poly')``'s method, in numpy: the crossings are
+the roots of two polynomials in ``z`` on the unit circle): the gain margin as a ratio, chosen
+as python-control chooses it (the phase crossover whose margin is nearest 1 in log: above 1 the
+gain may grow by that factor, below 1 it is a lower margin); the phase margin in degrees at the
+gain crossover python-control picks (smallest ``|PM|``); the delay margin in seconds, ``PM
+(rad) / w_c`` with ``PM`` taken in [0, 360), the smallest over all gain crossovers (with
+several it need not be the one of the reported PM; a loop that is not stable has 0); crossover
+frequencies in rad/s. The -180 deg crossing that the integrators put at ``w = 0`` is not a
+phase crossover here (``PHASE_CROSSOVER_FLOOR``). No crossover gives an infinite margin (and a
+nan frequency). ``stable`` means every pole of ``feedback(L, 1)`` has modulus below ``1 -
+STABILITY_TOLERANCE``: a pole on the unit circle (pure D on an integrating plant leaves one at
+``z = 1``) is not stable.
+
+Why not python-control itself: importing it costs about 1.8 s of CPU (scipy.signal,
+matplotlib), paid by every tuner and ``evaluate`` for margins that take milliseconds; the
+few numpy lines of its polynomial method are here instead, and tests hold them to
+python-control (``control.sample_system`` and ``control.stability_margins``, pinned in
+requirements.txt), which certification's disk margin still uses.
 """
 
 from __future__ import annotations
 
 from functools import lru_cache
 import math
-from typing import Any, Mapping, TYPE_CHECKING
+from typing import Any, Mapping, NamedTuple
 import warnings
 
 from diffdrive_pid.core.references import reference
 import numpy as np
-
-if TYPE_CHECKING:
-    import control
 
 LOOPS = ('velocity', 'azimuth')
 # A closed-loop pole counts as stable when its modulus is below 1 - STABILITY_TOLERANCE.
@@ -110,16 +116,39 @@ GAIN_COUNT = 6  # the PID pair's gains; a seventh entry is k_lat
 GAIN_COUNTS = (GAIN_COUNT, GAIN_COUNT + 1)
 
 
-def python_control():
-    """
-    Return python-control, imported on first use.
+class DiscreteLoop(NamedTuple):
+    """A discrete SISO transfer function ``num(z) / den(z)`` with sample time ``dt`` (s)."""
 
-    Its import takes about 2 s (scipy.signal, matplotlib.pyplot): a one-line error need not
-    wait for it, and a run that ends with margins imports it first (``cli/tuner.py``), so the
-    margins after a Ctrl-C do not wait for it either.
+    num: np.ndarray
+    den: np.ndarray
+    dt: float
+
+    def __call__(self, z) -> np.ndarray:
+        """Return the response at the complex points ``z`` (as python-control evaluates it)."""
+        z = np.atleast_1d(z).astype(complex, copy=False)
+        return np.polyval(self.num, z) / np.polyval(self.den, z)
+
+
+def _leading_zeros_removed(coefficients) -> np.ndarray:
+    """Return the coefficients without leading zeros (``[0.]`` for all zeros), as control.tf."""
+    coefficients = np.atleast_1d(np.asarray(coefficients, dtype=float))
+    nonzero = np.flatnonzero(coefficients)
+    return coefficients[nonzero[0]:] if nonzero.size else np.zeros(1)
+
+
+def discrete_loop(loop) -> DiscreteLoop:
     """
-    import control
-    return control
+    Return ``loop`` as a ``DiscreteLoop``: one already, or a SISO python-control system.
+
+    As ``control.tf`` makes it: the coefficients lose their leading zeros, and a zero
+    numerator has the denominator ``1``.
+    """
+    num, den = loop.num, loop.den
+    if not isinstance(loop, DiscreteLoop):  # python-control: num[output][input]
+        num, den = num[0][0], den[0][0]
+    num = _leading_zeros_removed(num)
+    den = np.ones(1) if not num.any() else _leading_zeros_removed(den)
+    return DiscreteLoop(num, den, float(loop.dt))
 
 
 @lru_cache(maxsize=256)
@@ -166,11 +195,28 @@ def lateral_gain_of(scenario, gains) -> float:
 @lru_cache(maxsize=256)
 def _zoh_polynomials(b: float, a: float, h: float,
                      integrators: int) -> tuple[np.ndarray, np.ndarray]:
-    """ZOH discretisation of ``b / (s^integrators (s + a))`` at ``h``: ``(num, den)`` in ``z``."""
-    control = python_control()
-    continuous = control.tf([b], [1.0, a] + [0.0] * integrators)
-    sampled = control.sample_system(continuous, h, method='zoh')
-    return (np.array(sampled.num[0][0], dtype=float), np.array(sampled.den[0][0], dtype=float))
+    """
+    ZOH discretisation of ``b / (s^integrators (s + a))`` at ``h``: ``(num, den)`` in ``z``.
+
+    The exact hold: ``expm`` of the controllable canonical form with its input, ``h`` long,
+    then ``den = det(zI - Ad)`` and ``num = det(zI - Ad + Bd C) - den`` (``D = 0``); what
+    ``control.sample_system(tf, h, 'zoh')`` gives through scipy.signal (a test holds them
+    equal), without importing it.
+    """
+    from scipy.linalg import expm  # here: scipy.linalg costs 0.2 s to import
+    continuous_den = np.array([1.0, a] + [0.0] * integrators)
+    states = continuous_den.size - 1
+    augmented = np.zeros((states + 1, states + 1))
+    augmented[0, :states] = -continuous_den[1:] * h  # companion matrix, first row
+    augmented[1:states, :states - 1] = np.eye(states - 1) * h
+    augmented[0, states] = h  # the input enters the first state
+    hold = expm(augmented)
+    state_matrix, input_matrix = hold[:states, :states], hold[:states, states]
+    output_matrix = np.zeros(states)
+    output_matrix[-1] = b  # y = b x_last: numerator b over the whole denominator
+    den = np.poly(state_matrix)
+    num = np.poly(state_matrix - np.outer(input_matrix, output_matrix)) - den
+    return _leading_zeros_removed(num), den
 
 
 def _plant_polynomials(b: float, a: float, h: float,
@@ -230,7 +276,7 @@ def pid_loop_polynomials(b: float, a: float, kp: float, ki: float, kd: float, h:
 
 
 def pid_loop(b: float, a: float, kp: float, ki: float, kd: float, h: float, tf: float = 0.0,
-             delay: int = 0, lateral: float = 0.0) -> control.TransferFunction:
+             delay: int = 0, lateral: float = 0.0) -> DiscreteLoop:
     """
     Open loop ``L(z) = C(z) z^-delay G(z)``: the discrete PID on the ZOH of ``b/(s (s+a))``.
 
@@ -239,36 +285,59 @@ def pid_loop(b: float, a: float, kp: float, ki: float, kd: float, h: float, tf: 
     (the azimuth loop with line of sight, module doc).
     """
     num, den = pid_loop_polynomials(b, a, kp, ki, kd, h, tf, delay, lateral)
-    return python_control().tf(num, den, h)
+    return discrete_loop(DiscreteLoop(num, den, h))
 
 
-def closed_loop_poles(loop: control.TransferFunction) -> np.ndarray:
+def closed_loop_poles(loop) -> np.ndarray:
     """Poles of ``feedback(loop, 1)``: the roots of ``den + num`` of the open loop."""
-    return np.roots(np.polyadd(loop.den[0][0], loop.num[0][0]))
+    loop = discrete_loop(loop)
+    return np.roots(np.polyadd(loop.den, loop.num))
 
 
-def crossover_margins(loop: control.TransferFunction) -> tuple[np.ndarray, ...]:
+def _unit_circle_crossings(difference: np.ndarray, degree: int,
+                           dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """
+    Return the roots ``z`` of ``difference`` on the upper unit circle and their ``w`` (rad/s).
+
+    A root counts when ``||z| - 1| < eps ** (1 / degree)`` (``degree`` the length of the
+    longer product polynomial), with ``0 <= arg z < pi``: python-control's ``_z_filter``.
+    """
+    z = np.roots(difference)
+    z = z[np.abs(np.abs(z) - 1.0) < np.finfo(float).eps ** (1.0 / degree)]
+    angle = np.angle(z)
+    upper = (angle >= 0.0) & (angle < math.pi)
+    return z[upper], angle[upper] / dt
+
+
+def crossover_margins(loop) -> tuple[np.ndarray, ...]:
     """
     Return every gain margin, phase margin and their crossovers of a discrete open loop.
 
     What ``control.stability_margins(loop, returnall=True, method='poly')`` returns, less the
-    stability margin: that function always also minimises ``|1 + L|`` with scipy (about two
-    thirds of its time), which no caller here uses, and a tuner asks for thousands of loops.
-    So this calls the python-control routines it is made of, for the two crossings alone
-    (python-control 0.10's ``margins`` module, pinned in requirements.txt), with the same
-    selection and formulas after them; another python-control falls back to the whole call.
+    stability margin (which that function finds with scipy's minimiser; no caller here uses
+    it), computed as that function computes it: with ``p`` and ``q`` the degrees of ``num``
+    and ``den``, the phase crossings solve ``num(z) den(1/z) z^q = num(1/z) den(z) z^p``
+    (``L(z) = L(1/z)``: ``L`` real) and the gain crossings ``num(z) num(1/z) z^p = den(z)
+    den(1/z) z^q`` (``|L| = 1``), both on the unit circle; only the crossings of the negative
+    real axis are phase crossovers. ``loop`` is a ``DiscreteLoop`` or a python-control system.
     A test holds the two to the same numbers.
     """
-    margins = python_control().margins
-    try:
-        zargs = margins._poly_z_invz(loop)
-        z_phase, w_phase = margins._poly_z_real_crossing(*zargs, epsw=0.0)
-        z_gain, w_gain = margins._poly_z_mag1_crossing(*zargs, epsw=0.0)
-    except AttributeError:  # not python-control 0.10: its public function, whole
-        gms, pms, _, w_phase, w_gain, _ = python_control().stability_margins(
-            loop, returnall=True, method='poly')
-        return (np.asarray(gms, dtype=float), np.asarray(pms, dtype=float),
-                np.asarray(w_phase, dtype=float), np.asarray(w_gain, dtype=float))
+    loop = discrete_loop(loop)
+    num, den, dt = loop.num, loop.den, loop.dt
+    excess = len(num) - len(den)  # p - q <= 0: proper
+    if excess > 0:
+        raise ValueError('not a proper transfer function: the numerator is of higher degree')
+    shift = [1.0] + [0.0] * (-excess)  # z^(q - p)
+    real_left = np.polymul(num, den[::-1])
+    real_right = np.polymul(np.polymul(num[::-1], den), shift)
+    z_phase, w_phase = _unit_circle_crossings(np.polysub(real_left, real_right),
+                                              len(real_right), dt)
+    magnitude_left = np.polymul(np.polymul(num, num[::-1]), shift)
+    magnitude_right = np.polymul(den, den[::-1])
+    z_gain, w_gain = _unit_circle_crossings(np.polysub(magnitude_left, magnitude_right),
+                                            len(magnitude_right), dt)
+    keep = w_gain > 0.0
+    z_gain, w_gain = z_gain[keep], w_gain[keep]
     phase_response = loop(z_phase)
     negative = phase_response <= 0.0  # only the crossings of the negative real axis
     w_phase, phase_response = w_phase[negative], phase_response[negative]
@@ -284,8 +353,7 @@ def crossover_margins(loop: control.TransferFunction) -> tuple[np.ndarray, ...]:
             np.asarray(w_phase, dtype=float), np.asarray(w_gain, dtype=float))
 
 
-def margins_of(loop: control.TransferFunction,
-               characteristic: np.ndarray | None = None) -> dict[str, Any]:
+def margins_of(loop, characteristic: np.ndarray | None = None) -> dict[str, Any]:
     """
     Margins of a discrete SISO open loop with unit negative feedback (see the module doc).
 
@@ -293,9 +361,11 @@ def margins_of(loop: control.TransferFunction,
     (gain crossover), ``phase_crossover_rad_s``, ``stable`` and ``max_pole_modulus`` (the
     largest closed-loop pole modulus: below 1 is stable, a continuous measure for a tuner).
     ``characteristic`` (the closed loop's denominator ``den + num``) overrides the one taken
-    from ``loop``, which python-control reduces to ``1`` when ``loop`` is 0 (all gains 0).
+    from ``loop``, which reduces to ``1`` when ``loop`` is 0 (all gains 0). ``loop`` is a
+    ``DiscreteLoop`` or a python-control system.
     """
-    h = float(loop.dt)
+    loop = discrete_loop(loop)
+    h = loop.dt
     with warnings.catch_warnings():  # |L| = inf at a crossing on z = 1 is expected
         warnings.simplefilter('ignore', RuntimeWarning)
         gms, pms, w_phase, w_gain = crossover_margins(loop)
@@ -409,7 +479,7 @@ def single_loop_margins(b: float, a: float, kp: float, ki: float, kd: float, h: 
     Callers must not change the returned dict (``loop_margins`` copies it).
     """
     num, den = pid_loop_polynomials(b, a, kp, ki, kd, h, tf=tf, delay=delay, lateral=lateral)
-    record = margins_of(python_control().tf(num, den, h), characteristic=np.polyadd(den, num))
+    record = margins_of(DiscreteLoop(num, den, h), characteristic=np.polyadd(den, num))
     record['plant_gain'] = b
     record['plant_pole'] = a
     record['lateral_crossover_rad_s'] = float(lateral)

@@ -63,7 +63,7 @@ def margin_deficit(scenarios: Sequence[Scenario], gains: Sequence[float],
 
     An unstable loop gives ``2 + (pole modulus - 1)``, above any stable shortfall (each
     margin's relative shortfall is at most 1). The pole test (numpy) runs first, so
-    python-control's margin search runs only for stable loops.
+    the margin search runs only for stable loops.
     """
     deficit = 0.0
     for scenario in scenarios:

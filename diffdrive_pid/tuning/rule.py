@@ -24,7 +24,7 @@ poles at ``-w`` (a critically damped triple pole, bandwidth ``w``)::
 
 and picks, per loop, the largest ``w`` on a geometric grid for which the loop *as deployed*
 (the core's discrete PID at the control period, the derivative filter and the sensing delay,
-``core.margins.single_loop_margins`` with python-control) is stable with at least
+``tuning.margins.single_loop_margins``) is stable with at least
 ``min_phase_margin`` degrees of phase margin and ``min_delay_margin`` seconds of delay margin
 on every given scenario, and every gain lies within ``[lower, upper]``. The continuous
 placement is only the family of gains; the margins of the sampled loop decide how fast.
