@@ -38,7 +38,7 @@ setup(
     # what the executables import; rclpy and the message packages come from ROS 2 (package.xml)
     # or the PyPI wheels (requirements.txt), which pip cannot name portably
     install_requires=['setuptools', 'numpy', 'numba', 'llvmlite', 'pyyaml', 'mcap', 'rosbags',
-                      'matplotlib', 'scipy', 'control', 'cma', 'pymoo'],
+                      'matplotlib', 'scipy', 'control', 'cma', 'pymoo', 'markdown-it-py'],
     extras_require={'mujoco': ['mujoco'], 'ray': ['ray'], 'all': ['mujoco', 'ray']},
     zip_safe=True,
     maintainer='diffdrive_pid maintainers',

@@ -28,7 +28,7 @@ PACKAGE_ROOT = Path(__file__).resolve().parents[1]
 ROS = {'rclpy', 'builtin_interfaces', 'diagnostic_msgs', 'geometry_msgs', 'nav_msgs',
        'rosgraph_msgs', 'sensor_msgs', 'std_msgs', 'std_srvs', 'rcl_interfaces',
        'ament_index_python'}
-DISTRIBUTION = {'yaml': 'pyyaml'}
+DISTRIBUTION = {'yaml': 'pyyaml', 'markdown_it': 'markdown-it-py'}
 
 
 def setup_arguments() -> dict:

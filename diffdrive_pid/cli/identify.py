@@ -27,7 +27,7 @@ parameters and compared. A parameter the recording does not determine is refused
 with the reason (exit 2), never fitted. Writes into DIR (default runs/<date-time>-identify):
 ``identified.yaml`` (a config for every executable), ``identified_set.yaml`` (a scenario set
 over the confidence intervals: ``tuner --scenarios DIR/identified_set.yaml``),
-``identification.json``, ``report.md`` and ``fit.png``.
+``identification.json``, ``report.md`` (and its page ``report.html``) and ``fit.png``.
 
 What a recording determines (measured on a MuJoCo robot unlike the base, README): an
 ``excite`` run gives all of m, I, c and mc d within 2.5 %; a tracking run on the sine (its

@@ -49,6 +49,7 @@ from typing import Any, Sequence
 from diffdrive_pid.core.errors import UsageError
 from diffdrive_pid.core.files import write_files_atomic
 from diffdrive_pid.core.scenario import read_yaml
+from diffdrive_pid.experiments.html_page import markdown_page
 import numpy as np
 
 DEFAULT_SET = 'robust_default'
@@ -331,13 +332,15 @@ def certificate_markdown(certificate: dict) -> str:
 
 
 def certificate_files(certificate: dict) -> dict[str, str]:
-    """Return ``{'certificate.json': ..., 'certificate.md': ...}``."""
+    """Return ``{'certificate.json': ..., 'certificate.md': ..., 'certificate.html': ...}``."""
+    markdown = certificate_markdown(certificate)
     return {'certificate.json': json.dumps(certificate, indent=2, allow_nan=False) + '\n',
-            'certificate.md': certificate_markdown(certificate)}
+            'certificate.md': markdown,
+            'certificate.html': markdown_page(markdown, Path(), 'certificate')}  # no figures
 
 
 def write_certificate(folder: str | os.PathLike, certificate: dict) -> list[Path]:
-    """Write ``certificate.json`` and ``certificate.md`` into ``folder`` (both or neither)."""
+    """Write ``certificate.json``, ``.md`` and ``.html`` into ``folder`` (all or none)."""
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     files = {folder / name: text for name, text in certificate_files(certificate).items()}

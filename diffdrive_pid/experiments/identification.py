@@ -21,7 +21,7 @@ every second (the wheel speeds, and the poses where ``/odom`` was recorded), so 
 says how much the fit explains that it has not seen. The outputs: ``identified.yaml`` (the
 base scenario with the fitted ``robot.*``, ``robot.I`` given directly), ``identified_set.yaml``
 (a scenario set whose ranges are the confidence intervals), ``identification.json``,
-``report.md`` and ``fit.png``.
+``report.md``, its page ``report.html`` (``experiments.html_page``) and ``fit.png``.
 """
 
 from __future__ import annotations
@@ -39,6 +39,7 @@ from diffdrive_pid.core.identify import (Fit, fit, IdentificationError, paramete
                                          with_parameters)
 from diffdrive_pid.core.parameters import RobotParams
 from diffdrive_pid.core.scenario_set import flatten
+from diffdrive_pid.experiments.html_page import markdown_page
 import numpy as np
 import yaml
 
@@ -201,6 +202,8 @@ def write_identification(identification: Identification, output: str | os.PathLi
         'report.md': report_markdown(identification, source),
         'fit.png': fit_figure(identification),
     }
+    files['report.html'] = markdown_page(files['report.md'], output, 'report',
+                                         {'fit.png': files['fit.png']})
     paths = {name: output / name for name in files}
     write_files_atomic({paths[name]: content for name, content in files.items()})
     return paths

@@ -20,8 +20,9 @@ evaluates the published gains under both presets; it also tunes ABC on the ``rea
 preset and scores both sets of gains on perturbed plants (the robustness table, with each
 episode's cross-track RMS and outcome; a set's held-out sample is summarised by its outcome
 counts);
-``write_report`` turns that into ``report.md`` with figures. Every number in the report is
-computed here.
+``write_report`` turns that into ``report.md`` with figures, and the same as one self-contained
+page, ``report.html`` (``experiments.html_page``). Every number in the report is computed
+here.
 """
 
 from __future__ import annotations
@@ -260,8 +261,9 @@ def _cost(value: float) -> str:
 
 
 def write_report(experiment: Experiment, output: Path) -> Path:
-    """Write ``report.md`` and its figures into ``output``; return the report's path."""
-    from diffdrive_pid.core.files import write_atomic
+    """Write ``report.md``, its HTML page and figures into ``output``; return the report."""
+    from diffdrive_pid.core.files import write_files_atomic
+    from diffdrive_pid.experiments.html_page import report_files
     output.mkdir(parents=True, exist_ok=True)
     tables = read_yaml(config_dir() / 'paper_tables.yaml')
     lines = ["# The paper's experiment, reproduced", '',
@@ -300,7 +302,7 @@ def write_report(experiment: Experiment, output: Path) -> Path:
     lines += interpretation_notes(load_scenario(experiment.preset), algorithm_settings('ga'),
                                   algorithm_settings('abc'))
     path = output / 'report.md'
-    write_atomic(path, '\n'.join(lines) + '\n')
+    write_files_atomic(report_files(path, '\n'.join(lines) + '\n'))
     return path
 
 

@@ -29,10 +29,10 @@ on the same path; for a set, its own held-out sample): the count of each outcome
 set with ``bounds.lateral_gain`` searches ``k_lat`` too (seven gains). The rule of
 ``core.rule`` is scored beside them as the no-search baseline.
 
-``write_study_report`` writes ``report.md`` (tables, the Friedman test with Holm-corrected
-pairwise Wilcoxon signed-rank tests of ``seed_statistics``, the ranking it finds),
-``convergence_<problem>.png`` (median and quartiles over the seeds) and ``study.json`` (every
-run), each atomically.
+``write_study_report`` writes ``report.md`` and its page ``report.html`` (tables, the Friedman
+test with Holm-corrected pairwise Wilcoxon signed-rank tests of ``seed_statistics``, the ranking
+it finds), ``convergence_<problem>.png`` (median and quartiles over the seeds) and
+``study.json`` (every run), each atomically.
 """
 
 from __future__ import annotations
@@ -542,9 +542,10 @@ def where_run(study: Study) -> str:
 
 
 def write_study_report(study: Study, output: Path, command: str = '') -> Path:
-    """Write ``report.md``, the convergence figures and ``study.json``; return the report."""
-    from diffdrive_pid.core.files import write_atomic, write_json_atomic
+    """Write ``report.md`` and ``.html``, the figures and ``study.json``; return the report."""
+    from diffdrive_pid.core.files import write_files_atomic, write_json_atomic
     from diffdrive_pid.experiments import plots
+    from diffdrive_pid.experiments.html_page import report_files
     output.mkdir(parents=True, exist_ok=True)
     names = ', '.join(_name(a) for a in study.algorithms)
     what = (f'the robust cost ({study.aggregate}) of the scenario set `{study.problems[0]}`'
@@ -610,7 +611,7 @@ def write_study_report(study: Study, output: Path, command: str = '') -> Path:
         lines.append('')
     path = output / 'report.md'
     write_json_atomic(output / 'study.json', study_json(study))
-    write_atomic(path, '\n'.join(lines) + '\n')
+    write_files_atomic(report_files(path, '\n'.join(lines) + '\n'))
     return path
 
 

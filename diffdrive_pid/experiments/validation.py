@@ -24,7 +24,8 @@ robust-tuned gains, the rule's with and without its ``k_lat``, and the robust-tu
 the other ``k_lat``; the default preset and the scenario set's nominal scenarios; both
 paths): MSE, the MuJoCo/model MSE ratio, cross-track RMS, outcome, peak torque, margins. So
 the report shows what wheel creep does with and without lateral feedback.
-``write_validation`` writes ``report.md``, ``validation.json`` and the figures.
+``write_validation`` writes ``report.md``, its page ``report.html``, ``validation.json`` and the
+figures.
 """
 
 from __future__ import annotations
@@ -342,8 +343,9 @@ def _figures(validation: Validation, output: Path) -> list[str]:
 
 
 def write_validation(validation: Validation, output: Path) -> Path:
-    """Write ``report.md``, ``validation.json`` and the figures into ``output``."""
-    from diffdrive_pid.core.files import write_atomic, write_json_atomic
+    """Write ``report.md`` and ``.html``, ``validation.json`` and the figures into ``output``."""
+    from diffdrive_pid.core.files import write_files_atomic, write_json_atomic
+    from diffdrive_pid.experiments.html_page import report_files
     from diffdrive_pid.experiments.plots import error_figure
     output.mkdir(parents=True, exist_ok=True)
     lines = ['# The core model against MuJoCo', '',
@@ -375,5 +377,5 @@ def write_validation(validation: Validation, output: Path) -> Path:
     lines += _figures(validation, output)
     write_json_atomic(output / 'validation.json', validation.to_json())
     path = output / 'report.md'
-    write_atomic(path, '\n'.join(lines) + '\n')
+    write_files_atomic(report_files(path, '\n'.join(lines) + '\n'))
     return path

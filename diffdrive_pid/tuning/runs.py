@@ -49,7 +49,7 @@ import yaml
 
 BACKENDS = ('model', 'graph')
 RUN_FILES = ('gains.yaml', 'gains.uncertified.yaml', 'summary.json', 'run.mcap',
-             'certificate.json', 'certificate.md')  # what a run writes into its folder
+             'certificate.json', 'certificate.md', 'certificate.html')  # a run's files
 # The setting that --iterations and --population set, per algorithm (none: not applicable).
 ITERATION_KEYS = {'ga': 'generations', 'abc': 'cycles'}
 POPULATION_KEYS = {'ga': 'population', 'abc': 'colony_size', 'cmaes': 'popsize',
