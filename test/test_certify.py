@@ -73,6 +73,8 @@ def test_robust_gains_pass_with_every_number_in_the_certificate(small_set, tmp_p
     report = (tmp_path / 'certificate.md').read_text()
     assert report.startswith('# Certificate: PASS') and '| holdout_tracked | 1 | 1 | pass |' \
         in report
+    page = (tmp_path / 'certificate.html').read_text()
+    assert '<h1>Certificate: PASS</h1>' in page and '<td>holdout_tracked</td>' in page
 
 
 def test_gains_past_their_margins_fail_one_line_per_check(small_set, tmp_path):
@@ -137,6 +139,7 @@ def test_the_tuner_never_writes_failed_gains_as_gains_yaml(tmp_path):
     assert summary['certificate']['verdict'] == 'fail'
     assert summary['gains_file'] == 'gains.uncertified.yaml'
     assert json.loads((out / 'certificate.json').read_text())['verdict'] == 'fail'
+    assert '<h1>Certificate: FAIL</h1>' in (out / 'certificate.html').read_text()
     assert 'not certified: ' in result.stderr and 'certificate: fail' in result.stdout
 
 

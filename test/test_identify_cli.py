@@ -19,6 +19,7 @@ import os
 import subprocess
 import sys
 
+from chromium_page import assert_renders, CHROMIUM, self_contained_figures, SKIP_REASON
 from diffdrive_pid.core.excitation import ExcitationRun, ExcitationSettings
 from diffdrive_pid.core.scenario import load_scenario
 from diffdrive_pid.core.scenario_set import load_scenario_set
@@ -72,6 +73,14 @@ def test_identify_writes_a_config_a_set_and_a_report(model_run, tmp_path):
     assert load_scenario_set(out / 'identified_set.yaml').training
     assert (out / 'fit.png').read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
     assert 'Held out' in (out / 'report.md').read_text()
+    assert self_contained_figures(out / 'report.html') == [(out / 'fit.png').read_bytes()]
+
+
+@pytest.mark.skipif(CHROMIUM is None, reason=SKIP_REASON)
+def test_the_report_page_renders_in_chromium(model_run, tmp_path):
+    out = tmp_path / 'id'
+    assert run('identify', str(model_run), '-o', str(out)).returncode == 0
+    assert_renders(out / 'report.html', tmp_path / 'screenshot.png', 1)
 
 
 def test_mujoco_robot_unlike_the_base_is_identified_within_ten_percent(tmp_path):

@@ -15,9 +15,11 @@
 """``validate``: the model against MuJoCo, open and closed loop, written as a report."""
 
 import json
+import re
 import subprocess
 import sys
 
+from chromium_page import assert_renders, CHROMIUM, self_contained_figures, SKIP_REASON
 from diffdrive_pid.core.metrics import OUTCOMES
 from diffdrive_pid.core.scenario import load_scenario
 from diffdrive_pid.core.scenario_set import load_scenario_set
@@ -73,6 +75,21 @@ def test_the_report_holds_what_the_code_computes(validation):
            and r['scenario'] == 'robust_default nominal' and r['path'] == 'sine'][0]
     assert row['mujoco']['mse'] == pytest.approx(mujoco['mse'], rel=1e-12)
     assert f'{row["mujoco"]["mse"]:.3e}' in report
+
+
+def test_the_report_page_is_self_contained(validation):
+    output, _ = validation
+    links = re.findall(r'!\[[^\]]*\]\(([^)]+)\)', (output / 'report.md').read_text())
+    assert len(links) >= 3
+    figures = [(output / link).read_bytes() for link in links]
+    assert self_contained_figures(output / 'report.html') == figures
+
+
+@pytest.mark.skipif(CHROMIUM is None, reason=SKIP_REASON)
+def test_the_report_page_renders_in_chromium(validation):
+    output, _ = validation
+    figures = len(re.findall(r'!\[', (output / 'report.md').read_text()))
+    assert_renders(output / 'report.html', output / 'screenshot.png', figures)
 
 
 def test_both_mujoco_variants_run_every_gain_set_with_and_without_k_lat(validation):

@@ -26,8 +26,9 @@ phase >= 30 deg, delay >= 1 sample beyond the modelled delay, 100 % tracked and 
 fraction <= 0.25 (gain and disk margins reported; ``--thresholds`` YAML sets any of
 min_phase_margin_deg, min_delay_margin_samples, min_gain_margin_db, min_disk_margin,
 min_tracked_fraction, max_saturated_fraction). The set defaults to ``robust_default``.
-Writes ``certificate.json`` and ``certificate.md`` into DIR (default: beside GAINS_FILE),
-with every number, the code version, the set's hash and its held-out seed.
+Writes ``certificate.json``, ``certificate.md`` and the same as a self-contained page,
+``certificate.html``, into DIR (default: beside GAINS_FILE), with every number, the code
+version, the set's hash and its held-out seed.
 
 Exit status: 0 every check passed; 1 a check failed (each failed check on its own line);
 2 bad input.
@@ -60,7 +61,8 @@ def build_parser() -> ArgumentParser:
                         help='mujoco: also re-run the held-out sample on MuJoCo')
     parser.add_argument('--thresholds', metavar='FILE', help='YAML of thresholds to change')
     parser.add_argument('-o', '--output', metavar='DIR',
-                        help='where certificate.json and .md go (default: beside the gains)')
+                        help='where certificate.json, .md and .html go (default: beside the '
+                             'gains)')
     parser.add_argument('--json', action='store_true', help='print the certificate as JSON')
     return parser
 

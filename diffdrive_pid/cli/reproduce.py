@@ -13,7 +13,7 @@
 # limitations under the License.
 
 """
-``reproduce``: the paper's experiment end to end, or the optimizer study, as ``report.md``.
+``reproduce``: the paper's experiment end to end, or the optimizer study, as a report.
 
     reproduce [--seeds N] [--preset NAME] [--scenarios SET.yaml] [--output DIR]
     reproduce --algorithms ga,abc,cmaes,de,pso,random [--seeds N] [--evaluations N]
@@ -31,7 +31,8 @@ or, with ``--cluster ray``, as one Ray task per (algorithm, path, seed) run on a
 instance or the cluster at ``--ray-address`` (the same runs bit for bit);
 the report has the cost quartiles, the anytime table, convergence figures, a Friedman test
 with Holm-corrected pairwise Wilcoxon tests, the ranking, and the best gains on perturbed and
-held-out scenarios.
+held-out scenarios. Either report is ``report.md`` with its figures and the same as one
+self-contained page, ``report.html``.
 """
 
 from __future__ import annotations

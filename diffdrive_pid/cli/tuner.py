@@ -61,7 +61,7 @@ and their bounds; the best record with its ``outcome``) and, with
 ``runs/<date-time>-<algo>-<shape>-seed<N>``). A folder that already holds a run's files is
 refused unless ``--overwrite``, which removes them before the run starts.
 ``--certify`` certifies the best gains at the end (``certify``'s checks on the run's set, or
-``robust_default``, on the run's plant; ``certificate.json`` and ``certificate.md``): gains
+``robust_default``, on the run's plant; ``certificate.json``, ``.md`` and ``.html``): gains
 that fail, or of an interrupted run, are written as ``gains.uncertified.yaml`` with the
 failed checks in its header, never as ``gains.yaml``. ``--backend graph --safe --safe-start
 FILE`` tunes safely on the live graph instead of searching (``cli/safe_tuning.py``).

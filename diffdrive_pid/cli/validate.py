@@ -23,8 +23,9 @@ gains and the rule's (with its lateral gain k_lat and with k_lat 0) on the model
 MuJoCo in two variants, stiff contact and MuJoCo's default soft contact (plant.contact): the
 model's torques replayed open loop on MuJoCo (position and heading difference), and each
 gain vector closed loop (MSE, MuJoCo/model ratio, cross-track RMS, outcome, peak torque,
-margins) on the default preset and on the set's nominal scenarios. Writes ``report.md``,
-``validation.json`` and figures into the output folder (default ``runs/<date-time>-validate``).
+margins) on the default preset and on the set's nominal scenarios. Writes ``report.md`` (and
+the same as one self-contained page, ``report.html``), ``validation.json`` and figures into the
+output folder (default ``runs/<date-time>-validate``).
 """
 
 from __future__ import annotations
