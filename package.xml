@@ -26,6 +26,7 @@
   <exec_depend>python3-numba</exec_depend>
   <exec_depend>python3-llvmlite</exec_depend>
   <exec_depend>python3-mcap-pip</exec_depend>
+  <exec_depend>python3-markdown-it</exec_depend>
   <exec_depend>python3-rosbags-pip</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-scipy</exec_depend>

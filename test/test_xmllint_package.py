@@ -44,6 +44,7 @@ ROSDEP_KEYS = {
     'pymoo': 'python3-pymoo-pip',
     'mujoco': 'python3-mujoco-pip',
     'ray': 'python3-ray-pip',
+    'markdown_it': 'python3-markdown-it',
 }
 ROS_MODULES = ('rclpy', 'ament_index_python', 'ament_flake8', 'ament_pep257', 'builtin_interfaces',
                'rcl_interfaces', 'rosgraph_msgs', 'std_srvs')
