@@ -20,19 +20,24 @@ that no later process (the main job, the tests, a user's first ``tuner``) compil
 every kernel from the cache (``core.numba_cache``). The kernels are compiled by running each
 public entry point once on the default scenario, as a user would, in every variant that has a
 kernel of its own (serial and threaded, with and without traces, the vectorised kernel, the
-Python plant loop, the metrics of sampled traces, the batch model). Running it again with a
-warm cache loads and returns in a few seconds.
+Python plant loop, the metrics of sampled traces, the batch model). The two groups of kernels
+compile in two processes (numba compiles on one core; the vectorised kernel is most of the
+time). Running it again with a warm cache loads and returns in a few seconds.
 """
 
 from __future__ import annotations
 
+from concurrent.futures import ProcessPoolExecutor
 import time
 
 import numpy as np
 
 
-def compile_kernels() -> list[str]:
-    """Run every kernel of the core once; return the names of the entry points run."""
+GROUPS = ('vectorised', 'episode')  # compiled in two processes: the first is most of the time
+
+
+def compile_kernels(group: str) -> list[str]:
+    """Run every kernel of one group once; return the names of the entry points run."""
     from diffdrive_pid.core.control import PidPair
     from diffdrive_pid.core.episode import EpisodeRunner, PARALLEL_THRESHOLD
     from diffdrive_pid.core.fast_episode import FastRunner
@@ -41,35 +46,40 @@ def compile_kernels() -> list[str]:
     from diffdrive_pid.core.plant import ModelPlant, PlantEpisodeRunner
     from diffdrive_pid.core.scenario import load_scenario
 
+    if group not in GROUPS:
+        raise ValueError(f'unknown kernel group {group!r}: one of {", ".join(GROUPS)}')
     scenario = load_scenario()
     gains = np.array([[5.0, 1.0, 0.5, 5.0, 1.0, 0.1]])
     many = np.repeat(gains, PARALLEL_THRESHOLD, axis=0)
+    if group == 'vectorised':
+        FastRunner([scenario]).run(many, parallel=True)
+        FastRunner([scenario]).run(gains, parallel=False)
+        return ['FastRunner (threaded)', 'FastRunner (serial)']
     runner = EpisodeRunner(scenario)
     batch = runner.run(gains, traces=True, parallel=False)
     runner.run(many, parallel=True)
-    FastRunner([scenario]).run(many, parallel=True)
-    FastRunner([scenario]).run(gains, parallel=False)
     PlantEpisodeRunner(scenario, ModelPlant).run(gains)
+    pair = PidPair(gains[0], h=scenario.control_dt, controller=scenario.controller)
+    pair.step(*pair.controller_errors(0.0, 0.0, 0.0, 0.1, 0.1, 0.1))
+    pair.errors(0.0, 0.0, 0.0, 0.1, 0.1, 0.1)
     traces = {key: trace[0] for key, trace in batch.traces.items()}
     torques = np.column_stack([traces['tau_right'], traces['tau_left']])
     metrics_from_traces(traces['e_x'], traces['e_y'], traces['e_theta'], traces['theta'],
                         scenario.sampling.dt, scenario.trajectory.t_end,
                         distance_error=traces['e_d'], torques=torques)
-    pair = PidPair(gains[0], h=scenario.control_dt, controller=scenario.controller)
-    pair.step(*pair.controller_errors(0.0, 0.0, 0.0, 0.1, 0.1, 0.1))
-    pair.errors(0.0, 0.0, 0.0, 0.1, 0.1, 0.1)
     states, no_torques = np.zeros((2, 5)), np.zeros((2, 2))
     derivative_batch(states, no_torques, scenario.robot.packed())
     rk4_step_batch(states, no_torques, scenario.robot.packed(), scenario.control_dt)
-    return ['EpisodeRunner (serial, traces; threaded)', 'FastRunner (threaded; serial)',
-            'PlantEpisodeRunner', 'metrics_from_traces', 'PidPair (the controller node)',
+    return ['EpisodeRunner (serial, traces)', 'EpisodeRunner (threaded)', 'PlantEpisodeRunner',
+            'PidPair (the controller node)', 'metrics_from_traces',
             'derivative_batch, rk4_step_batch']
 
 
 def main() -> None:
-    """Compile (or load) the kernels and say how long it took."""
+    """Compile (or load) both groups of kernels, in two processes; say how long it took."""
     start = time.monotonic()
-    names = compile_kernels()
+    with ProcessPoolExecutor(max_workers=len(GROUPS)) as pool:
+        names = [name for names in pool.map(compile_kernels, GROUPS) for name in names]
     print(f'numba kernels ready ({len(names)} entry points) in {time.monotonic() - start:.1f} s')
 
 
