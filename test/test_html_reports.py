@@ -15,8 +15,9 @@
 """
 Every report also as one self-contained HTML page, checked in headless Chromium.
 
-``reproduce``, the study and ``certify`` run here with their smallest settings; ``validate``'s
-and ``identify``'s pages are checked beside their own runs (test_validate, test_identify_cli).
+The study and ``certify`` run here with their smallest settings; the pages of ``reproduce``,
+``validate`` and ``identify`` are checked beside their own runs (test_reproduce, test_validate,
+test_identify_cli).
 """
 
 import base64
@@ -39,7 +40,6 @@ ROBUST = {'velocity': {'kp': 7.6233, 'ki': 4.664, 'kd': 0.9659},  # as in test_c
           'azimuth': {'kp': 1.7419, 'ki': 7.9316, 'kd': 0.18171}, 'lateral_gain': 0.24693}
 # each report: the command (OUT: its folder) and the Markdown it writes
 REPORTS = {
-    'reproduce': (['reproduce', '--seeds', '1', '--output', 'OUT'], 'report.md'),
     'study': (['reproduce', '--algorithms', 'ga,random', '--seeds', '2', '--evaluations', '30',
                '--workers', '1', '--output', 'OUT'], 'report.md'),
     'certify': (['certify', 'OUT/gains.yaml', '--scenarios', str(SMALL_SET), '-o', 'OUT'],

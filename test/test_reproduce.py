@@ -20,7 +20,9 @@ import re
 import subprocess
 import sys
 
+from chromium_page import assert_renders, CHROMIUM, self_contained_figures, SKIP_REASON
 from diffdrive_pid.core.episode import EpisodeRunner
+from diffdrive_pid.experiments.html_page import report_files
 from diffdrive_pid.core.scenario import load_scenario
 from diffdrive_pid.tuning.problem import TrackingProblem
 from diffdrive_pid.tuning.runs import algorithm_settings, TuningRun
@@ -46,6 +48,24 @@ def test_figures_linked_and_non_empty(report):
     for link in links:
         data = (out / link).read_bytes()
         assert data.startswith(b'\x89PNG') and len(data) > 10_000
+
+
+def test_the_report_page_is_self_contained_and_made_from_the_markdown(report):
+    out, text = report
+    links = re.findall(r'!\[[^\]]*\]\(([^)]+)\)', text)
+    assert self_contained_figures(out / 'report.html') == [(out / link).read_bytes()
+                                                           for link in links]
+    assert (out / 'report.html').read_text() == report_files(out / 'report.md',
+                                                             text)[out / 'report.html']
+    assert not [p.name for p in out.iterdir() if p.name.startswith('.')]  # no temps
+
+
+@pytest.mark.skipif(CHROMIUM is None, reason=SKIP_REASON)
+def test_the_report_page_renders_in_chromium(report):
+    out, text = report
+    check = assert_renders(out / 'report.html', out / 'screenshot.png',
+                           len(re.findall(r'!\[[^\]]*\]\(', text)))
+    assert all(i['src'].startswith('data:image/png;base64,') for i in check.images)
 
 
 def test_numbers_are_the_runs(report):
