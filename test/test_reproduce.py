@@ -22,8 +22,8 @@ import sys
 
 from chromium_page import assert_renders, CHROMIUM, self_contained_figures, SKIP_REASON
 from diffdrive_pid.core.episode import EpisodeRunner
-from diffdrive_pid.experiments.html_page import report_files
 from diffdrive_pid.core.scenario import load_scenario
+from diffdrive_pid.experiments.html_page import report_files
 from diffdrive_pid.tuning.problem import TrackingProblem
 from diffdrive_pid.tuning.runs import algorithm_settings, TuningRun
 import pytest
