@@ -28,6 +28,10 @@ acts on ``e_d`` and gives ``u_v``; loop 2 (``kp2, ki2, kd2``) on ``e_theta`` and
 ``torque_limit`` (0: none). Anti-windup (control_toolbox's names and rules, MODEL.md):
 ``conditional_integration`` keeps ``I_{k-1}`` when the loop is saturated and ``e u > 0``;
 ``back_calculation`` adds ``h (u_sat - u) / (ki Tt)`` to the integral for the next sample.
+``pid_pair_detail`` is this step with each loop's state (``LOOP_STATE_LABELS``: error, the terms
+``P = kp e``, ``I = ki I_k``, ``D = D_k``, ``u = P + I + D``, the applied share of the clamped
+torques and a saturated flag), for the controller node's PID state topics; the kernels call
+``pid_pair_update``, the same step without the terms.
 
 Converging to the path (MODEL.md): the cross-track error ``n = -e_x sin theta_d + e_y cos
 theta_d`` (positive when the path lies to the robot's left); with the lateral gain ``k_lat`` >
@@ -59,6 +63,8 @@ GAIN_NAMES = ('kp1', 'ki1', 'kd1', 'kp2', 'ki2', 'kd2')  # the PID pair's
 LATERAL_GAIN_NAME = 'k_lat'  # the seventh gain: controller.lateral_gain
 ALL_GAIN_NAMES = GAIN_NAMES + (LATERAL_GAIN_NAME,)
 ERROR_LABELS = ('ex', 'ey', 'etheta', 'ed')
+# One loop's state for one sample, in the order of ``pid_pair_detail``'s per-loop tuples.
+LOOP_STATE_LABELS = ('error', 'p', 'i', 'd', 'unclamped', 'applied', 'saturated')
 use_source_keyed_numba_cache()  # before the first cached kernel below is made
 
 
@@ -161,15 +167,18 @@ def back_calculation_gain(kp, ki, kd, given_time_constant, h):
 
 
 @njit(cache=True, error_model='numpy')
-def pid_pair_update(gains, distance_error, azimuth_error, memory, h, settings):
+def pid_pair_detail(gains, distance_error, azimuth_error, memory, h, settings):
     """
-    Both loops, the mixing and the controller's torque limit for one sample, on scalars.
+    Both loops, the mixing and the controller's torque limit for one sample, with each term.
 
-    ``gains`` is the tuple ``(kp1, ki1, kd1, kp2, ki2, kd2)``, ``settings`` the tuple of
-    ``ControllerParams.packed()``, ``memory`` the pair's ``MEMORY_SIZE`` floats as a tuple
-    (``MEMORY_START`` before the first sample). Returns ``(tau_right, tau_left, u_v, u_theta,
-    memory)``: the clamped torques, the loops' unsaturated outputs and the memory after this
-    sample. No arrays in or out, so a kernel that calls it pays no reference counting.
+    Takes what ``pid_pair_update`` takes. Returns ``(tau_right, tau_left, velocity, azimuth,
+    memory)``: the clamped torques, each loop's state ``LOOP_STATE_LABELS`` (its error, the
+    terms ``P = kp e``, ``I = ki I_k``, ``D = D_k`` with ``P + I + D = u``, the unclamped output
+    ``u``, the applied output and the saturated flag 1.0 or 0.0) and the memory after this
+    sample. A loop is saturated when the clamp changed its share of the torques (``tau_R -
+    (u_v + u_theta) + tau_L - (u_v - u_theta) != 0`` for loop 1, the difference for loop 2:
+    what the anti-windup tests); its applied output is then that share, ``(tau_R + tau_L) / 2``
+    or ``(tau_R - tau_L) / 2``, else ``u``.
     """
     kp1, ki1, kd1, kp2, ki2, kd2 = gains
     limit, strategy, tracking, filter_time_constant = settings
@@ -189,10 +198,18 @@ def pid_pair_update(gains, distance_error, azimuth_error, memory, h, settings):
                                        previous_derivative_theta, h, filter_time_constant)
     integral_v = held_v + distance_error * h
     integral_theta = held_theta + azimuth_error * h
-    u_v = kp1 * distance_error + ki1 * integral_v + derivative_v
-    u_theta = kp2 * azimuth_error + ki2 * integral_theta + derivative_theta
+    proportional_v = kp1 * distance_error
+    proportional_theta = kp2 * azimuth_error
+    integral_term_v = ki1 * integral_v
+    integral_term_theta = ki2 * integral_theta
+    u_v = proportional_v + integral_term_v + derivative_v
+    u_theta = proportional_theta + integral_term_theta + derivative_theta
     tau_right = u_v + u_theta
     tau_left = u_v - u_theta
+    applied_v = u_v
+    applied_theta = u_theta
+    saturated_v = 0.0
+    saturated_theta = 0.0
     if limit > 0.0:
         right = limit_torque(tau_right, limit)
         left = limit_torque(tau_left, limit)
@@ -202,24 +219,75 @@ def pid_pair_update(gains, distance_error, azimuth_error, memory, h, settings):
             again = False
             if delta_right + delta_left != 0.0 and distance_error * u_v > 0.0:
                 integral_v = held_v
-                u_v = kp1 * distance_error + ki1 * integral_v + derivative_v
+                integral_term_v = ki1 * integral_v
+                u_v = proportional_v + integral_term_v + derivative_v
                 again = True
             if delta_right - delta_left != 0.0 and azimuth_error * u_theta > 0.0:
                 integral_theta = held_theta
-                u_theta = kp2 * azimuth_error + ki2 * integral_theta + derivative_theta
+                integral_term_theta = ki2 * integral_theta
+                u_theta = proportional_theta + integral_term_theta + derivative_theta
                 again = True
             if again:
                 right = limit_torque(u_v + u_theta, limit)
                 left = limit_torque(u_v - u_theta, limit)
+                applied_v = u_v
+                applied_theta = u_theta
+                delta_right = right - (u_v + u_theta)
+                delta_left = left - (u_v - u_theta)
         elif strategy == AW_BACK_CALCULATION:
             # I += h (u_sat - u) / (ki Tt), with u_sat - u = (dR + dL) / 2 or (dR - dL) / 2
             integral_v += back_v * ((delta_right + delta_left) / 2.0)
             integral_theta += back_theta * ((delta_right - delta_left) / 2.0)
+        if delta_right + delta_left != 0.0:
+            saturated_v = 1.0
+            applied_v = (right + left) / 2.0
+        if delta_right - delta_left != 0.0:
+            saturated_theta = 1.0
+            applied_theta = (right - left) / 2.0
         tau_right = right
         tau_left = left
-    return (tau_right, tau_left, u_v, u_theta,
+    return (tau_right, tau_left,
+            (distance_error, proportional_v, integral_term_v, derivative_v, u_v, applied_v,
+             saturated_v),
+            (azimuth_error, proportional_theta, integral_term_theta, derivative_theta, u_theta,
+             applied_theta, saturated_theta),
             (integral_v, integral_theta, distance_error, azimuth_error, started, derivative_v,
              derivative_theta, back_v, back_theta))
+
+
+@njit(cache=True, error_model='numpy')
+def pid_pair_update(gains, distance_error, azimuth_error, memory, h, settings):
+    """
+    Both loops, the mixing and the controller's torque limit for one sample, on scalars.
+
+    ``gains`` is the tuple ``(kp1, ki1, kd1, kp2, ki2, kd2)``, ``settings`` the tuple of
+    ``ControllerParams.packed()``, ``memory`` the pair's ``MEMORY_SIZE`` floats as a tuple
+    (``MEMORY_START`` before the first sample). Returns ``(tau_right, tau_left, u_v, u_theta,
+    memory)``: the clamped torques, the loops' unsaturated outputs and the memory after this
+    sample (``pid_pair_detail`` without the terms). No arrays in or out, so a kernel that calls
+    it pays no reference counting.
+    """
+    tau_right, tau_left, velocity, azimuth, after = pid_pair_detail(
+        gains, distance_error, azimuth_error, memory, h, settings)
+    return tau_right, tau_left, velocity[4], azimuth[4], after
+
+
+@njit(cache=True, error_model='numpy')
+def pid_pair_step_detail(gains, distance_error, azimuth_error, memory, h, settings):
+    """
+    ``pid_pair_detail`` on arrays: ``gains`` (6), ``settings`` (4), ``memory`` (9) in place.
+
+    Returns ``(tau_right, tau_left, velocity, azimuth)``: the clamped torques and each loop's
+    state (``LOOP_STATE_LABELS``).
+    """
+    tau_right, tau_left, velocity, azimuth, after = pid_pair_detail(
+        (gains[0], gains[1], gains[2], gains[3], gains[4], gains[5]), distance_error,
+        azimuth_error, (memory[0], memory[1], memory[2], memory[3], memory[4], memory[5],
+                        memory[6], memory[7], memory[8]), h,
+        (settings[0], settings[1], settings[2], settings[3]))
+    for f in range(MEMORY_SIZE):
+        memory[f] = after[f]
+    return tau_right, tau_left, velocity, azimuth
 
 
 @njit(cache=True, error_model='numpy')
@@ -230,14 +298,9 @@ def pid_pair_step(gains, distance_error, azimuth_error, memory, h, settings):
     Returns ``(tau_right, tau_left, u_v, u_theta)``: the clamped torques and the loops'
     unsaturated outputs.
     """
-    tau_right, tau_left, u_v, u_theta, after = pid_pair_update(
-        (gains[0], gains[1], gains[2], gains[3], gains[4], gains[5]), distance_error,
-        azimuth_error, (memory[0], memory[1], memory[2], memory[3], memory[4], memory[5],
-                        memory[6], memory[7], memory[8]), h,
-        (settings[0], settings[1], settings[2], settings[3]))
-    for f in range(MEMORY_SIZE):
-        memory[f] = after[f]
-    return tau_right, tau_left, u_v, u_theta
+    tau_right, tau_left, velocity, azimuth = pid_pair_step_detail(
+        gains, distance_error, azimuth_error, memory, h, settings)
+    return tau_right, tau_left, velocity[4], azimuth[4]
 
 
 @njit(cache=True, error_model='numpy')
@@ -309,3 +372,14 @@ class PidPair:
         tau_right, tau_left, _, _ = pid_pair_step(self.gains, distance_error, azimuth_error,
                                                   self.memory, self.h, self.settings)
         return tau_right, tau_left
+
+    def step_detail(self, distance_error: float,
+                    azimuth_error: float) -> tuple[float, float, tuple, tuple]:
+        """
+        Advance both loops one sample as ``step`` does, and say how each loop got its output.
+
+        Returns ``(tau_right, tau_left, velocity, azimuth)``: the clamped torques and each
+        loop's state ``LOOP_STATE_LABELS`` (``pid_pair_detail``).
+        """
+        return pid_pair_step_detail(self.gains, distance_error, azimuth_error, self.memory,
+                                    self.h, self.settings)
