@@ -98,3 +98,137 @@ def test_conditional_integration_reports_the_held_integral():
         assert velocity[LABEL['i']] == 0.0
         assert velocity[LABEL['unclamped']] == velocity[LABEL['p']] == 2.0
         assert velocity[LABEL['applied']] == 1.0 and velocity[LABEL['saturated']] == 1.0
+
+
+# --- the controller node's PID state topics --------------------------------------------------
+
+NODE_GAINS = [50.0, 1.0, 0.5, 30.0, 2.0, 0.5]
+NODE_LIMIT = 0.3  # N m: the poses below drive both wheels into it at some steps
+
+
+def node_scenario(antiwindup: str):
+    from diffdrive_pid.core.scenario import load_scenario, merge, scenario_from_dict
+    return scenario_from_dict(merge(load_scenario().to_dict(), {'controller': {
+        'torque_limit': NODE_LIMIT, 'antiwindup_strategy': antiwindup}}))
+
+
+def node_samples():
+    """Poses and references: far behind and turned away (saturated), then close (not)."""
+    samples = []
+    for k in range(40):
+        t = 0.01 * k
+        theta_d = 0.1 + 0.2 * t
+        lag, turn = (0.05, 0.2) if k < 6 else (0.001 * np.cos(0.2 * k), 0.002 * np.sin(0.3 * k))
+        pose = (t - lag * np.cos(theta_d), 0.1 * t - lag * np.sin(theta_d) + 0.0005 * k,
+                theta_d - turn)
+        samples.append((pose, (t, 0.1 * t, theta_d)))
+    return samples
+
+
+@pytest.fixture(scope='module')
+def ros():
+    import rclpy
+    rclpy.init()
+    yield
+    rclpy.shutdown()
+
+
+@pytest.mark.parametrize('antiwindup', ['none', 'conditional_integration'])
+def test_the_controller_publishes_each_loops_state_of_every_step(ros, antiwindup):
+    """A real controller node fed odometry and references: its PID topics against its torques."""
+    import time
+    from diffdrive_pid.records.names import PID_STATE_NAMES
+    from diffdrive_pid.ros import messages
+    from diffdrive_pid.ros.controller import ControllerNode
+    from diffdrive_pid.ros.node_support import make_executor
+    import rclpy
+
+    executor = make_executor()
+    controller = ControllerNode(node_scenario(antiwindup), gains=NODE_GAINS)
+    probe = rclpy.create_node('pid_probe')
+    for node in (controller, probe):
+        executor.add_node(node)
+    odom = probe.create_publisher(messages.Odometry, messages.ODOM_TOPIC, messages.STREAM_QOS)
+    reference = probe.create_publisher(messages.PoseStamped, messages.REFERENCE_TOPIC,
+                                       messages.CONTROL_QOS)
+    got = {'torques': [], 'errors': [], 'pid_velocity': [], 'pid_azimuth': []}
+    probe.create_subscription(messages.Float64MultiArray, messages.TORQUE_TOPIC, lambda m: got[
+        'torques'].append(messages.read_labelled_array(m, messages.TORQUE_LABELS)),
+        messages.CONTROL_QOS)
+    probe.create_subscription(messages.Float64MultiArray, messages.ERROR_TOPIC, lambda m: got[
+        'errors'].append(messages.read_labelled_array(m, messages.ERROR_LABELS)),
+        messages.STREAM_QOS)
+    for key, topic in (('pid_velocity', '/controller/pid/velocity'),
+                       ('pid_azimuth', '/controller/pid/azimuth')):
+        probe.create_subscription(messages.JointState, topic,
+                                  lambda m, key=key: got[key].append(
+                                      (messages.ns_from_time(m.header.stamp), list(m.name),
+                                       list(m.position), len(m.velocity), len(m.effort))),
+                                  messages.STREAM_QOS)
+
+    def spin_until(done, timeout=10.0) -> bool:
+        deadline = time.monotonic() + timeout
+        while not done() and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.02)
+        return done()
+
+    try:
+        assert spin_until(lambda: odom.get_subscription_count() > 0 and
+                          reference.get_subscription_count() > 0 and
+                          probe.count_publishers('/controller/pid/azimuth') > 0 and
+                          all(controller.pid_publishers[i].get_subscription_count() > 0
+                              for i in range(2)))
+        odometry, pose_writer = messages.OdometryWriter(), messages.PoseWriter()
+        samples = node_samples()
+        for k, (pose, ref) in enumerate(samples):
+            stamp = messages.stamp_ns(k, 0.01)
+            odom.publish(odometry.message(stamp, *pose, 0.0, 0.0))
+            reference.publish(pose_writer.message(stamp, *ref))
+            assert spin_until(lambda: len(got['pid_azimuth']) > k and
+                              len(got['torques']) > k), f'no answer to step {k}'
+        odom.publish(odometry.message(messages.stamp_ns(len(samples) - 1, 0.01),
+                                      *samples[-1][0], 0.0, 0.0))  # a retry: no new state
+        assert spin_until(lambda: len(got['torques']) > len(samples))
+        spin_until(lambda: False, timeout=0.2)
+    finally:
+        for node in (controller, probe):
+            executor.remove_node(node)
+            node.destroy_node()
+        executor.shutdown()
+
+    n = len(samples)
+    assert len(got['pid_velocity']) == len(got['pid_azimuth']) == n
+    label = {key: {name: i for i, name in enumerate(PID_STATE_NAMES[key])}
+             for key in PID_STATE_NAMES}
+    saturated_steps = 0
+    for k in range(n):
+        stamp = messages.stamp_ns(k, 0.01)
+        torque_stamp, (tau_right, tau_left) = got['torques'][k]
+        error_stamp, (ex, ey, etheta, ed) = got['errors'][k]
+        assert torque_stamp == error_stamp == stamp
+        values = {}
+        for key in ('pid_velocity', 'pid_azimuth'):
+            msg_stamp, names, position, velocities, efforts = got[key][k]
+            assert msg_stamp == stamp and names == list(PID_STATE_NAMES[key])
+            assert velocities == efforts == 0
+            values[key] = {name: position[i] for name, i in label[key].items()}
+            state = values[key]
+            assert state['p'] + state['i'] + state['d'] == state['unclamped']
+            assert state['saturated'] in (0.0, 1.0)
+            assert state['saturated'] == 1.0 or state['applied'] == state['unclamped']
+            assert state['limit'] == NODE_LIMIT
+        velocity, azimuth = values['pid_velocity'], values['pid_azimuth']
+        assert velocity['error'] == ed and azimuth['error'] == etheta  # lateral_gain 0
+        assert velocity['p'] == NODE_GAINS[0] * ed and azimuth['p'] == NODE_GAINS[3] * etheta
+        theta_d = samples[k][1][2]
+        assert azimuth['cross_track'] == pytest.approx(
+            -ex * np.sin(theta_d) + ey * np.cos(theta_d), abs=1e-15)
+        assert tau_right == pytest.approx(velocity['applied'] + azimuth['applied'], abs=1e-12)
+        assert tau_left == pytest.approx(velocity['applied'] - azimuth['applied'], abs=1e-12)
+        unclamped = (velocity['unclamped'] + azimuth['unclamped'],
+                     velocity['unclamped'] - azimuth['unclamped'])
+        clamped = any(abs(u) > NODE_LIMIT for u in unclamped)
+        assert (velocity['saturated'] or azimuth['saturated']) == clamped
+        assert max(abs(tau_right), abs(tau_left)) <= NODE_LIMIT
+        saturated_steps += clamped
+    assert 0 < saturated_steps < n  # both cases were exercised

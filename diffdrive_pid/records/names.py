@@ -35,6 +35,8 @@ TOPICS = {
     'joint_states': 'joint_states',
     'progress': '/tuner/progress',
     'plan': 'plan',  # a nav_msgs/Path for the trajectory node to track (Nav2's /plan)
+    'pid_velocity': 'controller/pid/velocity',  # loop 1's state, sensor_msgs/JointState
+    'pid_azimuth': 'controller/pid/azimuth',  # loop 2's state
 }
 SERVICES = {
     'simulator_reset': 'simulator/reset',
@@ -53,12 +55,21 @@ RECORDED = {key: recorded_name(name) for key, name in TOPICS.items()}
 # What a run records of the node graph.
 RUN_TOPICS = tuple(RECORDED[key] for key in (
     'clock', 'odom', 'reference', 'reference_path', 'wheel_torques', 'tracking_error',
-    'ground_truth', 'joint_states'))
+    'ground_truth', 'joint_states', 'pid_velocity', 'pid_azimuth', 'episode_end'))
 # The MCAP metadata record of a run's parameters (see ``ros.recorder``).
 RUN_METADATA = 'diffdrive_pid.run'
 
 TORQUE_LABELS = ('tau_right', 'tau_left')
 WHEEL_JOINTS = ('right_wheel_joint', 'left_wheel_joint')
+# The PID state topics (``ros.controller``): a sensor_msgs/JointState per loop whose ``name``
+# lists these and ``position`` holds their values (``velocity`` and ``effort`` stay empty).
+# The first seven are ``core.control.LOOP_STATE_LABELS``; ``limit`` is the controller's torque
+# limit per wheel (N m, 0 = none); the azimuth loop adds the cross-track error ``n`` (m).
+PID_STATE_NAMES = {
+    'pid_velocity': ('error', 'p', 'i', 'd', 'unclamped', 'applied', 'saturated', 'limit'),
+    'pid_azimuth': ('error', 'p', 'i', 'd', 'unclamped', 'applied', 'saturated', 'limit',
+                    'cross_track'),
+}
 STAMP_PREFIX = 't_ns:'  # the layout label of a labelled array's stamp (``ros.messages``)
 
 

@@ -34,6 +34,25 @@ NaN errors). ``/controller/stop`` (``std_srvs/Trigger``) answers every step with
 (and zeroes ``output.topic``) until the next ``/controller/reset``: how a safe tuner ends an
 episode that leaves its bounds.
 
+PID state: for every step it computes (not for a repeated stamp, nor for non-finite input), after
+``/wheel_torques``, it publishes ``/controller/pid/velocity`` and ``/controller/pid/azimuth``:
+``sensor_msgs/JointState`` stamped with the step, ``name`` = ``records.names.PID_STATE_NAMES``
+(``error, p, i, d, unclamped, applied, saturated, limit``; the azimuth loop adds
+``cross_track``) and ``position`` = their values, from ``core.control.pid_pair_detail``: the
+loop's input error, its P, I and D terms (``P + I + D = unclamped``), its share of the clamped
+wheel torques (``applied``) and 1.0 when the clamp changed it, the torque limit, and the
+cross-track error ``n`` of the pose and reference compared. Why JointState: control_msgs'
+PidState is not on PyPI, and JointState is the standard stamped message of named floats that
+is: its header carries the step's stamp, which Foxglove and PlotJuggler can plot against (the
+labelled ``Float64MultiArray`` of ``/tracking_error`` keeps its stamp in a layout label no
+viewer reads), and its names make each value self-describing (PlotJuggler shows
+``/controller/pid/velocity/p/position``). ``position`` holds the values, not joint angles;
+``velocity`` and ``effort`` stay empty. After ``/controller/stop`` they still show what the PIDs
+computed while the torques sent are zero. They are published only while something subscribes
+(a recorder, a viewer): published always, they cost the lockstep graph in one process 12 to
+15 % of its steps per second here (``bench/bench_graph.py``: 1,367 and 1,537 against 1,553 and
+1,814), which a tuner that does not read them should not pay.
+
 Parameters, all changeable at any time and validated: ``velocity.kp/ki/kd`` (loop 1, on
 ``e_d``), ``azimuth.kp/ki/kd`` (loop 2, on ``e_theta``) (finite, >= 0), ``distance_error``
 (``along`` | ``signed`` | ``unsigned``), ``torque_limit`` (N m per wheel, 0 = none),
@@ -58,7 +77,7 @@ from collections import deque
 from dataclasses import replace
 import math
 
-from diffdrive_pid.core.control import GAIN_NAMES, PidPair
+from diffdrive_pid.core.control import C_LIMIT, cross_track_error, GAIN_NAMES, PidPair
 from diffdrive_pid.core.errors import UsageError
 from diffdrive_pid.core.gains import check_gains, gain_error, gains_from_parameter_file
 from diffdrive_pid.core.references import reference
@@ -155,6 +174,8 @@ class ControllerNode(Node):
         warm_up.errors(0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
         warm_up.controller_errors(0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
         warm_up.step(0.0, 0.0)
+        warm_up.step_detail(0.0, 0.0)
+        cross_track_error(0.0, 0.0, 0.0)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.add_post_set_parameters_callback(self._on_parameters_set)
 
@@ -164,6 +185,12 @@ class ControllerNode(Node):
             messages.Float64MultiArray, messages.TORQUE_TOPIC, messages.CONTROL_QOS)
         self.error_publisher = self.create_publisher(
             messages.Float64MultiArray, messages.ERROR_TOPIC, messages.STREAM_QOS)
+        self.pid_publishers = [self.create_publisher(messages.JointState, topic,
+                                                     messages.STREAM_QOS)
+                               for topic in (messages.PID_VELOCITY_TOPIC,
+                                             messages.PID_AZIMUTH_TOPIC)]
+        self.pid_writers = [messages.PidStateWriter(messages.PID_STATE_NAMES[key])
+                            for key in ('pid_velocity', 'pid_azimuth')]
         self.create_subscription(messages.Odometry, self.robot.odom_topic, self._on_odom,
                                  messages.STREAM_QOS)
         self.create_subscription(PoseStamped, messages.REFERENCE_TOPIC, self._on_reference,
@@ -264,8 +291,10 @@ class ControllerNode(Node):
         simulator's retry), so that each retry gets one answer.
         """
         stamp = self.pose[0]
+        loops = None
         if self.answered is None or self.answered[0] != stamp:
-            self.answered = (stamp,) + self._control(stamp)
+            torques, errors, loops = self._control(stamp)
+            self.answered = (stamp, torques, errors)
         elif not resend:
             return
         _, torques, errors = self.answered
@@ -276,6 +305,10 @@ class ControllerNode(Node):
         index = messages.step_index(stamp, self.control_dt)
         if index is None or index % self.substeps == 0:
             self.error_publisher.publish(self.error_writer.message(errors, stamp))
+        if loops is not None:  # once per step computed, after the torques, if subscribed
+            for publisher, writer, values in zip(self.pid_publishers, self.pid_writers, loops):
+                if publisher.get_subscription_count():
+                    publisher.publish(writer.message(stamp, values))
 
     def compared_reference(self, stamp: int) -> tuple:
         """
@@ -294,7 +327,12 @@ class ControllerNode(Node):
                                        self.control_dt)
         return self.references.at(target) or self.reference
 
-    def _control(self, stamp: int) -> tuple[tuple, tuple]:
+    def _control(self, stamp: int) -> tuple[tuple, tuple, tuple | None]:
+        """
+        Step the PIDs for ``stamp``: ``(torques, errors, loops)``.
+
+        ``loops``: the values of the two PID state messages (``None``: the PIDs did not step).
+        """
         _, x, y, theta = self.pose
         _, x_d, y_d, theta_d = self.compared_reference(stamp)
         if not all(map(math.isfinite, (x, y, theta, x_d, y_d, theta_d))):
@@ -302,10 +340,15 @@ class ControllerNode(Node):
                 f'non-finite input at t = {stamp * 1e-9:.4f} s (pose {x}, {y}, {theta}; '
                 f'reference {x_d}, {y_d}, {theta_d}): answering zero torque',
                 throttle_duration_sec=2.0)
-            return (0.0, 0.0), NAN_ERRORS
+            return (0.0, 0.0), NAN_ERRORS, None
         if stamp == 0 and self.robot.reference_source == 'topic':
             self.pair.reset()
         errors = self.pair.errors(x, y, theta, x_d, y_d, theta_d)  # /tracking_error's
         azimuth_error, distance_error = self.pair.controller_errors(x, y, theta, x_d, y_d,
                                                                     theta_d)
-        return self.pair.step(distance_error, azimuth_error), errors
+        tau_right, tau_left, velocity, azimuth = self.pair.step_detail(distance_error,
+                                                                       azimuth_error)
+        limit = self.pair.settings[C_LIMIT]
+        cross_track = cross_track_error(errors[0], errors[1], theta_d)
+        return ((tau_right, tau_left), errors,
+                (velocity + (limit,), azimuth + (limit, cross_track)))

@@ -42,8 +42,8 @@ from diffdrive_pid.core.control import ERROR_LABELS  # noqa: F401 (the /tracking
 from diffdrive_pid.core.scenario import quote
 from diffdrive_pid.records.decode import (MessageError, read_pose,  # noqa: F401
                                           read_wheel_efforts)
-from diffdrive_pid.records.names import (SERVICES, STAMP_PREFIX, TOPICS,  # noqa: F401
-                                         TORQUE_LABELS, WHEEL_JOINTS)
+from diffdrive_pid.records.names import (PID_STATE_NAMES, SERVICES, STAMP_PREFIX,  # noqa: F401
+                                         TOPICS, TORQUE_LABELS, WHEEL_JOINTS)
 from diffdrive_pid.records.stamps import (quaternion_to_yaw, stamp_ns,  # noqa: F401
                                           step_index, yaw_to_quaternion)
 from geometry_msgs.msg import PoseStamped
@@ -66,6 +66,8 @@ GROUND_TRUTH_TOPIC = TOPICS['ground_truth']
 JOINT_STATES_TOPIC = TOPICS['joint_states']
 PROGRESS_TOPIC = TOPICS['progress']
 PLAN_TOPIC = TOPICS['plan']
+PID_VELOCITY_TOPIC = TOPICS['pid_velocity']
+PID_AZIMUTH_TOPIC = TOPICS['pid_azimuth']
 SIMULATOR_RESET = SERVICES['simulator_reset']
 CONTROLLER_RESET = SERVICES['controller_reset']
 CONTROLLER_STOP = SERVICES['controller_stop']
@@ -147,6 +149,28 @@ class JointStateWriter:
         msg.velocity = [float(omega_right), float(omega_left)]
         msg.effort = [float(tau_right), float(tau_left)]
         return msg
+
+
+class PidStateWriter:
+    """
+    Fill one reused ``sensor_msgs/JointState`` with a PID loop's named state (``names``).
+
+    ``name`` holds the names (``records.names.PID_STATE_NAMES``), ``position`` their values;
+    the header carries the step's stamp.
+    """
+
+    def __init__(self, names: Sequence[str]) -> None:
+        self.size = len(names)
+        self.msg = JointState()
+        self.msg.name = list(names)
+
+    def message(self, stamp: int, values: Sequence[float]) -> JointState:
+        """Return the message of ``values`` (one per name) at ``stamp`` ns."""
+        if len(values) != self.size:
+            raise ValueError(f'expected {self.size} values, got {len(values)}')
+        self.msg.header.stamp = time_from_ns(stamp)
+        self.msg.position = [float(v) for v in values]
+        return self.msg
 
 
 class PoseWriter:

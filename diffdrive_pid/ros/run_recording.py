@@ -19,7 +19,9 @@ The file holds ``/tuner/progress`` for every iteration (written as the run goes,
 interrupted run keeps them), the ``diffdrive_pid.run`` metadata record (scenario, algorithm,
 settings, seed, backend, and at the end the best gains) and, after the search, one episode
 with the best gains through the node graph: ``/clock``, ``/odom``, ``/reference``,
-``/reference_path``, ``/wheel_torques`` and ``/tracking_error``.
+``/reference_path``, ``/wheel_torques``, ``/tracking_error``, ``/simulator/ground_truth``,
+``/joint_states``, the PID state topics ``/controller/pid/velocity`` and
+``/controller/pid/azimuth`` and ``/simulator/episode_end`` (``records.names.RUN_TOPICS``).
 """
 
 from __future__ import annotations
