@@ -34,6 +34,7 @@ setup(
         (f'share/{package_name}/config/scenario_sets', glob('config/scenario_sets/*.yaml')),
         (f'share/{package_name}/config/paths', glob('config/paths/*.yaml')),
         (f'share/{package_name}/launch_scripts', glob('launch_scripts/*.py')),
+        (f'share/{package_name}/layouts', glob('layouts/*.json') + glob('layouts/*.xml')),
     ],
     # what the executables import; rclpy and the message packages come from ROS 2 (package.xml)
     # or the PyPI wheels (requirements.txt), which pip cannot name portably

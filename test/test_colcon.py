@@ -49,7 +49,7 @@ import yaml
 PACKAGE = 'diffdrive_pid'
 SOURCE_ROOT = Path(__file__).resolve().parents[1]
 SOURCES = ('package.xml', 'setup.py', 'setup.cfg', 'resource', PACKAGE, 'config',
-           'launch_scripts', 'LICENSE', 'README.md')
+           'launch_scripts', 'layouts', 'LICENSE', 'README.md')
 COLCON = Path(sys.executable).parent / 'colcon'
 BUILD_TIMEOUT = 600.0
 RUN_TIMEOUT = 600.0  # the first run of an installed copy compiles (and caches) the numba kernels
@@ -181,7 +181,8 @@ def test_every_executable_is_installed_where_ros2_run_looks(colcon_install):
 def test_data_files_are_installed(colcon_install):
     share = colcon_install.share
     for relative in ('package.xml', 'config/presets/default.yaml',
-                     'config/presets/paper_literal.yaml', 'config/paper_gains.yaml'):
+                     'config/presets/paper_literal.yaml', 'config/paper_gains.yaml',
+                     'layouts/foxglove.json', 'layouts/plotjuggler.xml'):
         assert (share / relative).is_file(), f'{share / relative} not installed'
     marker = colcon_install.prefix / 'share/ament_index/resource_index/packages' / PACKAGE
     assert marker.is_file(), 'the ament index does not list the package'
@@ -204,6 +205,15 @@ def test_the_installed_copy_and_its_config_are_used(colcon_install):
     assert Path(found['prefix']) == colcon_install.prefix
     assert found['presets'] == ['default', 'paper_literal', 'realistic']
     assert found['executables'] == EXECUTABLES
+
+
+def test_the_installed_layouts_are_found_through_the_ament_index(colcon_install):
+    result = colcon_install.python(
+        'from diffdrive_pid.records.layouts import layout_file\n'
+        'print(layout_file("foxglove")); print(layout_file("plotjuggler"))\n')
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.split() == [str(colcon_install.share / 'layouts' / name)
+                                     for name in ('foxglove.json', 'plotjuggler.xml')]
 
 
 def test_evaluate_reports_the_published_gains_as_diverged(colcon_install):

@@ -15,6 +15,11 @@
 """
 ``replay FILE.mcap``: the metrics, figures or messages of a recording (``records.replay``).
 
+``--layout foxglove|plotjuggler`` prints where that viewer's layout is installed and how to
+open ``FILE`` with it, warns about what the layout shows that ``FILE`` does not hold (an older
+recording without the PID state topics, say), and exits 0 without scoring the episode
+(``records.layouts``).
+
 Everything but ``--republish`` runs without rclpy: ``ros.replay`` is imported only for it.
 """
 
@@ -31,6 +36,7 @@ from diffdrive_pid.core.errors import RunFailure, UsageError
 from diffdrive_pid.core.metrics import DIVERGED_COST
 from diffdrive_pid.core.report_format import format_metrics_table
 from diffdrive_pid.records import replay as replay_module
+from diffdrive_pid.records.layouts import check_layout, how_to_open, layout_file, LAYOUTS
 from diffdrive_pid.records.reader import RecordReader
 from diffdrive_pid.records.recorded_samples import read_samples
 from diffdrive_pid.records.replay import (EpisodeExtractor, progress_curve, PROGRESS_TOPIC,
@@ -53,10 +59,27 @@ def parse_args(argv: Sequence[str]) -> Any:
     parser.add_argument('--wait-for-subscribers', action='store_true',
                         help='--republish: first wait (up to 10 s) for a subscriber on every '
                         'topic')
+    parser.add_argument('--layout', choices=tuple(LAYOUTS), metavar='VIEWER',
+                        help=f'print where the {" | ".join(LAYOUTS)} layout is and how to '
+                        'open FILE with it (and what of it FILE does not hold), then exit')
     args = parser.parse_args(argv)
     if not (args.rate > 0 and math.isfinite(args.rate)):
         parser.error(f'--rate must be a positive number, got {args.rate}')
+    if args.layout and (args.json or args.plot or args.republish):
+        parser.error('--layout prints how to view FILE and exits: give it without --json, '
+                     '--plot and --republish')
     return args
+
+
+def show_layout(name: str, reader: RecordReader, recording: str) -> int:
+    """Print the layout's path, how to open ``recording`` with it and what it lacks; exit 0."""
+    layout = layout_file(name)
+    print(f'{name} layout: {layout}')
+    for line in how_to_open(name, layout, recording):
+        print(line)
+    for problem in check_layout(name, layout, reader):
+        warn(f'the layout shows what {recording} does not hold: {problem}')
+    return 0
 
 
 def warn(message: str) -> None:
@@ -79,6 +102,8 @@ def replay(argv: Sequence[str], ros_args: Sequence[str]) -> int:
     if args.plot:
         prepare_output_dir(args.plot)  # an unwritable folder fails before any output
     reader = RecordReader(args.file)
+    if args.layout:
+        return show_layout(args.layout, reader, args.file)
     status = 0
     if args.republish:
         republish = ros_republish()
