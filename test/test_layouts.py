@@ -97,7 +97,7 @@ def shown(name: str) -> set[str]:
 
 def test_the_foxglove_layout_shows_what_a_run_is_judged_by():
     paths = shown('foxglove')
-    assert {'/reference_path', '/odom', '/odom.pose.pose.position.x',
+    assert {'/reference_path', '/reference', '/odom.pose.pose.position.x',
             '/odom.pose.pose.position.y'} <= paths  # XY: the 3D panel and an XY plot
     assert {f'/tracking_error.data[{i}]' for i in range(4)} <= paths
     assert '/controller/pid/azimuth.position[8]' in paths  # cross_track

@@ -74,6 +74,8 @@ def parse_args(argv: Sequence[str]) -> Any:
 def show_layout(name: str, reader: RecordReader, recording: str) -> int:
     """Print the layout's path, how to open ``recording`` with it and what it lacks; exit 0."""
     layout = layout_file(name)
+    if not reader.known:
+        reader.scan()  # a file cut by a kill: its channels and counts are known after one pass
     print(f'{name} layout: {layout}')
     for line in how_to_open(name, layout, recording):
         print(line)

@@ -96,8 +96,8 @@ def how_to_open(name: str, layout: Path, recording: str | os.PathLike) -> list[s
         return [f'open {recording} in Foxglove (Open local file), then Layouts > Import from '
                 f'file... and choose {layout}']
     return [f'plotjuggler -d {recording} -l {layout}',
-            '(in a ROS workspace: ros2 run plotjuggler plotjuggler -d ... -l ...; in the MCAP '
-            "loader's dialog keep the default, the receive time, as the time axis)"]
+            '(in a ROS workspace: ros2 run plotjuggler plotjuggler -d ... -l ...; the layout '
+            "plots against the receive time: leave the MCAP loader's header-stamp option off)"]
 
 
 # --- what a layout shows ------------------------------------------------------------------------
