@@ -61,6 +61,7 @@ def compile_kernels(group: str) -> list[str]:
     PlantEpisodeRunner(scenario, ModelPlant).run(gains)
     pair = PidPair(gains[0], h=scenario.control_dt, controller=scenario.controller)
     pair.step(*pair.controller_errors(0.0, 0.0, 0.0, 0.1, 0.1, 0.1))
+    pair.step_detail(0.0, 0.0)
     pair.errors(0.0, 0.0, 0.0, 0.1, 0.1, 0.1)
     traces = {key: trace[0] for key, trace in batch.traces.items()}
     torques = np.column_stack([traces['tau_right'], traces['tau_left']])
