@@ -92,17 +92,28 @@ def test_a_second_driver_of_the_wheels_is_refused(simulator, tmp_path):
 
 
 def test_ctrl_c_keeps_what_was_recorded(simulator, tmp_path):
+    from diffdrive_pid.ros import messages
     recording = tmp_path / 'run.mcap'
+    rclpy.init()
+    probe = rclpy.create_node('ctrl_c_probe')
+    steps = []  # the simulator's odometry: it steps only when the excitation drives it
+    probe.create_subscription(messages.Odometry, messages.ODOM_TOPIC,
+                              lambda m: steps.append(m.header.stamp), 1000)
     process = start_node('excite', '--graph', '--duration', '600', '--box', '1000',
                          '--max-speed', '1000', '--max-turn-rate', '1000', '--wait', '20',
                          '-o', str(recording))
     try:
         assert wait_for_output(process, 'trajectory.t_end set', timeout=60), output(process)
-        time.sleep(2.0)
+        deadline = time.monotonic() + 60
+        while len(steps) < 50 and process.poll() is None and time.monotonic() < deadline:
+            rclpy.spin_once(probe, timeout_sec=0.05)
+        assert len(steps) >= 50, output(process)  # the run is under way: interrupt it
         os.killpg(process.pid, signal.SIGINT)
         process.wait(timeout=30)
     finally:
         stop([process])
+        probe.destroy_node()
+        rclpy.shutdown()
     printed = output(process)
     assert process.returncode == 130, printed
     assert 'stopped at t = ' in printed and 'the robot was stopped by SIGINT' in printed, printed

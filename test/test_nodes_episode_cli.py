@@ -98,12 +98,10 @@ def controller_and_trajectory(ros):
         stop(processes, signal.SIGKILL)
 
 
-def test_episode_without_a_simulator_names_it_within_10_s(controller_and_trajectory):
-    start = time.monotonic()
-    result = run('episode', *gains_args('tuned'), timeout=20)
-    elapsed = time.monotonic() - start
+def test_episode_without_a_simulator_names_it_and_gives_up(controller_and_trajectory):
+    """It waits its START_TIMEOUT (10 s) and stops; how long that is: bench/bench_startup.py."""
+    result = run('episode', *gains_args('tuned'), timeout=120)  # not a timing check: no hang
     assert result.returncode == 2, result.stderr
-    assert elapsed < 10
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1, result.stderr
     assert 'no /simulator node found' in lines[0]
