@@ -38,7 +38,7 @@ GROUPS = ('vectorised', 'episode')  # compiled in two processes: the first is mo
 
 def compile_kernels(group: str) -> list[str]:
     """Run every kernel of one group once; return the names of the entry points run."""
-    from diffdrive_pid.core.control import PidPair
+    from diffdrive_pid.core.control import cross_track_error, PidPair
     from diffdrive_pid.core.episode import EpisodeRunner, PARALLEL_THRESHOLD
     from diffdrive_pid.core.fast_episode import FastRunner
     from diffdrive_pid.core.metrics import metrics_from_traces
@@ -62,6 +62,7 @@ def compile_kernels(group: str) -> list[str]:
     pair = PidPair(gains[0], h=scenario.control_dt, controller=scenario.controller)
     pair.step(*pair.controller_errors(0.0, 0.0, 0.0, 0.1, 0.1, 0.1))
     pair.step_detail(0.0, 0.0)
+    cross_track_error(0.0, 0.0, 0.0)
     pair.errors(0.0, 0.0, 0.0, 0.1, 0.1, 0.1)
     traces = {key: trace[0] for key, trace in batch.traces.items()}
     torques = np.column_stack([traces['tau_right'], traces['tau_left']])
