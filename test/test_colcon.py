@@ -138,8 +138,8 @@ def colcon_install(tmp_path_factory) -> ColconInstall:
     env = os.environ.copy()
     env['COLCON_HOME'] = str(workspace / 'colcon_home')  # no user defaults leak in
     started = time.monotonic()
-    result = run_process([COLCON, 'build', '--base-paths', workspace / 'src',
-                          '--build-base', workspace / 'build',
+    result = run_process([COLCON, 'build', '--packages-select', PACKAGE,  # the README's
+                          '--base-paths', workspace / 'src', '--build-base', workspace / 'build',
                           '--install-base', workspace / 'install'],
                          env, cwd=workspace, timeout=BUILD_TIMEOUT)
     build_seconds = time.monotonic() - started
@@ -295,6 +295,29 @@ def sourced(colcon_install: ColconInstall, command: str,
     env = {key: value for key, value in os.environ.items()
            if key not in ('PYTHONPATH', 'AMENT_PREFIX_PATH')}
     return run_process(['sh', '-c', script + command], env, cwd=colcon_install.workspace)
+
+
+def test_the_readme_colcon_test_and_test_result_commands_run(colcon_install):
+    """``colcon test --packages-select`` and ``colcon test-result`` as the README has them.
+
+    One small test file only (``--pytest-args``): the whole suite is the other command.
+    """
+    workspace = colcon_install.workspace
+    tests = workspace / 'src' / PACKAGE / 'test'
+    tests.mkdir(exist_ok=True)
+    for name in ('conftest.py', 'test_copyright.py'):  # a checkout's test folder, in part
+        shutil.copy2(Path(__file__).with_name(name), tests / name)
+    env = dict(os.environ, COLCON_HOME=str(workspace / 'colcon_home'))
+    result = run_process([COLCON, 'test', '--packages-select', PACKAGE,
+                          '--base-paths', workspace / 'src', '--build-base', workspace / 'build',
+                          '--install-base', workspace / 'install', '--pytest-args',
+                          tests / 'test_copyright.py'], env, cwd=workspace)
+    assert result.returncode == 0, f'{result.stdout}\n{result.stderr}'
+    result = run_process([COLCON, 'test-result', '--test-result-base', workspace / 'build',
+                          '--verbose'], env, cwd=workspace)
+    assert result.returncode == 0, f'{result.stdout}\n{result.stderr}'
+    assert re.search(r'Summary: [1-9]\d* tests, 0 errors, 0 failures', result.stdout), \
+        result.stdout
 
 
 def test_the_readme_workflow_sources_setup_sh(colcon_install):
