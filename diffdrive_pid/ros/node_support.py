@@ -29,7 +29,9 @@ overrides them, and a change at run time is validated as a whole scenario by the
 
 from __future__ import annotations
 
+import math
 import os
+import time
 from typing import Any, Iterable, Sequence
 
 from diffdrive_pid.core.errors import UsageError
@@ -210,6 +212,44 @@ class ScenarioParameters:
             return False
         self.scenario, self._pending = self._pending, None
         return True
+
+
+class CountedLines:
+    """
+    Lines let through at most once per ``period`` s; the ones held back are counted.
+
+    ``take(text)`` returns the line to log now (saying how many like it were held back since
+    the last one) or ``None``; ``flush()`` the count still held, for the node's end. The caller
+    logs what it returns at its own call site (rclpy refuses one call site at two
+    severities). How a tuning session's thousands of diverged episodes reach ``/rosout`` as a
+    line per period, not a line each.
+    """
+
+    def __init__(self, period: float) -> None:
+        self.period = float(period)
+        self.last = -math.inf
+        self.held = 0
+        self.latest = ''
+
+    def take(self, text: str) -> str | None:
+        """Return ``text`` (with the count held back) if a period has passed, else ``None``."""
+        now = time.monotonic()
+        if now - self.last < self.period:
+            self.held += 1
+            self.latest = text
+            return None
+        if self.held:
+            text += f' ({self.held} more like it in the last {now - self.last:.0f} s)'
+        self.last, self.held = now, 0
+        return text
+
+    def flush(self) -> str | None:
+        """Return the line that reports what is still held back, or ``None``."""
+        if not self.held:
+            return None
+        text = f'{self.held} more like it; the last: {self.latest}'
+        self.held = 0
+        return text
 
 
 def make_executor(context=None):

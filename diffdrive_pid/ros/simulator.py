@@ -34,7 +34,9 @@ Real time: a wall timer of period ``h`` steps the plant with the last torque rec
 An episode starts on ``/simulator/reset`` (std_srvs/Trigger; the reply says ``episode <n>
 started``) or, with ``autostart``, once a controller and a trajectory node are matched. Its end
 is published on ``/simulator/episode_end`` (see ``messages``); a non-finite pose ends it as
-``diverged`` with a log line.
+``diverged`` with a log line: a WARN each time under non-finite torques (a fault), else an INFO
+at most every ``DIVERGED_PERIOD`` (10 s) that counts the ones held back since, and the count
+still held when the node ends (a tuning session diverges thousands of candidates).
 """
 
 from __future__ import annotations
@@ -48,8 +50,8 @@ from diffdrive_pid.core.plant import ModelPlant, Plant
 from diffdrive_pid.core.scenario import Scenario
 from diffdrive_pid.core.sensing import pose_covariance, PoseSensor
 from diffdrive_pid.ros import messages
-from diffdrive_pid.ros.node_support import (declare, describe, ScenarioParameters,
-                                            SIMULATOR_SECTIONS)
+from diffdrive_pid.ros.node_support import (CountedLines, declare, describe,
+                                            ScenarioParameters, SIMULATOR_SECTIONS)
 from rcl_interfaces.msg import SetParametersResult
 from rclpy import clock as rclpy_clock
 from rclpy.node import Node
@@ -57,6 +59,7 @@ from rosgraph_msgs.msg import Clock
 from std_srvs.srv import Trigger
 
 MODES = ('lockstep', 'realtime')
+DIVERGED_PERIOD = 10.0  # s between two INFO lines of diverged episodes (the rest counted)
 
 
 class SimulatorNode(Node):
@@ -115,6 +118,7 @@ class SimulatorNode(Node):
         self.held_torques = (0.0, 0.0)
         self.held_stamp = None
         self.stale_torques = 0
+        self.diverged_lines = CountedLines(DIVERGED_PERIOD)
         self.max_late = 0.0
         self.retries = 0
         self._published_at = 0.0
@@ -242,13 +246,21 @@ class SimulatorNode(Node):
             cause = (f'non-finite state at t = {self.step * self.control_dt:.4f} s (sample '
                      f'{sample})' + (f': {self.bad_torque}' if self.bad_torque else
                                      ' under finite torques'))
-            # bad candidates diverge all the time while tuning; bad input is a fault (two
-            # calls: rclpy refuses one call site that logs at two severities)
+            # bad candidates diverge all the time while tuning (a line per DIVERGED_PERIOD s,
+            # with a count); bad input is a fault, every time (two calls: rclpy refuses one
+            # call site that logs at two severities)
+            text = f'episode {self.episode} diverged: {cause}'
             if self.bad_torque:
-                self.get_logger().warning(f'episode {self.episode} diverged: {cause}')
-            else:
-                self.get_logger().info(f'episode {self.episode} diverged: {cause}')
+                self.get_logger().warning(text)
+            elif (line := self.diverged_lines.take(text)) is not None:
+                self.get_logger().info(line)
             self._end('diverged', sample, cause)
+
+    def destroy_node(self) -> None:
+        """Log the count of diverged episodes still held back, then destroy the node."""
+        if (line := self.diverged_lines.flush()) is not None:
+            self.get_logger().info(line)
+        super().destroy_node()
 
     # --- callbacks --------------------------------------------------------------------------
 
