@@ -131,6 +131,9 @@ def test_episode_on_processes_then_the_simulator_is_killed(controller_and_trajec
         assert result.returncode == 0, result.stderr
         record = json.loads(result.stdout)
         assert {'cross_track_rms', 'cross_track_max', 'outcome'} <= set(record)
+        # lockstep: no stale torque, no real-time lag, the episode lockstep runs
+        assert (record['stale_torques'], record['max_late_s'], record['degraded']) == \
+            (0, None, False)
         assert_same_metrics(record, EpisodeRunner(sine).run([seven]).record(0))
         result = run('episode', *gains_args('modest'), '--json')  # k_lat put back: 0
         assert result.returncode == 0, result.stderr

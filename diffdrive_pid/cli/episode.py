@@ -22,7 +22,10 @@
 Sets the controller's gains through its parameter service (a seventh, K_LAT, is its
 lateral_gain for this episode; with six it has the scenario's), resets the controller and then
 the simulator, and collects /tracking_error until the episode is complete or has diverged.
-The record (--json) carries the MSEs, cross_track_rms, cross_track_max and the outcome.
+The record (--json) carries the MSEs, cross_track_rms, cross_track_max and the outcome, and
+how late the episode ran: ``stale_torques`` (steps that held a stale torque; 0 in lockstep),
+``max_late_s`` (real time's worst lag, ``null`` in lockstep) and ``degraded`` (stale torques,
+samples filled in, or no ``/simulator/episode_end``: not the episode lockstep would run).
 Without --preset, --config and --trajectory it uses the scenario the running simulator has;
 with any of them it pushes that scenario to the three nodes first. Afterwards the controller
 gets the gains it had back (--keep-gains leaves the episode's gains on it).
@@ -79,6 +82,7 @@ def episode(argv: list[str]) -> int:
             fail(f'--{name} must be > 0, got {getattr(args, name)}')
 
     import rclpy
+    from diffdrive_pid.records.episode_samples import lateness
     from diffdrive_pid.ros.graph import EpisodeClient, EpisodeInterrupted, GraphError
     from rclpy.executors import ExternalShutdownException
     from rclpy.signals import SignalHandlerOptions
@@ -106,6 +110,8 @@ def episode(argv: list[str]) -> int:
                 return EXIT_GRAPH_FAILED
             for note in client.last_episode['notes']:
                 print_warning(f'episode {client.last_episode["episode"]}: {note}')
+            record = {**record, **lateness(client.last_episode['end'],
+                                           client.last_episode['filled'])}
         except ExternalShutdownException:
             return EXIT_INTERRUPTED
         finally:

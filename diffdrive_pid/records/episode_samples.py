@@ -314,6 +314,22 @@ class EpisodeSamples:
                 'tau_right': torques[:, 0].copy(), 'tau_left': torques[:, 1].copy()}
 
 
+def lateness(end: dict | None, filled: dict) -> dict:
+    """
+    Return an episode's lateness for its record: ``stale_torques``, ``max_late_s``, ``degraded``.
+
+    From the simulator's ``/simulator/episode_end`` (``None``: none came) and the samples the
+    scoring filled in: ``stale_torques`` the steps that held a stale torque (0 in lockstep),
+    ``max_late_s`` how far real time fell behind at worst (``None`` in lockstep), ``degraded``
+    whether the episode is not the one lockstep would have run (stale torques, filled samples
+    or no end message).
+    """
+    stale = int(end.get('stale_torques', 0)) if end is not None else 0
+    late = end.get('max_late_s') if end is not None else None
+    return {'stale_torques': stale, 'max_late_s': None if late is None else float(late),
+            'degraded': bool(end is None or stale or any(filled.values()))}
+
+
 def late_note(end: dict, filled: dict) -> str:
     """Say how late a real-time episode ran and what its scoring had to fill in."""
     late = end.get('max_late_s')

@@ -92,6 +92,9 @@ ANSWER_TIMEOUT = 15.0
 # of three processes each on 2 CPUs delivered samples more than 1 s late (bench_cluster.py
 # (d) lost 285-577 of them at 1 s, none at 10 s); a real loss is said this much later.
 END_GRACE = 5.0
+# Once every sample is in, wait this long for /simulator/episode_end (published right after the
+# last step): the record's lateness comes from it; without it the episode is ``degraded``.
+END_WAIT = 2.0
 
 
 class GraphError(RunFailure):
@@ -631,14 +634,15 @@ class EpisodeClient:
         if end is not None and end.get('stale_torques'):
             notes.append(late_note(end, collection.filled))
         self.last_episode = {'episode': collection.number, 'end': end,
-                             'wall_time': time.monotonic() - self._started, 'notes': notes}
+                             'wall_time': time.monotonic() - self._started, 'notes': notes,
+                             'filled': dict(collection.filled)}
         if traces:
             record['traces'] = self.last_traces
         return record
 
     def _collect(self, collection: EpisodeSamples, started: float) -> dict | None:
         """Spin until the metrics can be computed; returns the episode end (or ``None``)."""
-        progress_at, received, ended_at = time.monotonic(), -1, None
+        progress_at, received, ended_at, complete_at = time.monotonic(), -1, None, None
         while True:
             if collection.aborted_at is not None:
                 response = self._result(lambda: self._stop_client.call_async(Trigger.Request()),
@@ -651,9 +655,12 @@ class EpisodeClient:
             if end is not None and end['reason'] == 'interrupted':
                 raise GraphError(f'episode {collection.number} was interrupted by another '
                                  f'{self._full("simulator")}/reset')
-            if collection.complete(end):
-                return end
             now = time.monotonic()
+            if collection.complete(end):
+                # every sample is in: the simulator's end (its lateness) follows within END_WAIT
+                complete_at = complete_at or now
+                if end is not None or now - complete_at > END_WAIT:
+                    return end
             if collection.received != received:
                 progress_at, received = now, collection.received
             if end is not None:
