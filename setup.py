@@ -39,7 +39,8 @@ setup(
     # or the PyPI wheels (requirements.txt), which pip cannot name portably
     install_requires=['setuptools', 'numpy', 'numba', 'llvmlite', 'pyyaml', 'mcap', 'rosbags',
                       'matplotlib', 'scipy', 'control', 'cma', 'pymoo'],
-    extras_require={'mujoco': ['mujoco'], 'ray': ['ray'], 'all': ['mujoco', 'ray']},
+    extras_require={'mujoco': ['mujoco'], 'ray': ['ray'], 'live': ['foxglove-sdk'],
+                    'all': ['mujoco', 'ray', 'foxglove-sdk']},
     zip_safe=True,
     maintainer='diffdrive_pid maintainers',
     maintainer_email='maintainers@diffdrive-pid.invalid',

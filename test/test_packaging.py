@@ -20,7 +20,7 @@ from pathlib import Path
 import subprocess
 import sys
 
-from diffdrive_pid.core.extras import EXTRAS
+from diffdrive_pid.core.extras import DISTRIBUTIONS, EXTRAS, MODULES
 import pytest
 
 PACKAGE_ROOT = Path(__file__).resolve().parents[1]
@@ -28,7 +28,8 @@ PACKAGE_ROOT = Path(__file__).resolve().parents[1]
 ROS = {'rclpy', 'builtin_interfaces', 'diagnostic_msgs', 'geometry_msgs', 'nav_msgs',
        'rosgraph_msgs', 'sensor_msgs', 'std_msgs', 'std_srvs', 'rcl_interfaces',
        'ament_index_python'}
-DISTRIBUTION = {'yaml': 'pyyaml'}
+DISTRIBUTION = {'yaml': 'pyyaml', **{MODULES[name]: DISTRIBUTIONS[name] for name in MODULES}}
+EXTRA_DISTRIBUTIONS = {name: DISTRIBUTIONS.get(name, name) for name in EXTRAS}
 
 
 def setup_arguments() -> dict:
@@ -61,18 +62,19 @@ def test_install_requires_lists_what_the_package_imports():
     arguments = setup_arguments()
     required = set(arguments['install_requires'])
     missing = {DISTRIBUTION.get(m, m) for m in third_party_imports()} - required
-    assert missing - set(EXTRAS) == set()  # an extra is imported where it is used
+    assert missing - set(EXTRA_DISTRIBUTIONS.values()) == set()  # an extra: where it is used
 
 
 def test_the_heavy_parts_are_extras_and_bootstrap_installs_them():
     extras = setup_arguments()['extras_require']
-    assert {name: extras[name] for name in EXTRAS} == {name: [name] for name in EXTRAS}
-    assert set(extras['all']) == set(EXTRAS)
+    assert {name: extras[name] for name in EXTRAS} == {
+        name: [distribution] for name, distribution in EXTRA_DISTRIBUTIONS.items()}
+    assert set(extras['all']) == set(EXTRA_DISTRIBUTIONS.values())
     required = set(setup_arguments()['install_requires'])
-    assert not required & set(EXTRAS)
+    assert not required & set(EXTRA_DISTRIBUTIONS.values())
     pinned = {line.split('==')[0] for line in
               (PACKAGE_ROOT / 'requirements.txt').read_text().splitlines()}
-    assert set(EXTRAS) <= pinned  # ./bootstrap.sh installs requirements.txt
+    assert set(EXTRA_DISTRIBUTIONS.values()) <= pinned  # ./bootstrap.sh installs them
 
 
 @pytest.mark.parametrize('missing, args', [
@@ -80,12 +82,15 @@ def test_the_heavy_parts_are_extras_and_bootstrap_installs_them():
     ('mujoco', ['tuner', '--algo', 'abc', '--plant', 'mujoco', '--iterations', '1']),
     ('mujoco', ['mujoco_simulator']),
     ('ray', ['tuner', '--algo', 'abc', '--cluster', 'ray', '--iterations', '1']),
+    ('live', ['tuner', '--algo', 'abc', '--live', '0', '--iterations', '1']),
+    ('live', ['episode', '--paper-gains', 'abc', '--live', '0']),
 ])
 def test_a_missing_extra_is_one_line_naming_it_and_exit_2(tmp_path, missing, args):
     out = tmp_path / 'run'
     if args[0] == 'tuner':
         args = args + ['--output', str(out)]
-    stub = (f'import sys; sys.modules[{missing!r}] = None\n'  # as if not installed
+    module = MODULES.get(missing, missing)
+    stub = (f'import sys; sys.modules[{module!r}] = None\n'  # as if not installed
             'from diffdrive_pid.__main__ import main\n'
             'sys.exit(main(sys.argv[1:]))\n')
     result = subprocess.run([sys.executable, '-c', stub, *args], env=os.environ.copy(),

@@ -39,6 +39,7 @@ import sys
 from diffdrive_pid.cli.common import (add_preset_option, ArgumentParser, EXIT_INTERRUPTED, fail,
                                       print_error, print_warning, ros_args_split, run_main)
 from diffdrive_pid.cli.evaluate import add_gains_arguments, gains_from_arguments, print_record
+from diffdrive_pid.cli.live import add_live_arguments, episode_view, finish_live, start_live
 from diffdrive_pid.core.scenario import load_scenario
 from diffdrive_pid.tuning.stop import StopSignals
 
@@ -63,6 +64,7 @@ def build_parser() -> ArgumentParser:
     parser.add_argument('--keep-gains', action='store_true',
                         help="leave the episode's gains on the controller (default: put back "
                              'the gains it had)')
+    add_live_arguments(parser, "the episode's path and wheel torques as its samples come")
     return parser
 
 
@@ -78,45 +80,66 @@ def episode(argv: list[str]) -> int:
         if not getattr(args, name) > 0:
             fail(f'--{name} must be > 0, got {getattr(args, name)}')
 
+    import rclpy  # noqa: F401 (before the signals are taken, as the graph client below)
+    from diffdrive_pid.experiments.live import episode_server
+    from diffdrive_pid.ros.graph import EpisodeClient  # noqa: F401
+    # From here to the exit a signal only sets a flag (start-up included): no traceback
+    with StopSignals(final=True) as stop:
+        live = start_live(args, episode_server)  # a port it cannot serve: exit 2 at once
+        try:
+            status = run_episode(args, ros, scenario, gains, stop, live)
+            if status == 0:
+                finish_live(live, args, stop)
+            return status
+        finally:
+            if live is not None:
+                live.close()
+
+
+def run_episode(args: argparse.Namespace, ros: list[str], scenario, gains, stop: StopSignals,
+                live) -> int:
+    """Run the episode on the running graph and print it; ``live``: a ``LiveServer`` or None."""
     import rclpy
     from diffdrive_pid.ros.graph import EpisodeClient, EpisodeInterrupted, GraphError
     from rclpy.executors import ExternalShutdownException
     from rclpy.signals import SignalHandlerOptions
-    # From here to the exit a signal only sets a flag (start-up included): no traceback
-    with StopSignals(final=True) as stop:
-        from diffdrive_pid.ros.node_support import namespace_clock_remap
-        rclpy.init(args=['episode'] + namespace_clock_remap(ros),
-                   signal_handler_options=SignalHandlerOptions.NO)
-        node = rclpy.create_node('episode')
-        client = None
+    from diffdrive_pid.ros.node_support import namespace_clock_remap
+    rclpy.init(args=['episode'] + namespace_clock_remap(ros),
+               signal_handler_options=SignalHandlerOptions.NO)
+    node = rclpy.create_node('episode')
+    show = episode_view(live, node)
+    client, record = None, None
+    try:
+        client = EpisodeClient(node, scenario, timeout=args.timeout, stop=stop)
         try:
-            client = EpisodeClient(node, scenario, timeout=args.timeout, stop=stop)
-            try:
-                scenario = client.wait_for_graph(args.wait)
-            except EpisodeInterrupted:
-                return stop.exit_status
-            except GraphError as error:
-                fail(str(error))
-            try:
-                record = client.run(gains)
-            except EpisodeInterrupted:
-                return stop.exit_status
-            except GraphError as error:
-                print_error(str(error))
-                return EXIT_GRAPH_FAILED
-            for note in client.last_episode['notes']:
-                print_warning(f'episode {client.last_episode["episode"]}: {note}')
-        except ExternalShutdownException:
-            return EXIT_INTERRUPTED
-        finally:
-            if client is not None:
-                if not args.keep_gains:
-                    restore(client)
-                client.close()
-            node.destroy_node()
-            if rclpy.ok():
-                rclpy.shutdown()
-        print_record(record, scenario, gains, args.json)
+            scenario = client.wait_for_graph(args.wait)
+        except EpisodeInterrupted:
+            return stop.exit_status
+        except GraphError as error:
+            fail(str(error))
+        try:
+            record = client.run(gains)
+        except EpisodeInterrupted:
+            return stop.exit_status
+        except GraphError as error:
+            print_error(str(error))
+            return EXIT_GRAPH_FAILED
+        for note in client.last_episode['notes']:
+            print_warning(f'episode {client.last_episode["episode"]}: {note}')
+    except ExternalShutdownException:
+        return EXIT_INTERRUPTED
+    finally:
+        if show is not None:  # the whole episode, or as far as it went
+            show('completed' if record is not None else 'ended', None if scenario is None
+                 else scenario.robot.tau_max, outcome=record and record['outcome'])
+        if client is not None:
+            if not args.keep_gains:
+                restore(client)
+            client.close()
+        node.destroy_node()
+        if rclpy.ok():
+            rclpy.shutdown()
+    print_record(record, scenario, gains, args.json)
     return 0
 
 

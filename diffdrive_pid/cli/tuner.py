@@ -81,6 +81,7 @@ from typing import Any
 
 from diffdrive_pid.cli.common import (add_preset_option, ArgumentParser, fail, print_error,
                                       ros_args_split, run_main)
+from diffdrive_pid.cli.live import add_live_arguments, finish_live, start_live, tuning_view
 from diffdrive_pid.cli.tuner_output import (ProgressPrinter, report, report_checks,
                                             required_margins, result_has_gains, robust_results,
                                             start_line)
@@ -188,6 +189,7 @@ def build_parser() -> ArgumentParser:
     parser.add_argument('--max-cross-track', type=float, default=0.1, metavar='M',
                         help='--safe: a live episode beyond this cross-track error (m) is a '
                              'violation (default: 0.1)')
+    add_live_arguments(parser, 'the convergence and the best episode as the search runs')
     parser.add_argument('--quiet', action='store_true', help='print only the result')
     return parser
 
@@ -292,9 +294,13 @@ def tune(argv: list[str]) -> int:
             parser.error('the following arguments are required: --algo')
         args.algo = 'abc'  # --safe: the bounds of its settings, not its search
     check_options(parameter_defaults(args))
+    if args.live is not None and args.safe:
+        raise UsageError('--live does not apply to --safe (it shows a search)')
     # From here to the exit a signal only sets a flag: during start-up it stops the run before
     # any work, after the results are written it changes neither them nor the exit status.
     with StopSignals(final=True) as stop:
+        from diffdrive_pid.experiments.live import tuning_server
+        live = start_live(args, tuning_server)  # a port it cannot serve: exit 2 before any work
         import rclpy
         from rclpy.signals import SignalHandlerOptions
         from diffdrive_pid.ros.node_support import namespace_clock_remap
@@ -306,8 +312,12 @@ def tune(argv: list[str]) -> int:
             node = TunerNode(parameter_defaults(args))
             options = node.settings()
             check_options(options)
-            return tune_with_node(node, options, quiet=args.quiet, stop=stop)
+            status = tune_with_node(node, options, quiet=args.quiet, stop=stop, live=live)
+            finish_live(live, args, stop)
+            return status
         finally:
+            if live is not None:
+                live.close()
             if node is not None:
                 node.destroy_node()
             if rclpy.ok():
@@ -417,8 +427,12 @@ def _ros_name(token: str) -> bool:
 
 
 def tune_with_node(node, options: dict[str, Any], quiet: bool = False,
-                   stop: StopSignals | None = None) -> int:
-    """Run the tuning described by the node's parameters (``stop``: the caller's signals)."""
+                   stop: StopSignals | None = None, live=None) -> int:
+    """
+    Run the tuning described by the node's parameters (``stop``: the caller's signals).
+
+    ``live``: an ``experiments.live.LiveServer`` that shows the search (``--live``), or None.
+    """
     algorithm = options['algo']
     warm_start = list(options['warm_start'])
     settings = algorithm_settings(
@@ -459,10 +473,10 @@ def tune_with_node(node, options: dict[str, Any], quiet: bool = False,
             return run_safe(node, options, settings, scenario_set, output, stop)
     if stop is not None:
         return run_tuning(node, options, algorithm, (settings, space), scenario, output, stop,
-                          quiet, scenario_set)
+                          quiet, scenario_set, live)
     with StopSignals() as stop:
         return run_tuning(node, options, algorithm, (settings, space), scenario, output, stop,
-                          quiet, scenario_set)
+                          quiet, scenario_set, live)
 
 
 def rule_warm_start(settings, space: SearchSpace, scenario, scenario_set,
@@ -499,13 +513,13 @@ def rule_warm_start(settings, space: SearchSpace, scenario, scenario_set,
 
 
 def run_tuning(node, options: dict[str, Any], algorithm: str, search, scenario, output: Path,
-               stop: StopSignals, quiet: bool, scenario_set=None) -> int:
+               stop: StopSignals, quiet: bool, scenario_set=None, live=None) -> int:
     """
     Search, write the results, report; ``stop`` is set by SIGINT or SIGTERM.
 
     ``search`` is ``(settings, space)``: the algorithm's settings and the ``SearchSpace``.
     Progress, ``summary.json``, ``gains.yaml`` and the recording carry the seven gains the
-    controller runs with (``search.full_gains``).
+    controller runs with (``search.full_gains``); ``live`` (a ``LiveServer``) shows the search.
     """
     settings, space = search
     try:
@@ -538,7 +552,12 @@ def run_tuning(node, options: dict[str, Any], algorithm: str, search, scenario, 
                              total, space), flush=True)
             scenarios = len(scenario_set.training) if scenario_set is not None else 1
             run.progress.append(ProgressPrinter(total, scenarios, run.optimizer.budget))
+        view = tuning_view(live, scenario, options['plant'], lateral)
+        if view is not None:  # last: it sees the iteration after the printer has
+            run.progress.append(view)
         result = run.run()
+        if view is not None:
+            view.finish(result.status)
         best = full_gains(result.best_x, lateral)
         metrics = final_metrics(backend, result, recording, scenario, options['plant'])
         if recording is not None and not close_recording(

@@ -1,0 +1,97 @@
+# Copyright 2026 The diffdrive_pid Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+An episode's path, reference and wheel torques as the graph publishes them (``episode --live``).
+
+``EpisodeFeed`` subscribes on its own to ``/simulator/ground_truth``, ``/reference`` and
+``/joint_states`` (the episode client's subscriptions are untouched, so the episode is scored
+as without it) and, every ``period`` wall seconds while its node is spun, hands the samples so
+far to a plain callback: arrays ``t, x, y, x_d, y_d, tau_right, tau_left`` on the true pose's
+stamps (NaN where a reference or torque of that stamp has not come). A stamp 0 starts a new
+episode. The callback is what shows them (``experiments.live`` through ``cli.live``).
+"""
+
+from __future__ import annotations
+
+from typing import Callable
+
+from diffdrive_pid.records.decode import MessageError, read_pose, read_wheel_efforts
+from diffdrive_pid.ros import messages
+import numpy as np
+
+FEED_PERIOD = 0.25  # s of wall time between two updates (4 a second)
+
+
+class EpisodeFeed:
+    """The samples of the episode under way, for ``on_update(traces)`` every ``period`` s."""
+
+    def __init__(self, node, on_update: Callable[[dict], None],
+                 period: float = FEED_PERIOD) -> None:
+        self.node = node
+        self.on_update = on_update
+        self.truth: dict[int, tuple[float, float]] = {}
+        self.reference: dict[int, tuple[float, float]] = {}
+        self.torques: dict[int, tuple[float, float]] = {}
+        self._changed = False
+        self._subscriptions = [
+            node.create_subscription(messages.Odometry, messages.GROUND_TRUTH_TOPIC,
+                                     self._on_truth, messages.STREAM_QOS),
+            node.create_subscription(messages.PoseStamped, messages.REFERENCE_TOPIC,
+                                     self._on_reference, messages.STREAM_QOS),
+            node.create_subscription(messages.JointState, messages.JOINT_STATES_TOPIC,
+                                     self._on_joint_states, messages.STREAM_QOS)]
+        self._timer = node.create_timer(period, self._tick)
+
+    def _on_truth(self, msg) -> None:
+        stamp, x, y, _ = read_pose(msg)
+        if stamp == 0:  # a new episode: forget the previous one
+            self.truth.clear()
+            self.reference.clear()
+            self.torques.clear()
+        self.truth[stamp] = (x, y)
+        self._changed = True
+
+    def _on_reference(self, msg) -> None:
+        stamp, x, y, _ = read_pose(msg)
+        self.reference[stamp] = (x, y)
+
+    def _on_joint_states(self, msg) -> None:
+        try:
+            stamp, right, left = read_wheel_efforts(msg)
+        except MessageError:
+            return
+        self.torques[stamp] = (right, left)
+
+    def traces(self) -> dict[str, np.ndarray]:
+        """Return the samples so far on the true pose's stamps (seconds in ``t``)."""
+        stamps = sorted(self.truth)
+        missing = (np.nan, np.nan)
+        truth = np.array([self.truth[s] for s in stamps]).reshape(-1, 2)
+        ref = np.array([self.reference.get(s, missing) for s in stamps]).reshape(-1, 2)
+        tau = np.array([self.torques.get(s, missing) for s in stamps]).reshape(-1, 2)
+        return {'t': np.array(stamps, dtype=float) * 1e-9, 'x': truth[:, 0], 'y': truth[:, 1],
+                'x_d': ref[:, 0], 'y_d': ref[:, 1], 'tau_right': tau[:, 0],
+                'tau_left': tau[:, 1]}
+
+    def _tick(self) -> None:
+        if self._changed:
+            self._changed = False
+            self.on_update(self.traces())
+
+    def close(self) -> None:
+        """Drop the subscriptions and the timer."""
+        for subscription in self._subscriptions:
+            self.node.destroy_subscription(subscription)
+        self.node.destroy_timer(self._timer)
