@@ -44,7 +44,7 @@ from diffdrive_pid.experiments.live import (BEST_EPISODE_TOPIC, BEST_PATH_TOPIC,
                                             LiveUnavailable, tuning_server, TuningLiveView)
 from diffdrive_pid.tuning.problem import TrackingProblem
 from diffdrive_pid.tuning.runs import algorithm_settings, TuningRun
-from graph_helpers import GAINS, start_node, stop
+from graph_helpers import assert_same_metrics, GAINS, start_node, stop
 import numpy as np
 import pytest
 from websockets.sync.client import connect
@@ -66,6 +66,7 @@ class FoxgloveClient:
         self.channels = {}  # topic -> advertised channel
         self.by_subscription = {}
         self.messages = {}  # topic -> decoded payloads, in order
+        self.arrivals = []  # (topic, payload) of every message, in order
 
     def __enter__(self) -> 'FoxgloveClient':
         self.ws = self.connection.__enter__()
@@ -111,7 +112,9 @@ class FoxgloveClient:
         subscription, stamp = struct.unpack_from('<IQ', frame, 1)
         assert stamp > 0
         topic = self.by_subscription[subscription]
-        self.messages.setdefault(topic, []).append(self.decode(topic, frame[13:]))
+        payload = self.decode(topic, frame[13:])
+        self.messages.setdefault(topic, []).append(payload)
+        self.arrivals.append((topic, payload))
 
     def decode(self, topic: str, payload: bytes):
         channel = self.channels[topic]
@@ -198,6 +201,13 @@ def final(topic: str):
     return lambda messages: any(m['status'] != 'running' for m in messages.get(topic, []))
 
 
+def path_after_final(arrivals, episode_topic: str, path_topic: str) -> bool:
+    """Tell whether a path came after the first final episode message (published before it)."""
+    finals = [i for i, (topic, m) in enumerate(arrivals)
+              if topic == episode_topic and m['status'] != 'running']
+    return bool(finals) and any(topic == path_topic for topic, _ in arrivals[finals[0]:])
+
+
 def json_list(values) -> list:
     return [float(v) if math.isfinite(v) else None for v in values]
 
@@ -220,8 +230,8 @@ def test_a_client_reads_the_tuners_convergence_and_best_episode(tmp_path):
             assert client.channels[BEST_PATH_TOPIC]['schemaName'] == 'foxglove.SceneUpdate'
             client.subscribe(topics)
             client.wait_for(lambda m: final(CONVERGENCE_TOPIC)(m)
-                            and final(BEST_EPISODE_TOPIC)(m) and len(m.get(BEST_PATH_TOPIC, []))
-                            >= len(m[BEST_EPISODE_TOPIC]))
+                            and path_after_final(client.arrivals, BEST_EPISODE_TOPIC,
+                                                 BEST_PATH_TOPIC))
         assert tuner.end() == 0, ''.join(tuner.stderr)  # the hold ended by SIGTERM: exit 0
     finally:
         tuner.kill()
@@ -366,16 +376,19 @@ def test_episode_live_shows_the_episode_on_the_graph(graph):
         with FoxgloveClient(episode.port()) as client:
             client.wait_for_channels([EPISODE_TRACE_TOPIC, EPISODE_PATH_TOPIC])
             client.subscribe([EPISODE_TRACE_TOPIC, EPISODE_PATH_TOPIC])
-            client.wait_for(final(EPISODE_TRACE_TOPIC))
+            client.wait_for(lambda m: path_after_final(client.arrivals, EPISODE_TRACE_TOPIC,
+                                                       EPISODE_PATH_TOPIC))
         assert episode.end() == 0, ''.join(episode.stderr)
     finally:
         episode.kill()
-    assert json.loads(episode.stdout) == json.loads(plain.stdout)  # the same episode
+    assert_same_metrics(json.loads(episode.stdout), json.loads(plain.stdout))  # as without
     trace = client.messages[EPISODE_TRACE_TOPIC][-1]
     assert trace['status'] == 'completed' and trace['outcome'] == 'tracked'
     core = EpisodeRunner(load_scenario()).run([GAINS['tuned']], traces=True).traces
     assert trace['samples'] == 501
     for key in ('t', 'x', 'y', 'x_d', 'y_d'):
         assert trace[key] == pytest.approx(core[key][0].tolist(), abs=1e-9), key
+    lines = client.messages[EPISODE_PATH_TOPIC][-1]['entities'][0]['lines']
+    assert [len(line['points']) for line in lines] == [501, 501]
     assert trace['tau_right'][:500] == pytest.approx(core['tau_right'][0][:500].tolist(),
                                                      rel=1e-6, abs=1e-9)

@@ -17,7 +17,8 @@
 
     episode --gains KP1 KI1 KD1 KP2 KI2 KD2 [K_LAT] | --paper-gains ga|abc | --gains-file FILE
             [--trajectory circle|sine] [--config FILE] [--preset NAME] [--json]
-            [--timeout S] [--wait S] [--keep-gains] [--ros-args ...]
+            [--timeout S] [--wait S] [--keep-gains]
+            [--live [PORT] [--live-hold S] [--live-optional]] [--ros-args ...]
 
 Sets the controller's gains through its parameter service (a seventh, K_LAT, is its
 lateral_gain for this episode; with six it has the scenario's), resets the controller and then
@@ -25,7 +26,9 @@ the simulator, and collects /tracking_error until the episode is complete or has
 The record (--json) carries the MSEs, cross_track_rms, cross_track_max and the outcome.
 Without --preset, --config and --trajectory it uses the scenario the running simulator has;
 with any of them it pushes that scenario to the three nodes first. Afterwards the controller
-gets the gains it had back (--keep-gains leaves the episode's gains on it).
+gets the gains it had back (--keep-gains leaves the episode's gains on it). --live [PORT]
+shows the episode's path against the reference and its wheel torques in Foxglove as the
+samples come (ws://127.0.0.1:PORT, 8765 by default), the whole episode once it is scored.
 
 Exit status: 0 done, 2 bad input or a node missing (named within --wait seconds),
 1 the graph stopped answering during the episode, 130 interrupted.
@@ -64,7 +67,7 @@ def build_parser() -> ArgumentParser:
     parser.add_argument('--keep-gains', action='store_true',
                         help="leave the episode's gains on the controller (default: put back "
                              'the gains it had)')
-    add_live_arguments(parser, "the episode's path and wheel torques as its samples come")
+    add_live_arguments(parser, "the episode's path and wheel torques")
     return parser
 
 
@@ -113,6 +116,8 @@ def run_episode(args: argparse.Namespace, ros: list[str], scenario, gains, stop:
         client = EpisodeClient(node, scenario, timeout=args.timeout, stop=stop)
         try:
             scenario = client.wait_for_graph(args.wait)
+            if show is not None:
+                show.ready(client.executor, args.wait)
         except EpisodeInterrupted:
             return stop.exit_status
         except GraphError as error:
@@ -130,8 +135,9 @@ def run_episode(args: argparse.Namespace, ros: list[str], scenario, gains, stop:
         return EXIT_INTERRUPTED
     finally:
         if show is not None:  # the whole episode, or as far as it went
-            show('completed' if record is not None else 'ended', None if scenario is None
-                 else scenario.robot.tau_max, outcome=record and record['outcome'])
+            show.finish(client and client.executor, scenario,
+                        'completed' if record is not None else 'ended',
+                        outcome=record and record['outcome'])
         if client is not None:
             if not args.keep_gains:
                 restore(client)

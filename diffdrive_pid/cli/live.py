@@ -40,8 +40,9 @@ def add_live_arguments(parser: argparse.ArgumentParser, what: str) -> None:
     """Add ``--live [PORT]``, ``--live-hold S`` and ``--live-optional`` (``what``: the view)."""
     parser.add_argument('--live', nargs='?', type=int, const=DEFAULT_LIVE_PORT, default=None,
                         metavar='PORT',
-                        help=f'serve {what} to Foxglove on ws://127.0.0.1:PORT (default port '
-                             f'{DEFAULT_LIVE_PORT}; 0: any free port) (default: off)')
+                        help=f'a live view of {what} for Foxglove: a WebSocket server on '
+                             f'ws://127.0.0.1:PORT (default port {DEFAULT_LIVE_PORT}; 0: any free '
+                             'port) (default: off)')
     parser.add_argument('--live-hold', type=float, default=0.0, metavar='S',
                         help='with --live: keep serving S seconds after the run (Ctrl-C ends '
                              'it) (default: 0)')
@@ -102,24 +103,38 @@ def tuning_view(server: Any, scenario, plant: str, lateral_gain: float) -> Any:
                           scenario.robot.tau_max, lateral_gain)
 
 
-def episode_view(server: Any, node) -> Callable[..., None] | None:
+class EpisodeView:
     """
-    Show ``episode``'s samples on ``server`` as they come (``ros.live_feed.EpisodeFeed``).
+    ``episode``'s samples on a live server as they come (``ros.live_feed.EpisodeFeed``).
 
-    Returns ``finish(status, tau_max=None, **extra)``, which publishes the whole episode once
-    it is scored (or ended), or ``None`` without a server.
+    ``ready`` waits (spinning the episode's executor) until the feed's topics are matched;
+    ``finish`` takes the samples still in flight and publishes the whole episode.
     """
-    if server is None:
-        return None
-    from diffdrive_pid.experiments.live import (EPISODE_PATH_TOPIC, EPISODE_TRACE_TOPIC,
-                                                publish_episode)
-    from diffdrive_pid.ros.live_feed import EpisodeFeed
-    topics = (EPISODE_TRACE_TOPIC, EPISODE_PATH_TOPIC)
-    feed = EpisodeFeed(node, lambda traces: publish_episode(server, topics, traces, None,
-                                                            status='running'))
 
-    def finish(status: str, tau_max: float | None = None, **extra: Any) -> None:
-        feed.close()
-        publish_episode(server, topics, feed.traces(), tau_max, status=status, **extra)
+    def __init__(self, server: Any, node) -> None:
+        from diffdrive_pid.experiments.live import (EPISODE_PATH_TOPIC, EPISODE_TRACE_TOPIC,
+                                                    publish_episode)
+        from diffdrive_pid.ros.live_feed import EpisodeFeed
+        self.topics = (EPISODE_TRACE_TOPIC, EPISODE_PATH_TOPIC)
+        self.server = server
+        self.publish = publish_episode
+        self.feed = EpisodeFeed(node, lambda traces: publish_episode(
+            server, self.topics, traces, None, status='running'))
 
-    return finish
+    def ready(self, executor, timeout: float) -> None:
+        """Spin until the three topics have publishers (at most ``timeout`` s)."""
+        self.feed.spin_until(executor, self.feed.matched, timeout)
+
+    def finish(self, executor, scenario, status: str, **extra: Any) -> None:
+        """Publish the whole episode of ``scenario`` (``status``, ``extra``: its outcome)."""
+        if executor is not None and scenario is not None:
+            self.feed.settle(executor, scenario.n_steps + 1)
+        self.feed.close()
+        self.publish(self.server, self.topics, self.feed.traces(),
+                     None if scenario is None else scenario.robot.tau_max, status=status,
+                     **extra)
+
+
+def episode_view(server: Any, node) -> EpisodeView | None:
+    """Return the ``EpisodeView`` of ``node`` on ``server``, or ``None`` without a server."""
+    return None if server is None else EpisodeView(server, node)

@@ -24,7 +24,8 @@
           [--cluster none|ray [--ray-address auto|HOST:PORT]] [--iterations N]
           [--population N] [--evaluations N] [--warm-start K K K K K K [K_LAT] | rule]
           [--tune-lateral | --no-tune-lateral]
-          [--output DIR [--overwrite]] [--record | --no-record] [--ros-args ...]
+          [--output DIR [--overwrite]] [--record | --no-record]
+          [--live [PORT] [--live-hold S] [--live-optional]] [--ros-args ...]
 
 GA (Table 2) and ABC (Table 4) run the paper's iteration budgets unless ``--evaluations N``
 is given; the library algorithms (CMA-ES, differential evolution, particle swarm, Nelder-Mead,
@@ -49,6 +50,11 @@ simulator is ``mujoco_simulator``). ``--cluster ray`` scores each batch as Ray t
 Ray instance sized to this machine, or the cluster at ``--ray-address``); the results are the
 same bit for bit. ``--min-phase-margin`` / ``--min-delay-margin`` rank
 every candidate whose linearised loops miss them below every candidate that meets them.
+
+``--live [PORT]`` serves a live view of the search to Foxglove on ``ws://127.0.0.1:PORT``
+(8765; ``experiments.live``): the convergence, the best gains' episode (path against the
+reference, wheel torques) as they improve; ``--live-hold S`` keeps it up S s after the run;
+a port it cannot serve is exit 2 unless ``--live-optional``. It changes no result.
 
 On a running graph (``--backend graph`` without ``--graph inprocess``) the controller gets
 the gains it had back at the end, or the best ones with ``--set-best``.
@@ -189,7 +195,7 @@ def build_parser() -> ArgumentParser:
     parser.add_argument('--max-cross-track', type=float, default=0.1, metavar='M',
                         help='--safe: a live episode beyond this cross-track error (m) is a '
                              'violation (default: 0.1)')
-    add_live_arguments(parser, 'the convergence and the best episode as the search runs')
+    add_live_arguments(parser, 'the search (convergence, best episode)')
     parser.add_argument('--quiet', action='store_true', help='print only the result')
     return parser
 

@@ -25,6 +25,7 @@ episode. The callback is what shows them (``experiments.live`` through ``cli.liv
 
 from __future__ import annotations
 
+import time
 from typing import Callable
 
 from diffdrive_pid.records.decode import MessageError, read_pose, read_wheel_efforts
@@ -32,6 +33,9 @@ from diffdrive_pid.ros import messages
 import numpy as np
 
 FEED_PERIOD = 0.25  # s of wall time between two updates (4 a second)
+SETTLE_QUIET = 0.25  # s: after the episode, wait for its last samples until none came this long
+SETTLE_TIMEOUT = 2.0  # s: and never longer than this
+SPIN_PERIOD = 0.02  # s
 
 
 class EpisodeFeed:
@@ -45,6 +49,7 @@ class EpisodeFeed:
         self.reference: dict[int, tuple[float, float]] = {}
         self.torques: dict[int, tuple[float, float]] = {}
         self._changed = False
+        self.received = 0  # messages taken, of the three kinds
         self._subscriptions = [
             node.create_subscription(messages.Odometry, messages.GROUND_TRUTH_TOPIC,
                                      self._on_truth, messages.STREAM_QOS),
@@ -62,10 +67,12 @@ class EpisodeFeed:
             self.torques.clear()
         self.truth[stamp] = (x, y)
         self._changed = True
+        self.received += 1
 
     def _on_reference(self, msg) -> None:
         stamp, x, y, _ = read_pose(msg)
         self.reference[stamp] = (x, y)
+        self.received += 1
 
     def _on_joint_states(self, msg) -> None:
         try:
@@ -73,6 +80,33 @@ class EpisodeFeed:
         except MessageError:
             return
         self.torques[stamp] = (right, left)
+        self.received += 1
+
+    def matched(self) -> bool:
+        """Tell whether each of the three topics has a publisher matched."""
+        return all(s.get_publisher_count() > 0 for s in self._subscriptions)
+
+    def complete(self, samples: int) -> bool:
+        """Tell whether ``samples`` poses and references came (and the torques before them)."""
+        return (len(self.truth) >= samples and len(self.reference) >= samples
+                and len(self.torques) >= samples - 1)
+
+    def spin_until(self, executor, done: Callable[[], bool], timeout: float,
+                   quiet: float | None = None) -> None:
+        """Spin ``executor`` until ``done()``, ``timeout`` s, or ``quiet`` s without a message."""
+        start = last = time.monotonic()
+        received = self.received
+        while not done():
+            now = time.monotonic()
+            if self.received != received:
+                received, last = self.received, now
+            if now - start > timeout or (quiet is not None and now - last > quiet):
+                return
+            executor.spin_once(timeout_sec=SPIN_PERIOD)
+
+    def settle(self, executor, samples: int) -> None:
+        """Take the episode's last samples still in flight (``samples``: the episode's)."""
+        self.spin_until(executor, lambda: self.complete(samples), SETTLE_TIMEOUT, SETTLE_QUIET)
 
     def traces(self) -> dict[str, np.ndarray]:
         """Return the samples so far on the true pose's stamps (seconds in ``t``)."""
