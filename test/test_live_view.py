@@ -392,3 +392,16 @@ def test_episode_live_shows_the_episode_on_the_graph(graph):
     assert [len(line['points']) for line in lines] == [501, 501]
     assert trace['tau_right'][:500] == pytest.approx(core['tau_right'][0][:500].tolist(),
                                                      rel=1e-6, abs=1e-9)
+
+
+def test_without_live_the_sdk_is_not_imported(tmp_path):
+    # the tuner's whole run in this process, as its executable runs it: foxglove never loads
+    probe = ('import sys\n'
+             'from diffdrive_pid.cli.tuner import tune\n'
+             f'status = tune(["--algo", "abc", "--iterations", "1", "--quiet", "--output", '
+             f'{str(tmp_path / "run")!r}])\n'
+             'print(status, "foxglove" in sys.modules)\n')
+    result = subprocess.run([sys.executable, '-c', probe], capture_output=True, text=True,
+                            timeout=WAIT, env=os.environ.copy())
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.splitlines()[-1] == '0 False'

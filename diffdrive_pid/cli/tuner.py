@@ -141,8 +141,7 @@ def build_parser() -> ArgumentParser:
                         help='with --backend graph: score each batch on these running graphs '
                              '(namespaces) at once; with --graph inprocess: start K graphs')
     parser.add_argument('--plant', default='model', metavar='model|mujoco',
-                        help="the robot the episodes run on: the core's model (default) or "
-                             'MuJoCo')
+                        help="the robot the episodes run on: the core's model (default) or MuJoCo")
     add_cluster_arguments(parser, "run each batch's episodes")
     parser.add_argument('--iterations', type=int, default=-1,
                         help="generations (ga) or cycles (abc) (default -1: the table's 100)")
@@ -159,9 +158,8 @@ def build_parser() -> ArgumentParser:
     parser.add_argument('--tune-lateral', action=argparse.BooleanOptionalAction, default=None,
                         help='search k_lat too (a 7th variable, bounds [0, 20] 1/m or the '
                              "set's bounds.lateral_gain) (default: as the set says, else no)")
-    parser.add_argument('--output', default='', metavar='DIR',
-                        help='output folder (default: '
-                             'runs/<date-time>-<algo>-<trajectory>-seed<N>)')
+    parser.add_argument('--output', default='', metavar='DIR', help='output folder (default: '
+                        'runs/<date-time>-<algo>-<trajectory>-seed<N>)')
     parser.add_argument('--set-best', action='store_true',
                         help='with --backend graph on a running graph: leave the best gains on '
                              'the controller (default: put back the gains it had)')
@@ -552,15 +550,7 @@ def run_tuning(node, options: dict[str, Any], algorithm: str, search, scenario, 
                 recording.progress(message)
 
         run.progress.append(progress)
-        if not quiet:
-            total = getattr(settings, ITERATION_KEYS.get(algorithm, ''), 0)
-            print(start_line(options, algorithm, scenario, scenario_set, run.optimizer.budget,
-                             total, space), flush=True)
-            scenarios = len(scenario_set.training) if scenario_set is not None else 1
-            run.progress.append(ProgressPrinter(total, scenarios, run.optimizer.budget))
-        view = tuning_view(live, scenario, options['plant'], lateral)
-        if view is not None:  # last: it sees the iteration after the printer has
-            run.progress.append(view)
+        view = add_watchers(run, options, scenario, scenario_set, space, quiet, live)
         result = run.run()
         if view is not None:
             view.finish(result.status)
@@ -606,6 +596,26 @@ def run_tuning(node, options: dict[str, Any], algorithm: str, search, scenario, 
             print_error(f'not certified: {line}')
         return EXIT_FAILED
     return 0
+
+
+def add_watchers(run: TuningRun, options: dict[str, Any], scenario, scenario_set,
+                 space: SearchSpace, quiet: bool, live):
+    """
+    Print the start line and add the progress printer (unless ``quiet``) to ``run``.
+
+    With ``live`` (a ``LiveServer``) the live view is added last (it sees each iteration after
+    the printer) and returned, to be finished with the run's status; else ``None``.
+    """
+    if not quiet:
+        total = getattr(run.settings, ITERATION_KEYS.get(run.algorithm, ''), 0)
+        print(start_line(options, run.algorithm, scenario, scenario_set, run.optimizer.budget,
+                         total, space), flush=True)
+        scenarios = len(scenario_set.training) if scenario_set is not None else 1
+        run.progress.append(ProgressPrinter(total, scenarios, run.optimizer.budget))
+    view = tuning_view(live, scenario, options['plant'], scenario.controller.lateral_gain)
+    if view is not None:
+        run.progress.append(view)
+    return view
 
 
 def certify_result(gains, scenario_set, options: dict[str, Any], status: str
