@@ -39,6 +39,8 @@
   <test_depend>ament_flake8</test_depend>
   <test_depend>ament_pep257</test_depend>
   <test_depend>python3-pytest</test_depend>
+  <test_depend>python3-websockets</test_depend>
+  <test_depend>python3-protobuf</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

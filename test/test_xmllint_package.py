@@ -44,6 +44,9 @@ ROSDEP_KEYS = {
     'pymoo': 'python3-pymoo-pip',
     'mujoco': 'python3-mujoco-pip',
     'ray': 'python3-ray-pip',
+    'foxglove': 'python3-foxglove-sdk-pip',  # the live view (the foxglove-sdk distribution)
+    'websockets': 'python3-websockets',  # the live view's test client
+    'google': 'python3-protobuf',  # google.protobuf: the test decodes SceneUpdate with it
 }
 ROS_MODULES = ('rclpy', 'ament_index_python', 'ament_flake8', 'ament_pep257', 'builtin_interfaces',
                'rcl_interfaces', 'rosgraph_msgs', 'std_srvs')

@@ -16,9 +16,10 @@
 A live view over the Foxglove WebSocket protocol (``foxglove-sdk``), without ROS.
 
 ``LiveServer`` serves a few channels on ``127.0.0.1`` only; each channel keeps its last
-message and sends it again to every new subscriber, so a viewer that connects late (or after
-the run) sees the current state at once. ``TuningLiveView`` is a tuner's progress callback
-(``tuning.runs.ProgressCallback``): it publishes
+message and sends it again when a viewer subscribes (the viewers already subscribed get it
+once more), so a viewer that connects late (or after the run) sees the current state at once.
+``TuningLiveView`` is a tuner's progress callback (``tuning.runs.ProgressCallback``): it
+publishes
 
 - ``/tuning/convergence`` (JSON): ``iteration``, ``evaluations``, ``best_cost``,
   ``elapsed_s``, ``status`` (``running``, then the run's) and ``history``
@@ -212,12 +213,14 @@ def publish_episode(server: LiveServer, topics: tuple[str, str], traces: dict[st
 def path_scene(x: Sequence[float], y: Sequence[float], x_d: Sequence[float],
                y_d: Sequence[float]):
     """Return a ``SceneUpdate``: the path (blue) and the reference (grey) in ``PATH_FRAME``."""
-    from foxglove.messages import Color, LinePrimitive, Point3, SceneEntity, SceneUpdate
+    from foxglove.messages import (Color, LinePrimitive, Point3, Pose, Quaternion, SceneEntity,
+                                   SceneUpdate, Vector3)
+    identity = Pose(position=Vector3(), orientation=Quaternion(w=1.0))  # the SDK's w is 0
 
     def line(xs, ys, color, thickness):
         points = [Point3(x=float(a), y=float(b)) for a, b in zip(xs, ys)
                   if math.isfinite(a) and math.isfinite(b)]
-        return LinePrimitive(points=points, color=color, thickness=thickness,
+        return LinePrimitive(pose=identity, points=points, color=color, thickness=thickness,
                              scale_invariant=True)
 
     return SceneUpdate(entities=[SceneEntity(frame_id=PATH_FRAME, id='path', lines=[

@@ -19,8 +19,9 @@ An episode's path, reference and wheel torques as the graph publishes them (``ep
 ``/joint_states`` (the episode client's subscriptions are untouched, so the episode is scored
 as without it) and, every ``period`` wall seconds while its node is spun, hands the samples so
 far to a plain callback: arrays ``t, x, y, x_d, y_d, tau_right, tau_left`` on the true pose's
-stamps (NaN where a reference or torque of that stamp has not come). A stamp 0 starts a new
-episode. The callback is what shows them (``experiments.live`` through ``cli.live``).
+stamps (NaN where a reference or torque of that stamp has not come). A stamp 0 on a topic
+starts a new episode there (the topics arrive in any order). The callback is what shows them
+(``experiments.live`` through ``cli.live``).
 """
 
 from __future__ import annotations
@@ -59,28 +60,27 @@ class EpisodeFeed:
                                      self._on_joint_states, messages.STREAM_QOS)]
         self._timer = node.create_timer(period, self._tick)
 
+    def _take(self, samples: dict, stamp: int, values: tuple[float, float]) -> None:
+        if stamp == 0:  # a new episode on this topic (topics may come in any order)
+            samples.clear()
+        samples[stamp] = values
+        self.received += 1
+
     def _on_truth(self, msg) -> None:
         stamp, x, y, _ = read_pose(msg)
-        if stamp == 0:  # a new episode: forget the previous one
-            self.truth.clear()
-            self.reference.clear()
-            self.torques.clear()
-        self.truth[stamp] = (x, y)
+        self._take(self.truth, stamp, (x, y))
         self._changed = True
-        self.received += 1
 
     def _on_reference(self, msg) -> None:
         stamp, x, y, _ = read_pose(msg)
-        self.reference[stamp] = (x, y)
-        self.received += 1
+        self._take(self.reference, stamp, (x, y))
 
     def _on_joint_states(self, msg) -> None:
         try:
             stamp, right, left = read_wheel_efforts(msg)
         except MessageError:
             return
-        self.torques[stamp] = (right, left)
-        self.received += 1
+        self._take(self.torques, stamp, (right, left))
 
     def matched(self) -> bool:
         """Tell whether each of the three topics has a publisher matched."""
