@@ -24,7 +24,8 @@
           [--cluster none|ray [--ray-address auto|HOST:PORT]] [--iterations N]
           [--population N] [--evaluations N] [--warm-start K K K K K K [K_LAT] | rule]
           [--tune-lateral | --no-tune-lateral]
-          [--output DIR [--overwrite]] [--record | --no-record] [--ros-args ...]
+          [--output DIR [--overwrite]] [--record | --no-record]
+          [--live [PORT] [--live-hold S] [--live-optional]] [--ros-args ...]
 
 GA (Table 2) and ABC (Table 4) run the paper's iteration budgets unless ``--evaluations N``
 is given; the library algorithms (CMA-ES, differential evolution, particle swarm, Nelder-Mead,
@@ -49,6 +50,11 @@ simulator is ``mujoco_simulator``). ``--cluster ray`` scores each batch as Ray t
 Ray instance sized to this machine, or the cluster at ``--ray-address``); the results are the
 same bit for bit. ``--min-phase-margin`` / ``--min-delay-margin`` rank
 every candidate whose linearised loops miss them below every candidate that meets them.
+
+``--live [PORT]`` serves a live view of the search to Foxglove on ``ws://127.0.0.1:PORT``
+(8765; ``experiments.live``): the convergence, the best gains' episode (path against the
+reference, wheel torques) as they improve; ``--live-hold S`` keeps it up S s after the run;
+a port it cannot serve is exit 2 unless ``--live-optional``. It changes no result.
 
 On a running graph (``--backend graph`` without ``--graph inprocess``) the controller gets
 the gains it had back at the end, or the best ones with ``--set-best``.
@@ -81,6 +87,7 @@ from typing import Any
 
 from diffdrive_pid.cli.common import (add_preset_option, ArgumentParser, fail, print_error,
                                       ros_args_split, run_main)
+from diffdrive_pid.cli.live import add_live_arguments, finish_live, start_live, tuning_view
 from diffdrive_pid.cli.tuner_output import (ProgressPrinter, report, report_checks,
                                             required_margins, result_has_gains, robust_results,
                                             start_line)
@@ -133,8 +140,7 @@ def build_parser() -> ArgumentParser:
                         help='with --backend graph: score each batch on these running graphs '
                              '(namespaces) at once; with --graph inprocess: start K graphs')
     parser.add_argument('--plant', default='model', metavar='model|mujoco',
-                        help="the robot the episodes run on: the core's model (default) or "
-                             'MuJoCo')
+                        help="the robot the episodes run on: the core's model (default) or MuJoCo")
     add_cluster_arguments(parser, "run each batch's episodes")
     parser.add_argument('--iterations', type=int, default=-1,
                         help="generations (ga) or cycles (abc) (default -1: the table's 100)")
@@ -151,9 +157,8 @@ def build_parser() -> ArgumentParser:
     parser.add_argument('--tune-lateral', action=argparse.BooleanOptionalAction, default=None,
                         help='search k_lat too (a 7th variable, bounds [0, 20] 1/m or the '
                              "set's bounds.lateral_gain) (default: as the set says, else no)")
-    parser.add_argument('--output', default='', metavar='DIR',
-                        help='output folder (default: '
-                             'runs/<date-time>-<algo>-<trajectory>-seed<N>)')
+    parser.add_argument('--output', default='', metavar='DIR', help='output folder (default: '
+                        'runs/<date-time>-<algo>-<trajectory>-seed<N>)')
     parser.add_argument('--set-best', action='store_true',
                         help='with --backend graph on a running graph: leave the best gains on '
                              'the controller (default: put back the gains it had)')
@@ -187,6 +192,7 @@ def build_parser() -> ArgumentParser:
     parser.add_argument('--max-cross-track', type=float, default=0.1, metavar='M',
                         help='--safe: a live episode beyond this cross-track error (m) is a '
                              'violation (default: 0.1)')
+    add_live_arguments(parser, 'the search (convergence, best episode)')
     parser.add_argument('--quiet', action='store_true', help='print only the result')
     return parser
 
@@ -291,9 +297,13 @@ def tune(argv: list[str]) -> int:
             parser.error('the following arguments are required: --algo')
         args.algo = 'abc'  # --safe: the bounds of its settings, not its search
     check_options(parameter_defaults(args))
+    if args.live is not None and args.safe:
+        raise UsageError('--live does not apply to --safe (it shows a search)')
     # From here to the exit a signal only sets a flag: during start-up it stops the run before
     # any work, after the results are written it changes neither them nor the exit status.
     with StopSignals(final=True) as stop:
+        from diffdrive_pid.experiments.live import tuning_server
+        live = start_live(args, tuning_server)  # a port it cannot serve: exit 2 before any work
         import rclpy
         from rclpy.signals import SignalHandlerOptions
         from diffdrive_pid.ros.node_support import namespace_clock_remap
@@ -305,8 +315,12 @@ def tune(argv: list[str]) -> int:
             node = TunerNode(parameter_defaults(args))
             options = node.settings()
             check_options(options)
-            return tune_with_node(node, options, quiet=args.quiet, stop=stop)
+            status = tune_with_node(node, options, quiet=args.quiet, stop=stop, live=live)
+            finish_live(live, args, stop)
+            return status
         finally:
+            if live is not None:
+                live.close()
             if node is not None:
                 node.destroy_node()
             if rclpy.ok():
@@ -416,8 +430,12 @@ def _ros_name(token: str) -> bool:
 
 
 def tune_with_node(node, options: dict[str, Any], quiet: bool = False,
-                   stop: StopSignals | None = None) -> int:
-    """Run the tuning described by the node's parameters (``stop``: the caller's signals)."""
+                   stop: StopSignals | None = None, live=None) -> int:
+    """
+    Run the tuning described by the node's parameters (``stop``: the caller's signals).
+
+    ``live``: an ``experiments.live.LiveServer`` that shows the search (``--live``), or None.
+    """
     algorithm = options['algo']
     warm_start = list(options['warm_start'])
     settings = algorithm_settings(
@@ -458,10 +476,10 @@ def tune_with_node(node, options: dict[str, Any], quiet: bool = False,
             return run_safe(node, options, settings, scenario_set, output, stop)
     if stop is not None:
         return run_tuning(node, options, algorithm, (settings, space), scenario, output, stop,
-                          quiet, scenario_set)
+                          quiet, scenario_set, live)
     with StopSignals() as stop:
         return run_tuning(node, options, algorithm, (settings, space), scenario, output, stop,
-                          quiet, scenario_set)
+                          quiet, scenario_set, live)
 
 
 def rule_warm_start(settings, space: SearchSpace, scenario, scenario_set,
@@ -498,13 +516,13 @@ def rule_warm_start(settings, space: SearchSpace, scenario, scenario_set,
 
 
 def run_tuning(node, options: dict[str, Any], algorithm: str, search, scenario, output: Path,
-               stop: StopSignals, quiet: bool, scenario_set=None) -> int:
+               stop: StopSignals, quiet: bool, scenario_set=None, live=None) -> int:
     """
     Search, write the results, report; ``stop`` is set by SIGINT or SIGTERM.
 
     ``search`` is ``(settings, space)``: the algorithm's settings and the ``SearchSpace``.
     Progress, ``summary.json``, ``gains.yaml`` and the recording carry the seven gains the
-    controller runs with (``search.full_gains``).
+    controller runs with (``search.full_gains``); ``live`` (a ``LiveServer``) shows the search.
     """
     settings, space = search
     try:
@@ -530,13 +548,10 @@ def run_tuning(node, options: dict[str, Any], algorithm: str, search, scenario, 
                 recording.progress(message)
 
         run.progress.append(progress)
-        if not quiet:
-            total = getattr(settings, ITERATION_KEYS.get(algorithm, ''), 0)
-            print(start_line(options, algorithm, scenario, scenario_set, run.optimizer.budget,
-                             total, space), flush=True)
-            scenarios = len(scenario_set.training) if scenario_set is not None else 1
-            run.progress.append(ProgressPrinter(total, scenarios, run.optimizer.budget))
+        view = add_watchers(run, options, scenario, scenario_set, space, quiet, live)
         result = run.run()
+        if view is not None:
+            view.finish(result.status)
         best = full_gains(result.best_x, lateral)
         metrics = final_metrics(backend, result, recording, scenario, options['plant'])
         if recording is not None and not close_recording(
@@ -579,6 +594,26 @@ def run_tuning(node, options: dict[str, Any], algorithm: str, search, scenario, 
             print_error(f'not certified: {line}')
         return EXIT_FAILED
     return 0
+
+
+def add_watchers(run: TuningRun, options: dict[str, Any], scenario, scenario_set,
+                 space: SearchSpace, quiet: bool, live):
+    """
+    Print the start line and add the progress printer (unless ``quiet``) to ``run``.
+
+    With ``live`` (a ``LiveServer``) the live view is added last (it sees each iteration after
+    the printer) and returned, to be finished with the run's status; else ``None``.
+    """
+    if not quiet:
+        total = getattr(run.settings, ITERATION_KEYS.get(run.algorithm, ''), 0)
+        print(start_line(options, run.algorithm, scenario, scenario_set, run.optimizer.budget,
+                         total, space), flush=True)
+        scenarios = len(scenario_set.training) if scenario_set is not None else 1
+        run.progress.append(ProgressPrinter(total, scenarios, run.optimizer.budget))
+    view = tuning_view(live, scenario, options['plant'], scenario.controller.lateral_gain)
+    if view is not None:
+        run.progress.append(view)
+    return view
 
 
 def certify_result(gains, scenario_set, options: dict[str, Any], status: str
