@@ -298,7 +298,8 @@ def sourced(colcon_install: ColconInstall, command: str,
 
 
 def test_the_readme_colcon_test_and_test_result_commands_run(colcon_install):
-    """``colcon test --packages-select`` and ``colcon test-result`` as the README has them.
+    """
+    Run ``colcon test --packages-select`` and ``colcon test-result`` as the README has them.
 
     One small test file only (``--pytest-args``): the whole suite is the other command.
     """
