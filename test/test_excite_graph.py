@@ -96,18 +96,21 @@ def test_ctrl_c_keeps_what_was_recorded(simulator, tmp_path):
     recording = tmp_path / 'run.mcap'
     rclpy.init()
     probe = rclpy.create_node('ctrl_c_probe')
-    steps = []  # the simulator's odometry: it steps only when the excitation drives it
+    steps = set()  # the simulator's odometry stamps: it steps only when the excitation drives
+    # it (a step it publishes again, unanswered, has the same stamp)
     probe.create_subscription(messages.Odometry, messages.ODOM_TOPIC,
-                              lambda m: steps.append(m.header.stamp), 1000)
+                              lambda m: steps.add((m.header.stamp.sec, m.header.stamp.nanosec)),
+                              1000)
     process = start_node('excite', '--graph', '--duration', '600', '--box', '1000',
                          '--max-speed', '1000', '--max-turn-rate', '1000', '--wait', '20',
                          '-o', str(recording))
     try:
         assert wait_for_output(process, 'trajectory.t_end set', timeout=60), output(process)
         deadline = time.monotonic() + 60
-        while len(steps) < 50 and process.poll() is None and time.monotonic() < deadline:
+        while len(steps) < 150 and process.poll() is None and time.monotonic() < deadline:
             rclpy.spin_once(probe, timeout_sec=0.05)
-        assert len(steps) >= 50, output(process)  # the run is under way: interrupt it
+        # the run is well under way (a wheel recording needs 50 samples): interrupt it
+        assert len(steps) >= 150, output(process)
         os.killpg(process.pid, signal.SIGINT)
         process.wait(timeout=30)
     finally:
