@@ -135,9 +135,15 @@ def test_a_recording_without_the_wheels_is_refused(tmp_path):
 
 
 def test_a_truncated_recording_is_read_up_to_its_cut(model_run, tmp_path):
+    from mcap.reader import make_reader
     data = model_run.read_bytes()
+    with model_run.open('rb') as stream:  # cut in the middle of the last chunk
+        chunks = sorted((index.chunk_start_offset, index.chunk_length)
+                        for index in make_reader(stream).get_summary().chunk_indexes)
+    assert len(chunks) >= 3  # the excitation writes small chunks by size
+    start, length = chunks[-1]
     cut = tmp_path / 'cut.mcap'
-    cut.write_bytes(data[:len(data) * 2 // 3])
+    cut.write_bytes(data[:start + length // 2])
     result = run('identify', str(cut), '-o', str(tmp_path / 'id'), '--json')
     assert result.returncode == 0, result.stderr
     assert 'warning' in result.stderr and 'Traceback' not in result.stderr

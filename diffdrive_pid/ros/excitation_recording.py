@@ -37,6 +37,9 @@ from diffdrive_pid.ros.recorder import run_metadata
 import numpy as np
 
 
+EXCITATION_CHUNK_SIZE = 32 * 1024  # bytes: some 3 s of a run per chunk
+
+
 def write_excitation(path: str | os.PathLike, run: ExcitationRun, scenario,
                      settings: ExcitationSettings, plant: str, overwrite: bool = False) -> None:
     """Write ``run`` to ``path`` (refused if it exists, unless ``overwrite``)."""
@@ -51,7 +54,9 @@ def write_excitation(path: str | os.PathLike, run: ExcitationRun, scenario,
         np.diff(run.t)[:, None], run.state[:-1, 3:5], run.state[1:, 3:5]), axis=0)])
     odometry, joints = messages.OdometryWriter(), messages.JointStateWriter()
     try:
-        with McapWriter(temporary) as writer:
+        # written after the run: chunks by size alone (a wall-clock flush would make the file's
+        # layout depend on the machine's load), small enough that a cut file keeps most chunks
+        with McapWriter(temporary, chunk_size=EXCITATION_CHUNK_SIZE, flush_period=None) as writer:
             writer.add_metadata(RUN_METADATA, run_metadata(
                 scenario, kind='excitation', plant=plant, excitation=asdict(settings),
                 amplitude=run.amplitude, stopped=run.stopped or ''))
