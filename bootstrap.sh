@@ -18,7 +18,7 @@ fi
 .venv/bin/python -m pip install --quiet --disable-pip-version-check -r requirements.txt
 .venv/bin/python -m pip install --quiet --disable-pip-version-check --no-deps -e .
 export HOME=${HOME:-$PWD}
-# Compile the numba kernels into their cache now (about a minute, once per checkout and
+# Compile the numba kernels into their cache now (under a minute, once per checkout and
 # sources), so that the main job, the tests and every later process load them.
 .venv/bin/python -m diffdrive_pid.core.warm_up
 exec .venv/bin/python -m diffdrive_pid tuner --algo abc "$@"
