@@ -146,12 +146,8 @@ class EpisodeClient:
                                      messages.STREAM_QOS),
             node.create_subscription(messages.String, messages.EPISODE_END_TOPIC, self._on_end,
                                      messages.CONTROL_QOS),
-            node.create_subscription(messages.Odometry, messages.GROUND_TRUTH_TOPIC,
-                                     self._on_truth, messages.STREAM_QOS),
-            node.create_subscription(messages.PoseStamped, messages.REFERENCE_TOPIC,
-                                     self._on_reference, messages.STREAM_QOS),
-            node.create_subscription(messages.JointState, messages.JOINT_STATES_TOPIC,
-                                     self._on_joint_states, messages.STREAM_QOS)]
+            *messages.subscribe_episode_samples(node, self._on_truth, self._on_reference,
+                                                self._on_joint_states)]
         self._resets = {'simulator': node.create_client(Trigger, messages.SIMULATOR_RESET),
                         'controller': node.create_client(Trigger, messages.CONTROLLER_RESET)}
         self._stop_client = node.create_client(Trigger, messages.CONTROLLER_STOP)

@@ -51,13 +51,8 @@ class EpisodeFeed:
         self.torques: dict[int, tuple[float, float]] = {}
         self._changed = False
         self.received = 0  # messages taken, of the three kinds
-        self._subscriptions = [
-            node.create_subscription(messages.Odometry, messages.GROUND_TRUTH_TOPIC,
-                                     self._on_truth, messages.STREAM_QOS),
-            node.create_subscription(messages.PoseStamped, messages.REFERENCE_TOPIC,
-                                     self._on_reference, messages.STREAM_QOS),
-            node.create_subscription(messages.JointState, messages.JOINT_STATES_TOPIC,
-                                     self._on_joint_states, messages.STREAM_QOS)]
+        self._subscriptions = messages.subscribe_episode_samples(
+            node, self._on_truth, self._on_reference, self._on_joint_states)
         self._timer = node.create_timer(period, self._tick)
 
     def _take(self, samples: dict, stamp: int, values: tuple[float, float]) -> None:

@@ -106,6 +106,20 @@ def clock_message(stamp: int) -> Clock:
     return Clock(clock=time_from_ns(stamp))
 
 
+def subscribe_episode_samples(node, on_truth, on_reference, on_joint_states) -> list:
+    """
+    Subscribe ``node`` to an episode's scored samples; return the three subscriptions.
+
+    ``/simulator/ground_truth`` (the true pose), ``/reference`` and ``/joint_states`` (the
+    applied torques), each with ``STREAM_QOS``: what the episode client scores and the live
+    view draws.
+    """
+    return [node.create_subscription(Odometry, GROUND_TRUTH_TOPIC, on_truth, STREAM_QOS),
+            node.create_subscription(PoseStamped, REFERENCE_TOPIC, on_reference, STREAM_QOS),
+            node.create_subscription(JointState, JOINT_STATES_TOPIC, on_joint_states,
+                                     STREAM_QOS)]
+
+
 class OdometryWriter:
     """Fill one reused ``nav_msgs/Odometry`` (frame ``odom``, child ``base_link``)."""
 
