@@ -13,7 +13,7 @@
         <curve name="/reference/pose/position/[x;y]" color="#2ca02c" curve_x="/reference/pose/position/x" curve_y="/reference/pose/position/y" />
        </plot>
       </DockArea>
-      <DockSplitter orientation="-" count="2" sizes="0.500000;0.500000">
+      <DockSplitter orientation="-" count="3" sizes="0.450000;0.300000;0.250000">
        <DockArea name="...">
         <plot style="Lines" flip_y="false" flip_x="false" mode="TimeSeries">
          <range top="1.000000" bottom="0.000000" left="0.000000" right="1.000000" />
@@ -29,6 +29,13 @@
          <range top="1.000000" bottom="0.000000" left="0.000000" right="1.000000" />
          <limitY />
          <curve name="/controller/pid/azimuth/cross_track/position" color="#9467bd" />
+        </plot>
+       </DockArea>
+       <DockArea name="...">
+        <plot style="Dots" flip_y="false" flip_x="false" mode="TimeSeries">
+         <range top="3.500000" bottom="-0.500000" left="0.000000" right="1.000000" />
+         <limitY min="-0.5" max="3.5" />
+         <curve name="/episode/outcome/episode/code" color="#d62728" />
         </plot>
        </DockArea>
       </DockSplitter>
@@ -50,6 +57,7 @@
          <curve name="/joint_states/right_wheel_joint/effort" color="#aec7e8" />
          <curve name="/joint_states/left_wheel_joint/effort" color="#ffbb78" />
          <curve name="/controller/pid/velocity/limit/position" color="#d62728" />
+         <curve name="-limit" color="#d62728" />
         </plot>
        </DockArea>
        <DockArea name="...">
@@ -95,6 +103,12 @@
  <Plugins>
   <plugin ID="DataLoad MCAP" />
  </Plugins>
- <customMathEquations />
+ <customMathEquations>
+  <snippet name="-limit" language="LUA">
+   <global></global>
+   <function>return -value</function>
+   <linked_source>/controller/pid/velocity/limit/position</linked_source>
+  </snippet>
+ </customMathEquations>
  <snippets />
 </root>

@@ -43,7 +43,8 @@ ALLOWED = {
     'top': {'top', 'core'},
 }
 ROS_ONLY = ('rclpy', 'rosidl_runtime_py', 'rosgraph_msgs', 'std_msgs', 'std_srvs',
-            'nav_msgs', 'geometry_msgs', 'sensor_msgs', 'builtin_interfaces', 'rcl_interfaces')
+            'nav_msgs', 'geometry_msgs', 'sensor_msgs', 'builtin_interfaces', 'rcl_interfaces',
+            'diagnostic_msgs')
 
 
 def layer_of(path: Path) -> str:

@@ -16,9 +16,9 @@
 The shipped Foxglove and PlotJuggler layouts against a run the project recorded itself.
 
 Every topic and message field a layout names must resolve in the recording's ``ros2msg``
-schemas (and its arrays be indexed within the recorded lengths); ``replay FILE --layout``
-prints where a layout is and how to open the file with it; an unknown layout is one line, exit
-status 2.
+schemas (and its arrays be indexed within the recorded lengths); the recorded
+``/episode/outcome`` is the episode client's own record; ``replay FILE --layout`` prints where
+a layout is and how to open the file with it; an unknown layout is one line, exit status 2.
 """
 
 import json
@@ -26,10 +26,11 @@ import os
 from pathlib import Path
 import subprocess
 import sys
+import xml.etree.ElementTree as ElementTree
 
 from diffdrive_pid.core.scenario import load_scenario, merge, scenario_from_dict
 from diffdrive_pid.records.layouts import (check_layout, layout_file, layout_paths, LayoutPath,
-                                           LAYOUTS, RecordingFields)
+                                           LAYOUTS, plotjuggler_functions, RecordingFields)
 from diffdrive_pid.records.reader import RecordReader
 import pytest
 
@@ -45,8 +46,12 @@ def run_replay(*args: str, timeout: float = 120.0) -> subprocess.CompletedProces
 
 
 @pytest.fixture(scope='module')
-def recording(tmp_path_factory) -> Path:
-    """One realistic episode (torque limit, noise, delay) through the node graph, recorded."""
+def recorded_run(tmp_path_factory) -> tuple[Path, dict, int]:
+    """
+    One realistic episode (torque limit, noise, delay) through the node graph, recorded.
+
+    Returns the file, the episode client's record and the episode's number.
+    """
     import rclpy
     from diffdrive_pid.ros.graph import InProcessGraph
     from diffdrive_pid.ros.recorder import drain, Recorder, RUN_TOPICS, wait_for_topics
@@ -58,16 +63,24 @@ def recording(tmp_path_factory) -> Path:
         with InProcessGraph(scenario, quiet=True) as graph:
             node = rclpy.create_node('layout_recorder')
             graph.add_node(node)
+            client = graph.client()  # its /episode/outcome publisher is one of RUN_TOPICS
             recorder = Recorder(node, path, RUN_TOPICS)
             recorder.add_run_metadata(scenario, gains=GAINS)
             wait_for_topics(graph.executor, recorder)
-            record = graph.client().run(GAINS)
+            record = client.run(GAINS)
             drain(graph.executor, recorder)
             recorder.close()
+            number = client.last_episode['episode']
     finally:
         rclpy.shutdown()
     assert not record['diverged']
-    return path
+    return path, record, number
+
+
+@pytest.fixture(scope='module')
+def recording(recorded_run) -> Path:
+    """Return the recorded file of ``recorded_run``."""
+    return recorded_run[0]
 
 
 @pytest.mark.parametrize('name', list(LAYOUTS))
@@ -91,6 +104,48 @@ def test_the_recorded_pid_states_add_up(recording):
     assert saturated > 0
 
 
+def test_the_recorded_outcome_is_the_clients_record_of_the_episode(recorded_run):
+    """``/episode/outcome``: one message, stamped with the end, what ``episode --json`` says."""
+    from diffdrive_pid.core.metrics import OUTCOMES
+    from diffdrive_pid.records.decode import read_outcome
+    path, record, number = recorded_run
+    reader = RecordReader(path)
+    assert reader.topics['/episode/outcome'] == 'diagnostic_msgs/msg/DiagnosticArray'
+    messages = [item.message for item in reader.messages(['/episode/outcome'])]
+    assert len(messages) == 1
+    outcome = read_outcome(messages[0])
+    assert outcome['outcome'] == record['outcome'] in OUTCOMES
+    assert outcome['code'] == OUTCOMES.index(record['outcome'])
+    assert outcome['level'] == {'tracked': 0, 'lost': 1, 'limit_cycle': 1}[record['outcome']]
+    for key in ('mse', 'cross_track_rms', 'cross_track_max'):
+        assert outcome[key] == record[key] and record[key] > 0  # exact: repr round-trips
+    assert outcome['number'] == number
+    end = [item.message for item in reader.messages(['/simulator/episode_end'])]
+    assert json.loads(end[-1].data)['t_ns'] == outcome['stamp'] == 2_000_000_000  # t_end
+
+
+@pytest.mark.parametrize('outcome, level', [('diverged', 2), ('lost', 1)])
+def test_an_outcome_message_decodes_without_ros_to_what_was_sent(outcome, level):
+    """Built by ``ros.messages``, CDR-serialised by rclpy, read back by rosbags' decoder."""
+    from diffdrive_pid.core.cdr import decode_cdr
+    from diffdrive_pid.records.decode import read_outcome
+    from diffdrive_pid.ros.messages import outcome_message
+    from rclpy.serialization import serialize_message
+    record = {'outcome': outcome, 'mse': None if outcome == 'diverged' else 0.1 / 3,
+              'cross_track_rms': None if outcome == 'diverged' else 1e-3,
+              'cross_track_max': 0.25}
+    message = outcome_message(record, 1_230_000_000, 7)
+    decoded = read_outcome(decode_cdr(serialize_message(message),
+                                      'diagnostic_msgs/msg/DiagnosticArray'))
+    assert decoded == {'stamp': 1_230_000_000, 'level': level, 'outcome': outcome,
+                       'code': ('tracked', 'lost', 'limit_cycle', 'diverged').index(outcome),
+                       'number': 7, **{key: record[key] for key in (
+                           'mse', 'cross_track_rms', 'cross_track_max')}}
+    assert read_outcome(message) == decoded  # the rclpy message reads the same
+    with pytest.raises(ValueError, match='aborted'):
+        outcome_message({**record, 'outcome': 'aborted'}, 0, 1)  # not scored: not sent
+
+
 def shown(name: str) -> set[str]:
     return {path.text for path in layout_paths(name, layout_file(name))}
 
@@ -106,7 +161,9 @@ def test_the_foxglove_layout_shows_what_a_run_is_judged_by():
             '/controller/pid/velocity.position[7].@negative'} <= paths  # torques, limit
     for loop in ('velocity', 'azimuth'):
         assert {f'/controller/pid/{loop}.position[{i}]' for i in range(1, 7)} <= paths
-    assert '/simulator/episode_end.data' in paths  # the outcome: the episode's end
+    # the outcome: its text and metrics, and its code plotted, picked by the key's name
+    assert {'/episode/outcome.status[0]', "/episode/outcome.status[0].values[:]{key=='code'}"
+            '.value', '/episode/outcome.status[0].level'} <= paths
 
 
 def test_the_plotjuggler_layout_shows_what_a_run_is_judged_by():
@@ -120,6 +177,20 @@ def test_the_plotjuggler_layout_shows_what_a_run_is_judged_by():
     for loop in ('velocity', 'azimuth'):
         assert {f'/controller/pid/{loop}/{term}/position'
                 for term in ('p', 'i', 'd', 'unclamped', 'applied', 'saturated')} <= paths
+    assert '/episode/outcome/episode/code' in paths  # the outcome's code, by name
+
+
+def test_the_plotjuggler_torque_plot_has_both_limits():
+    """``-limit`` is a custom function: minus the limit series, drawn beside it."""
+    root = ElementTree.parse(layout_file('plotjuggler')).getroot()
+    functions = plotjuggler_functions(root)
+    assert functions == {'-limit': ['/controller/pid/velocity/limit/position']}
+    snippet = root.find('customMathEquations/snippet')
+    assert snippet.findtext('function').strip() == 'return -value'  # Lua (and older JS)
+    plots = [[curve.get('name') for curve in plot.iter('curve')] for plot in root.iter('plot')]
+    torques = next(names for names in plots if '/wheel_torques/data[0]' in names)
+    assert {'/controller/pid/velocity/limit/position', '-limit'} <= set(torques)
+    assert '-limit' not in shown('plotjuggler')  # resolved to the series it is computed from
 
 
 @pytest.mark.parametrize('syntax, text', [
@@ -135,6 +206,13 @@ def test_the_plotjuggler_layout_shows_what_a_run_is_judged_by():
     ('plotjuggler', '/controller/pid/velocity/cross_track/position'),
     ('plotjuggler', '/tracking_error/data[7]'),
     ('plotjuggler', '/odom/child_frame_id'),
+    ('plotjuggler', '/episode/outcome/episode/outcome'),  # the text: not a number to plot
+    ('plotjuggler', '/episode/outcome/episode/speed'),
+    ('plotjuggler', '/episode/outcome/run/code'),
+    ('foxglove', '/episode/outcome.status[0].message'),
+    ('foxglove', '/episode/outcome.status[0].values[:]{key=="speed"}.value'),
+    ('foxglove', '/episode/outcome.status[0].values[:]{name=="code"}.value'),
+    ('foxglove', '/episode/outcome.status[0].values[:]{key=="outcome"}.value'),
 ])
 def test_a_field_the_recording_cannot_give_is_named(recording, syntax, text):
     problem = RecordingFields(RecordReader(recording)).problem(LayoutPath(text, 'number'), syntax)

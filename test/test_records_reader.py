@@ -103,7 +103,8 @@ def test_the_names_are_one_table():
                for key, topic in names.RECORDED.items())
     assert {names.recorded_name(getattr(messages, f'{kind}_TOPIC')) for kind in (
         'CLOCK', 'ODOM', 'REFERENCE', 'PATH', 'TORQUE', 'ERROR', 'GROUND_TRUTH',
-        'JOINT_STATES', 'PID_VELOCITY', 'PID_AZIMUTH', 'EPISODE_END')} == set(RUN_TOPICS)
+        'JOINT_STATES', 'PID_VELOCITY', 'PID_AZIMUTH', 'EPISODE_END', 'OUTCOME')} == \
+        set(RUN_TOPICS)
     from diffdrive_pid.core.control import LOOP_STATE_LABELS
     assert all(names.PID_STATE_NAMES[key][:len(LOOP_STATE_LABELS)] == LOOP_STATE_LABELS
                for key in ('pid_velocity', 'pid_azimuth'))

@@ -102,13 +102,13 @@ def graph_run(tmp_path_factory):
     with InProcessGraph(scenario) as graph:
         node = rclpy.create_node('graph_recorder')
         graph.add_node(node)
+        client = graph.client()  # its /episode/outcome publisher is one of RUN_TOPICS
         recorder = Recorder(node, out, RUN_TOPICS)
         recorder.add_run_metadata(scenario, algorithm='abc', seed=1, gains=STABLE)
         end = time.monotonic() + 20
         while not recorder.ready:
             assert time.monotonic() < end
             graph.spin_once(0.01)
-        client = graph.client()
         records = [client.run(OTHER), client.run(STABLE)]
         for iteration, best in enumerate([1e6, 3e-5, 8.7e-8]):
             progress = Float64MultiArray(data=[iteration, 40.0 * (iteration + 1), best, 0.1]
@@ -138,13 +138,14 @@ def record_graph_episode(scenario, gains, path):
     with InProcessGraph(scenario, quiet=True) as graph:
         node = rclpy.create_node('graph_recorder')
         graph.add_node(node)
+        client = graph.client()  # its /episode/outcome publisher is one of RUN_TOPICS
         recorder = Recorder(node, path, RUN_TOPICS)
         recorder.add_run_metadata(scenario, gains=list(gains))
         end = time.monotonic() + 20
         while not recorder.ready:
             assert time.monotonic() < end
             graph.spin_once(0.01)
-        record = graph.client().run(gains)
+        record = client.run(gains)
         drain(graph.executor, recorder)
         recorder.close()
     return record

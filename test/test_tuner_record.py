@@ -81,7 +81,8 @@ def test_recorded_run_holds_progress_parameters_and_the_best_episode(tmp_path, n
     assert set(RUN_TOPICS) == {'/clock', '/odom', '/reference', '/reference_path',
                                '/wheel_torques', '/tracking_error', '/simulator/ground_truth',
                                '/joint_states', '/controller/pid/velocity',
-                               '/controller/pid/azimuth', '/simulator/episode_end'}
+                               '/controller/pid/azimuth', '/simulator/episode_end',
+                               '/episode/outcome'}
     assert all(reader.message_counts.get(topic, 0) > 0 for topic in RUN_TOPICS), \
         reader.message_counts
     assert reader.message_counts['/odom'] == 501

@@ -22,9 +22,11 @@ readers below take such an object or an rclpy message alike (they only read attr
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
-from diffdrive_pid.records.names import STAMP_PREFIX, WHEEL_JOINTS
+from diffdrive_pid.records.names import (OUTCOME_KEYS, OUTCOME_STATUS, STAMP_PREFIX,
+                                         WHEEL_JOINTS)
 from diffdrive_pid.records.stamps import quaternion_to_yaw
 
 
@@ -73,3 +75,34 @@ def layout_labels(msg: Any) -> tuple[list[str], int | None]:
         elif not labels:
             labels = [label.strip() for label in dim.label.split(',')]
     return labels, stamp
+
+
+def read_outcome(msg: Any) -> dict:
+    """
+    Return an ``/episode/outcome`` message as a dict, or raise ``MessageError``.
+
+    ``stamp`` (ns, the episode's end), ``level`` (the status level as an int), ``outcome``,
+    ``code`` and ``number`` (ints), and ``mse``, ``cross_track_rms``, ``cross_track_max``
+    (floats, ``None`` for ``nan``): the keys of ``names.OUTCOME_KEYS``.
+    """
+    statuses = [status for status in msg.status if status.name == OUTCOME_STATUS]
+    if len(statuses) != 1:
+        raise MessageError(f'expected one status named {OUTCOME_STATUS!r}, got '
+                           f'{[status.name for status in msg.status][:4]!r}')
+    status = statuses[0]
+    values = {pair.key: pair.value for pair in status.values}
+    if tuple(values) != OUTCOME_KEYS or values['outcome'] != status.message:
+        raise MessageError(f'expected the values {", ".join(OUTCOME_KEYS)} and the message '
+                           f'as the outcome, got {list(values)[:8]!r}')
+    level = status.level
+    out = {'stamp': stamp_of(msg.header),
+           'level': level[0] if isinstance(level, (bytes, bytearray)) else int(level),
+           'outcome': status.message}
+    try:
+        out.update({key: int(values[key]) for key in ('code', 'number')})
+        for key in OUTCOME_KEYS[3:]:
+            value = float(values[key])
+            out[key] = None if math.isnan(value) else value
+    except ValueError as error:
+        raise MessageError(f'an outcome value is not a number: {error}') from None
+    return out

@@ -18,16 +18,24 @@ The viewer layouts shipped in ``share/diffdrive_pid/layouts/``: where they are, 
 ``foxglove.json`` (a Foxglove layout: Layouts > Import from file) and ``plotjuggler.xml`` (a
 PlotJuggler layout: ``plotjuggler -d RUN.mcap -l plotjuggler.xml``) lay out a recorded run: the
 XY path against the reference, the tracking errors, the cross-track error (``cross_track`` of
-``/controller/pid/azimuth``), the wheel torques against the limit (``limit`` of the PID state
-topics), the PID terms and, in Foxglove, the episode's end (``/simulator/episode_end``).
+``/controller/pid/azimuth``), the wheel torques between the limits (``limit`` of the PID state
+topics and its negative: Foxglove's ``.@negative``, a PlotJuggler custom function), the PID
+terms and the episode's outcome (``/episode/outcome``, the episode client's
+``diagnostic_msgs/DiagnosticArray``: Foxglove shows its status, outcome and metrics as text and
+plots its code; PlotJuggler plots the code, ``/episode/outcome/episode/code``).
 
 :func:`layout_paths` lists every topic and message field a layout names, in the viewer's own
-syntax (Foxglove message paths ``/odom.pose.pose.position.x``, PlotJuggler series names
-``/odom/pose/pose/position/x``); :func:`check_layout` resolves each against a recording: the
+syntax (Foxglove message paths ``/odom.pose.pose.position.x``, with ``[:]{key=="code"}``
+filters; PlotJuggler series names ``/odom/pose/pose/position/x``, and the sources of its custom
+functions in place of their names); :func:`check_layout` resolves each against a recording: the
 topic must be recorded, each field must exist in its ``ros2msg`` schema, an array must be
-indexed within its fixed size or within the first recorded message's length, and a plotted
-value must be a number. ``sensor_msgs/JointState`` series name an entry of ``name`` (PlotJuggler
-plots ``/TOPIC/NAME/position``).
+indexed within its fixed size or within the first recorded message's length, a filter must
+match an element of the first recorded message, and a plotted value must be a number (or, where
+the viewer converts it, a string that holds one in the first recorded message: any Foxglove
+Plot series, a PlotJuggler DiagnosticArray value). ``sensor_msgs/JointState`` series name an
+entry of ``name`` (PlotJuggler plots ``/TOPIC/NAME/position``); ``diagnostic_msgs/DiagnosticArray``
+series name a status and a key of its ``values`` (PlotJuggler plots
+``/TOPIC/[HARDWARE_ID/]NAME/KEY``, and ``.../level`` and ``.../message``).
 """
 
 from __future__ import annotations
@@ -50,9 +58,11 @@ NUMBERS = frozenset(('bool', 'byte', 'char', 'float32', 'float64', 'int8', 'uint
 STRINGS = frozenset(('string', 'wstring'))
 JOINT_STATE = 'sensor_msgs/msg/JointState'
 JOINT_FIELDS = ('position', 'velocity', 'effort')
+DIAGNOSTIC_ARRAY = 'diagnostic_msgs/msg/DiagnosticArray'
 FOXGLOVE_MODIFIERS = frozenset(('abs', 'negative', 'sqrt', 'sign', 'rad2deg', 'deg2rad',
                                 'derivative', 'round', 'trunc'))
-_FIELD = re.compile(r'^([A-Za-z][A-Za-z0-9_]*)((?:\[(?:\d+|:)\])*)$')
+_FILTER = r'\{([A-Za-z][A-Za-z0-9_]*)==("[^"]*"|\'[^\']*\'|[^{}"\']+)\}'
+_FIELD = re.compile(r'^([A-Za-z][A-Za-z0-9_]*)((?:\[(?:\d+|:)\])*)((?:' + _FILTER + r')*)$')
 _TYPE = re.compile(r'^([A-Za-z0-9_/]+)(?:\[(<=)?(\d*)\])?$')
 
 
@@ -132,13 +142,29 @@ def _foxglove_paths(layout: dict) -> Iterator[LayoutPath]:
                 yield LayoutPath(topic, 'topic')
 
 
+def plotjuggler_functions(root: ElementTree.Element) -> dict[str, list[str]]:
+    """Return each custom function of a PlotJuggler layout: its name -> the series it reads."""
+    functions: dict[str, list[str]] = {}
+    equations = root.find('customMathEquations')  # <snippets> is a library, not in use
+    for snippet in ([] if equations is None else equations.iter('snippet')):
+        sources = [snippet.findtext('linked_source', '').strip()]
+        extra = snippet.find('additional_sources')
+        if extra is not None:
+            sources += [(source.text or '').strip() for source in extra]
+        functions[snippet.attrib['name']] = sources
+    return functions
+
+
 def _plotjuggler_paths(root: ElementTree.Element) -> Iterator[LayoutPath]:
+    functions = plotjuggler_functions(root)
     for curve in root.iter('curve'):
         if curve.get('curve_x') or curve.get('curve_y'):  # an XY curve: its two series
-            yield LayoutPath(curve.attrib['curve_x'], 'number')
-            yield LayoutPath(curve.attrib['curve_y'], 'number')
+            names = [curve.attrib['curve_x'], curve.attrib['curve_y']]
         else:
-            yield LayoutPath(curve.attrib['name'], 'number')
+            names = [curve.attrib['name']]
+        for name in names:  # a custom function's curve: the series it is computed from
+            for series in functions.get(name, [name]):
+                yield LayoutPath(series, 'number')
 
 
 # --- resolving them against a recording ---------------------------------------------------------
@@ -194,10 +220,15 @@ def parse_definition(type_name: str, text: str) -> dict[str, dict[str, Field]]:
     return types
 
 
-def parse_foxglove_path(text: str) -> tuple[str, list[tuple[str, list]]]:
-    """Split ``/topic.field[0].sub.@modifier`` into the topic and ``(field, indices)`` steps."""
+def parse_foxglove_path(text: str) -> tuple[str, list[tuple[str, list, list]]]:
+    """
+    Split ``/topic.field[:]{key=="a"}.sub.@modifier`` into the topic and its steps.
+
+    Each step is ``(field, indices, filters)``: the indices an int or ``':'``, the filters
+    ``(field, value)`` pairs (a quoted value a string, else the literal's text).
+    """
     topic, _, rest = text.partition('.')
-    parts = rest.split('.') if rest else []
+    parts = _split_outside_filters(rest) if rest else []
     if parts and parts[-1].startswith('@'):
         if parts[-1][1:] not in FOXGLOVE_MODIFIERS:
             raise ValueError(f'{text}: unknown modifier {parts[-1]!r}')
@@ -205,13 +236,28 @@ def parse_foxglove_path(text: str) -> tuple[str, list[tuple[str, list]]]:
     return topic, [_step(text, part) for part in parts]
 
 
-def _step(text: str, part: str) -> tuple[str, list]:
+def _split_outside_filters(rest: str) -> list[str]:
+    """Split a path's fields at the dots that are not inside a ``{...}`` filter."""
+    parts, depth, start = [], 0, 0
+    for index, character in enumerate(rest):
+        depth += {'{': 1, '}': -1}.get(character, 0)
+        if character == '.' and depth == 0:
+            parts.append(rest[start:index])
+            start = index + 1
+    return parts + [rest[start:]]
+
+
+def _step(text: str, part: str) -> tuple[str, list, list]:
     match = _FIELD.match(part)
     if not match:
         raise ValueError(f'{text}: cannot read {part!r}')
     indices = [':' if index == ':' else int(index)
                for index in re.findall(r'\[(\d+|:)\]', match.group(2))]
-    return match.group(1), indices
+    filters = [(field, value[1:-1] if value[0] in '"\'' else value)
+               for field, value in re.findall(_FILTER, match.group(3))]
+    if filters and indices != [':']:
+        raise ValueError(f'{text}: a filter follows a slice [:] of an array')
+    return match.group(1), indices, filters
 
 
 class RecordingFields:
@@ -252,9 +298,11 @@ class RecordingFields:
             return None if not steps else f'{path.text}: a topic was expected'
         if topic not in self.definitions:
             return f'{path.text}: {topic} has no ros2msg schema'
-        return self._walk(path, topic, steps)
+        # Foxglove's Plot converts a numeric string; PlotJuggler only a diagnostic value's
+        numeric_strings = syntax == 'foxglove' or self.topics[topic] == DIAGNOSTIC_ARRAY
+        return self._walk(path, topic, steps, numeric_strings)
 
-    def _plotjuggler_steps(self, text: str) -> tuple[str, list[tuple[str, list]]]:
+    def _plotjuggler_steps(self, text: str) -> tuple[str, list[tuple[str, list, list]]]:
         topics = [t for t in self.topics if text == t or text.startswith(t + '/')]
         if not topics:
             return text, []
@@ -266,14 +314,37 @@ class RecordingFields:
             if parts[0] not in names:
                 raise ValueError(f'{text}: {topic} has no joint {parts[0]!r} (names: '
                                  f'{", ".join(names)})')
-            return topic, [(parts[1], [names.index(parts[0])])]
+            return topic, [(parts[1], [names.index(parts[0])], [])]
+        if self.topics[topic] == DIAGNOSTIC_ARRAY:
+            return topic, self._diagnostic_steps(text, topic, parts)
         return topic, [_step(text, part) for part in parts]
 
-    def _walk(self, path: LayoutPath, topic: str, steps: list) -> str | None:
+    def _diagnostic_steps(self, text: str, topic: str, parts: list[str]) -> list:
+        """Return the steps of PlotJuggler's ``/TOPIC/[HARDWARE_ID/]NAME/KEY`` (its parser's)."""
+        statuses = list(getattr(self.first_message(topic), 'status', []))
+        shown = []
+        for index, status in enumerate(statuses):
+            prefix = ([status.hardware_id] if status.hardware_id else []) + [status.name]
+            shown.append('/'.join(prefix))
+            if parts[:-1] != prefix or len(parts) != len(prefix) + 1:
+                continue
+            key = parts[-1]
+            if key in ('level', 'message'):
+                return [('status', [index], []), (key, [], [])]
+            if key not in [pair.key for pair in status.values]:
+                raise ValueError(f'{text}: the status {shown[-1]!r} of {topic} has no value '
+                                 f'{key!r}')
+            return [('status', [index], []), ('values', [':'], [('key', key)]),
+                    ('value', [], [])]
+        raise ValueError(f'{text}: {topic} has no status {"/".join(parts[:-1])!r} in its first '
+                         f'message (statuses: {", ".join(shown)})')
+
+    def _walk(self, path: LayoutPath, topic: str, steps: list,
+              numeric_strings: bool) -> str | None:
         types = self.definitions[topic]
         current = normalize_type(self.topics[topic], '')
         value = self.first_message(topic)
-        for name, indices in steps:
+        for name, indices, filters in steps:
             fields = types.get(current)
             if fields is None:
                 return f'{path.text}: no definition of {current} in the schema'
@@ -285,7 +356,11 @@ class RecordingFields:
                 return f'{path.text}: {name} is not an array'
             if field.array is not None and len(indices) != 1:
                 return f'{path.text}: {name} is an array: it needs one index'
-            if indices:
+            if filters:
+                problem, value = self._filter(path, name, field, types, value, filters)
+                if problem:
+                    return problem
+            elif indices:
                 index = indices[0]
                 size = len(value) if value is not None else field.array
                 if index == ':':
@@ -298,8 +373,30 @@ class RecordingFields:
                 value = value[index] if value is not None and size else None
             current = field.type_name
         if path.kind == 'number' and current not in NUMBERS:
+            if current in STRINGS and numeric_strings:
+                try:
+                    float(value)
+                    return None
+                except (TypeError, ValueError):
+                    return (f'{path.text}: {value!r} in the first {topic} message, not a '
+                            'number to plot')
             return f'{path.text}: a {current}, not a number to plot'
         return None
+
+    def _filter(self, path: LayoutPath, name: str, field: Field, types: dict, value: Any,
+                filters: list) -> tuple[str | None, Any]:
+        """Return ``(problem, the first element of value that passes the filters)``."""
+        element_fields = types.get(field.type_name, {})
+        for key, _ in filters:
+            if key not in element_fields:
+                return f'{path.text}: {field.type_name} has no field {key!r} to filter on', None
+        matches = [item for item in (value if value is not None else [])
+                   if all(str(getattr(item, key, None)) == wanted for key, wanted in filters)]
+        if not matches:
+            return (f'{path.text}: no element of {name} passes '
+                    f'{"".join(f"{{{k}=={v!r}}}" for k, v in filters)} in the first message'
+                    ), None
+        return None, matches[0]
 
 
 def check_layout(name: str, path: Path, reader: Any) -> list[str]:

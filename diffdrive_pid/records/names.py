@@ -37,6 +37,7 @@ TOPICS = {
     'plan': 'plan',  # a nav_msgs/Path for the trajectory node to track (Nav2's /plan)
     'pid_velocity': 'controller/pid/velocity',  # loop 1's state, sensor_msgs/JointState
     'pid_azimuth': 'controller/pid/azimuth',  # loop 2's state
+    'outcome': 'episode/outcome',  # a scored episode's outcome, diagnostic_msgs/DiagnosticArray
 }
 SERVICES = {
     'simulator_reset': 'simulator/reset',
@@ -55,7 +56,7 @@ RECORDED = {key: recorded_name(name) for key, name in TOPICS.items()}
 # What a run records of the node graph.
 RUN_TOPICS = tuple(RECORDED[key] for key in (
     'clock', 'odom', 'reference', 'reference_path', 'wheel_torques', 'tracking_error',
-    'ground_truth', 'joint_states', 'pid_velocity', 'pid_azimuth', 'episode_end'))
+    'ground_truth', 'joint_states', 'pid_velocity', 'pid_azimuth', 'episode_end', 'outcome'))
 # The MCAP metadata record of a run's parameters (see ``ros.recorder``).
 RUN_METADATA = 'diffdrive_pid.run'
 
@@ -71,6 +72,12 @@ PID_STATE_NAMES = {
                     'cross_track'),
 }
 STAMP_PREFIX = 't_ns:'  # the layout label of a labelled array's stamp (``ros.messages``)
+# The outcome topic (``ros.messages.outcome_message``): a diagnostic_msgs/DiagnosticArray of one
+# DiagnosticStatus named OUTCOME_STATUS (no hardware_id) whose ``message`` is the outcome and
+# whose ``values`` are these keys, in this order: the outcome again, its code (its index in
+# ``core.metrics.OUTCOMES``), the episode's number and the three metrics (``nan``: none).
+OUTCOME_STATUS = 'episode'
+OUTCOME_KEYS = ('outcome', 'code', 'number', 'mse', 'cross_track_rms', 'cross_track_max')
 
 
 def joint_order_indices(joint_order, where: str) -> list[int]:

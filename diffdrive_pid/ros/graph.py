@@ -28,7 +28,10 @@ service, resets the controller and then the simulator, collects the true pose
 (``/tracking_error``) and the applied torques (``/joint_states``) until the episode is
 complete or has diverged, and returns the ``evaluate --json`` object: the samples are placed
 by stamp and scored by ``records.episode_samples.EpisodeSamples``, the assembler ``replay``
-uses too (``core.metrics.metrics_from_traces``). Everything runs on
+uses too (``core.metrics.metrics_from_traces``). Each scored episode's outcome and metrics
+are published on ``/episode/outcome`` (``ros.messages.outcome_message``, a
+``diagnostic_msgs/DiagnosticArray`` stamped with the episode's end), so that a recording of
+the graph holds them. Everything runs on
 one executor driven by ``spin_once`` loops: pass the caller's executor to share one thread.
 """
 
@@ -43,6 +46,7 @@ from diffdrive_pid.core.errors import RunFailure
 from diffdrive_pid.core.gains import gain_error
 from diffdrive_pid.core.scenario import quote, Scenario
 from diffdrive_pid.records.episode_samples import EpisodeSamples, late_note
+from diffdrive_pid.records.stamps import stamp_ns
 from diffdrive_pid.ros import messages
 from diffdrive_pid.ros.controller import (ControllerNode, GAIN_PARAMETERS,
                                           LATERAL_GAIN_PARAMETER)
@@ -151,6 +155,8 @@ class EpisodeClient:
         self._resets = {'simulator': node.create_client(Trigger, messages.SIMULATOR_RESET),
                         'controller': node.create_client(Trigger, messages.CONTROLLER_RESET)}
         self._stop_client = node.create_client(Trigger, messages.CONTROLLER_STOP)
+        self._outcome_publisher = node.create_publisher(
+            messages.DiagnosticArray, messages.OUTCOME_TOPIC, messages.CONTROL_QOS)
         before = set(node.clients)
         self._parameters = {name: AsyncParameterClient(node, name) for name in NODE_NAMES}
         self._parameter_service_clients = [c for c in node.clients if c not in before]
@@ -529,9 +535,10 @@ class EpisodeClient:
         # a second simulator or controller that joined during the episode may have mixed in
         self._refuse_duplicates(f'episode {collection.number} not scored')
         if collection.aborted_at is not None:
-            record, self.last_traces = collection.aborted()
+            record, self.last_traces = collection.aborted()  # not scored: no outcome message
         else:
             record, self.last_traces = collection.record(end)
+            self._publish_outcome(record, end, collection)
         notes = list(collection.notes.values())
         if end is not None and end.get('cause'):
             notes.append(f'the simulator ended it: {end["cause"]}')
@@ -543,6 +550,15 @@ class EpisodeClient:
         if traces:
             record['traces'] = self.last_traces
         return record
+
+    def _publish_outcome(self, record: dict, end: dict | None,
+                         collection: EpisodeSamples) -> None:
+        """Publish a scored episode's record on ``/episode/outcome``, stamped with its end."""
+        # the simulator's end, else the last sample scored (the end did not come in END_WAIT)
+        stamp = end['t_ns'] if end is not None else stamp_ns(len(self.last_traces['t']) - 1,
+                                                             collection.dt)
+        self._outcome_publisher.publish(messages.outcome_message(record, stamp,
+                                                                 collection.number))
 
     def _collect(self, collection: EpisodeSamples, started: float) -> dict | None:
         """Spin until the metrics can be computed; returns the episode end (or ``None``)."""
@@ -603,6 +619,9 @@ class EpisodeClient:
             self.node.destroy_subscription(subscription)
         for client in list(self._resets.values()) + [self._stop_client]:
             self.node.destroy_client(client)
+        if self._outcome_publisher is not None:
+            self.node.destroy_publisher(self._outcome_publisher)
+            self._outcome_publisher = None
         for client in self._parameter_service_clients:
             self.node.destroy_client(client)
         self._parameter_service_clients = []

@@ -29,6 +29,20 @@ names the elements and whose second, of size 1, carries the stamp::
 ``/simulator/episode_end`` is a ``std_msgs/String`` whose ``data`` is one JSON object:
 ``{"episode": 3, "reason": "completed", "sample": 500, "t": 5.0, "t_ns": 5000000000,
 "steps": 500, "stale_torques": 0}`` (reason ``completed``, ``diverged`` or ``interrupted``).
+
+``/episode/outcome`` (the episode client's, once per scored episode) is a
+``diagnostic_msgs/DiagnosticArray`` stamped with the episode's end, holding one
+``DiagnosticStatus``: name ``episode``, level OK (``tracked``), WARN (``lost``,
+``limit_cycle``) or ERROR (``diverged``), ``message`` the outcome, and ``values`` the key/value
+pairs ``outcome``, ``code`` (its index in ``core.metrics.OUTCOMES``), ``number`` (the
+episode's), ``mse``, ``cross_track_rms`` and ``cross_track_max`` (``repr`` of the record's
+floats, ``nan`` for none). Why this message: it is ROS's standard for a verdict with a severity,
+a text and named values, and both viewers read it by name: PlotJuggler makes the series
+``/episode/outcome/episode/code`` (``.../mse``, ...) of it (its DiagnosticArray parser turns
+each numeric value into a series named ``status/key``), Foxglove plots
+``/episode/outcome.status[0].values[:]{key=="code"}.value`` (its Plot panel takes a numeric
+string) and ``status[0].level``, and shows the text. ``sensor_msgs/JointState`` (the PID
+state topics' message) names numbers only: it has no field for the outcome's text.
 """
 
 from __future__ import annotations
@@ -38,12 +52,15 @@ import math
 from typing import Sequence
 
 from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from diffdrive_pid.core.control import ERROR_LABELS  # noqa: F401 (the /tracking_error layout)
+from diffdrive_pid.core.metrics import OUTCOMES
 from diffdrive_pid.core.scenario import quote
-from diffdrive_pid.records.decode import (MessageError, read_pose,  # noqa: F401
-                                          read_wheel_efforts)
-from diffdrive_pid.records.names import (PID_STATE_NAMES, SERVICES, STAMP_PREFIX,  # noqa: F401
-                                         TOPICS, TORQUE_LABELS, WHEEL_JOINTS)
+from diffdrive_pid.records.decode import (MessageError, read_outcome,  # noqa: F401
+                                          read_pose, read_wheel_efforts)
+from diffdrive_pid.records.names import (OUTCOME_KEYS, OUTCOME_STATUS,  # noqa: F401
+                                         PID_STATE_NAMES, SERVICES, STAMP_PREFIX, TOPICS,
+                                         TORQUE_LABELS, WHEEL_JOINTS)
 from diffdrive_pid.records.stamps import (quaternion_to_yaw, stamp_ns,  # noqa: F401
                                           step_index, yaw_to_quaternion)
 from geometry_msgs.msg import PoseStamped
@@ -68,6 +85,7 @@ PROGRESS_TOPIC = TOPICS['progress']
 PLAN_TOPIC = TOPICS['plan']
 PID_VELOCITY_TOPIC = TOPICS['pid_velocity']
 PID_AZIMUTH_TOPIC = TOPICS['pid_azimuth']
+OUTCOME_TOPIC = TOPICS['outcome']
 SIMULATOR_RESET = SERVICES['simulator_reset']
 CONTROLLER_RESET = SERVICES['controller_reset']
 CONTROLLER_STOP = SERVICES['controller_stop']
@@ -75,6 +93,9 @@ CONTROLLER_STOP = SERVICES['controller_stop']
 ODOM_FRAME = 'odom'
 BASE_FRAME = 'base_link'
 END_REASONS = ('completed', 'diverged', 'interrupted')
+# The diagnostic level of each outcome (``/episode/outcome``).
+OUTCOME_LEVELS = {'tracked': DiagnosticStatus.OK, 'lost': DiagnosticStatus.WARN,
+                  'limit_cycle': DiagnosticStatus.WARN, 'diverged': DiagnosticStatus.ERROR}
 
 # Lockstep traffic: reliable; /odom and /tracking_error deep enough that a collector in
 # another process may lag a whole 10 s episode behind without losing a sample.
@@ -344,3 +365,26 @@ def read_episode_end(msg: String) -> dict:
             math.isfinite(late) and late >= 0:
         end['max_late_s'] = float(late)
     return end
+
+
+def outcome_message(record: dict, stamp: int, number: int) -> DiagnosticArray:
+    """
+    Return the ``/episode/outcome`` message of a scored episode's record (module docstring).
+
+    ``record`` is the episode client's (``evaluate --json``) object, whose ``outcome`` is one
+    of ``core.metrics.OUTCOMES``; ``stamp`` the episode's end (ns); ``number`` the episode's.
+    """
+    outcome = record['outcome']
+    if outcome not in OUTCOMES:
+        raise ValueError(f'an outcome message needs one of {", ".join(OUTCOMES)}, got '
+                         f'{outcome!r}')
+    metrics = [record.get(key) for key in OUTCOME_KEYS[3:]]
+    texts = [outcome, str(OUTCOMES.index(outcome)), str(int(number))] + [
+        'nan' if value is None else repr(float(value)) for value in metrics]
+    status = DiagnosticStatus(level=OUTCOME_LEVELS[outcome], name=OUTCOME_STATUS,
+                              message=outcome,
+                              values=[KeyValue(key=key, value=text)
+                                      for key, text in zip(OUTCOME_KEYS, texts)])
+    array = DiagnosticArray(status=[status])
+    array.header.stamp = time_from_ns(stamp)
+    return array

@@ -21,7 +21,8 @@ settings, seed, backend, and at the end the best gains) and, after the search, o
 with the best gains through the node graph: ``/clock``, ``/odom``, ``/reference``,
 ``/reference_path``, ``/wheel_torques``, ``/tracking_error``, ``/simulator/ground_truth``,
 ``/joint_states``, the PID state topics ``/controller/pid/velocity`` and
-``/controller/pid/azimuth`` and ``/simulator/episode_end`` (``records.names.RUN_TOPICS``).
+``/controller/pid/azimuth``, ``/simulator/episode_end`` and the episode client's
+``/episode/outcome`` (``records.names.RUN_TOPICS``).
 """
 
 from __future__ import annotations
