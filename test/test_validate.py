@@ -23,8 +23,11 @@ from chromium_page import assert_renders, CHROMIUM, self_contained_figures, SKIP
 from diffdrive_pid.core.metrics import OUTCOMES
 from diffdrive_pid.core.scenario import load_scenario
 from diffdrive_pid.core.scenario_set import load_scenario_set
-from diffdrive_pid.experiments.validation import open_loop, with_contact
+from diffdrive_pid.experiments.validation import (compare_open_loop, NotCompared, open_loop,
+                                                  OpenLoop, tuned_scenarios, Validation,
+                                                  with_contact, write_validation)
 from diffdrive_pid.physics import episode_runner
+import numpy as np
 import pytest
 
 
@@ -38,12 +41,60 @@ def validation(tmp_path_factory):
     return output, json.loads(result.stdout)
 
 
+SMALL_SET = 'test/data/small_robust_set.yaml'
+# ABC's robust-tuned gains on SMALL_SET (validate --seed 0): they hold its realistic nominal
+# scenario (torque limit, delay) and diverge at t = 0.25 s on the default preset, where validate
+# once replayed them open loop and ended in a traceback.
+SMALL_SET_ROBUST = [200.0, 6.35831855355881, 7.072529692149091, 5.128533348789218, 200.0,
+                    4.295025976651913]
+
+
 def test_open_loop_mujoco_stays_within_millimetres_of_the_model(validation):
     _, data = validation
     for shape in ('circle', 'sine'):
         summary = data['open_loop']['nominal-tuned'][shape]
         assert summary['final_position_difference_m'] < 0.02  # 4.6-5.6 mm measured
         assert summary['max_heading_difference_rad'] < 0.05
+        assert summary['scenario'] == 'default' and summary['not_compared'] is None
+        robust = data['open_loop_default_contact']['robust-tuned'][shape]
+        assert robust['scenario'] == 'robust_default nominal'  # where they were tuned
+
+
+def test_the_open_loop_runs_each_tuned_set_on_the_scenario_it_was_tuned_for():
+    scenario_set = load_scenario_set(SMALL_SET)
+    scenarios = tuned_scenarios(scenario_set)
+    for index, shape in enumerate(('circle', 'sine')):
+        where, scenario = scenarios['nominal-tuned'][shape]
+        assert where == 'default' and scenario == load_scenario(shape=shape)
+        where, scenario = scenarios['robust-tuned'][shape]
+        assert where == 'small_robust nominal' and scenario == scenario_set.nominal[index]
+        assert scenario.trajectory.shape == shape
+
+
+def test_gains_that_diverge_on_the_model_are_a_row_not_compared_in_a_whole_report(tmp_path):
+    """Not a traceback: the row says why, validation.json and the report are written whole."""
+    nominal = load_scenario_set(SMALL_SET).nominal[0]
+    diverging = compare_open_loop('default', load_scenario(shape='circle'), SMALL_SET_ROBUST)
+    assert diverging == NotCompared('default', 'these gains diverge on the model at t = 0.25 s')
+    compared = compare_open_loop('small_robust nominal', with_contact(nominal, 'stiff'),
+                                 SMALL_SET_ROBUST)
+    assert isinstance(compared, OpenLoop) and compared.scenario == 'small_robust nominal'
+    assert np.all(np.isfinite(compared.mujoco)) and compared.summary()['not_compared'] is None
+    validation = Validation(0, 'small_robust', open_loop={'robust-tuned': {
+        'circle': compared, 'sine': diverging}})
+    report = write_validation(validation, tmp_path).read_text()
+    assert ('| robust-tuned gains | stiff | default | sine | not compared: these gains diverge '
+            'on the model at t = 0.25 s | n/a | n/a |') in report
+    assert (f'| robust-tuned gains | stiff | small_robust nominal | circle | '
+            f'{compared.summary()["max_position_difference_m"] * 1e3:.2f} |') in report
+    data = json.loads((tmp_path / 'validation.json').read_text())
+    assert data['open_loop']['robust-tuned']['sine'] == {
+        'scenario': 'default', 'not_compared': 'these gains diverge on the model at t = 0.25 s',
+        'max_position_difference_m': None, 'final_position_difference_m': None,
+        'max_heading_difference_rad': None, 'final_heading_difference_rad': None}
+    assert data['open_loop']['robust-tuned']['circle'] == compared.summary()
+    assert (tmp_path / 'report.html').stat().st_size > 1000
+    assert (tmp_path / 'open_loop_position_difference.png').stat().st_size > 1000
 
 
 def test_robust_gains_hold_on_mujoco_and_nominal_ones_lose_more(validation):
@@ -136,7 +187,7 @@ def test_the_default_contact_rows_are_what_a_fresh_run_gives(validation):
 
 
 def test_open_loop_refuses_diverging_gains():
-    with pytest.raises(ValueError, match='do not diverge'):
+    with pytest.raises(ValueError, match='do not diverge on the model .these diverge at t = '):
         open_loop(load_scenario(), [100.0, 0.0, 4.5167, 200.0, 0.0, 9.0333])
 
 

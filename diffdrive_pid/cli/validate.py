@@ -21,7 +21,9 @@ Tunes ABC (paper budget, ``--seed``) on each path of the default preset and on t
 set (default ``robust_default``), then runs the published, nominal-tuned and robust-tuned
 gains and the rule's (with its lateral gain k_lat and with k_lat 0) on the model and on
 MuJoCo in two variants, stiff contact and MuJoCo's default soft contact (plant.contact): the
-model's torques replayed open loop on MuJoCo (position and heading difference), and each
+tuned gains' torques on the model, on the scenario they were tuned for (the default preset,
+the set's nominal scenario), replayed open loop on MuJoCo (position and heading difference;
+"not compared" where the gains diverge on the model there), and each
 gain vector closed loop (MSE, MuJoCo/model ratio, cross-track RMS, outcome, peak torque,
 margins) on the default preset and on the set's nominal scenarios. Writes ``report.md`` (and
 the same as one self-contained page, ``report.html``), ``validation.json`` and figures into the

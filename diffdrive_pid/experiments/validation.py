@@ -17,8 +17,11 @@ Sim-to-sim validation: the core's model against MuJoCo on the same work (``valid
 
 MuJoCo runs in two variants (``plant.contact``, docs/mujoco.md): ``stiff``, the contact made
 nearly rigid so MuJoCo's wheels roll as the model's do, and ``default``, MuJoCo's own soft
-contact, in which the wheels creep. Open loop: the torque sequence that gains produce on the
-model is replayed on MuJoCo (both variants), and the poses are compared sample by sample.
+contact, in which the wheels creep. Open loop: the torque sequence that tuned gains produce on
+the model, on the scenario they were tuned for (nominal-tuned: the default preset's path;
+robust-tuned: the set's nominal scenario of that path), is replayed on MuJoCo (both variants),
+and the poses are compared sample by sample; gains that diverge on the model there have no
+torque sequence to replay, and their row says so ("not compared").
 Closed loop: the same gains run on the model and both variants (published, nominal-tuned and
 robust-tuned gains, the rule's with and without its ``k_lat``, and the robust-tuned gains with
 the other ``k_lat``; the default preset and the scenario set's nominal scenarios; both
@@ -56,6 +59,18 @@ PLANT_VARIANTS = (('model', 'model', None), ('mujoco', 'MuJoCo stiff', 'stiff'),
                   ('mujoco_default_contact', 'MuJoCo default contact', 'default'))
 MUJOCO_VARIANTS = PLANT_VARIANTS[1:]
 RATIO_KEYS = {'mujoco': 'mse_ratio', 'mujoco_default_contact': 'mse_ratio_default_contact'}
+# An open-loop row's differences (``OpenLoop.summary``), besides its scenario and why not
+OPEN_LOOP_KEYS = ('max_position_difference_m', 'final_position_difference_m',
+                  'max_heading_difference_rad', 'final_heading_difference_rad')
+
+
+class DivergesOnModel(ValueError):
+    """Gains whose episode diverges on the model: no torque sequence to replay open loop."""
+
+    def __init__(self, t_diverged: float | None) -> None:
+        self.t_diverged = t_diverged
+        at = '' if t_diverged is None else f' (these diverge at t = {t_diverged:.2f} s)'
+        super().__init__(f'open loop needs gains that do not diverge on the model{at}')
 
 
 @dataclass
@@ -65,6 +80,7 @@ class OpenLoop:
     t: np.ndarray
     model: np.ndarray  # (N + 1, 3): x, y, theta
     mujoco: np.ndarray
+    scenario: str = ''  # where the torques were made: 'default', '<set> nominal'
 
     @property
     def position_difference(self) -> np.ndarray:
@@ -77,12 +93,26 @@ class OpenLoop:
         return np.abs(self.mujoco[:, 2] - self.model[:, 2])
 
     def summary(self) -> dict:
-        """Return the maximum and final position and heading differences."""
+        """Return the scenario, the maximum and final position and heading differences."""
         position, heading = self.position_difference, self.heading_difference
-        return {'max_position_difference_m': float(np.max(position)),
+        return {'scenario': self.scenario, 'not_compared': None,
+                'max_position_difference_m': float(np.max(position)),
                 'final_position_difference_m': float(position[-1]),
                 'max_heading_difference_rad': float(np.max(heading)),
                 'final_heading_difference_rad': float(heading[-1])}
+
+
+@dataclass
+class NotCompared:
+    """An open-loop row whose gains diverge on the model: ``reason`` says when."""
+
+    scenario: str
+    reason: str
+
+    def summary(self) -> dict:
+        """Return the row as ``OpenLoop.summary`` does, its differences ``None``."""
+        return {'scenario': self.scenario, 'not_compared': self.reason,
+                **dict.fromkeys(OPEN_LOOP_KEYS)}
 
 
 def with_contact(scenario: Scenario, contact: str) -> Scenario:
@@ -91,12 +121,17 @@ def with_contact(scenario: Scenario, contact: str) -> Scenario:
 
 
 def open_loop(scenario: Scenario, gains) -> OpenLoop:
-    """Replay the model's torques of ``gains`` on MuJoCo (``plant.contact``), same start."""
-    traces = EpisodeRunner(scenario).run([gains], traces=True).traces
+    """
+    Replay the model's torques of ``gains`` on MuJoCo (``plant.contact``), same start.
+
+    Gains that diverge on the model raise ``DivergesOnModel`` (a ``ValueError``).
+    """
+    batch = EpisodeRunner(scenario).run([gains], traces=True)
+    traces = batch.traces
     torques = np.column_stack([traces['tau_right'][0], traces['tau_left'][0]])
     model = np.column_stack([traces['x'][0], traces['y'][0], traces['theta'][0]])
     if not np.all(np.isfinite(model)):
-        raise ValueError('open loop needs gains that do not diverge on the model')
+        raise DivergesOnModel(batch.record(0)['t_diverged'])
     plant = MujocoPlant(MujocoModel(scenario))
     state = plant.reset(tuple(scenario.initial_state_vector()))
     substeps = scenario.sampling.substeps
@@ -108,6 +143,34 @@ def open_loop(scenario: Scenario, gains) -> OpenLoop:
     return OpenLoop(scenario.sample_times(), model, np.array(poses))
 
 
+def compare_open_loop(where: str, scenario: Scenario, gains) -> OpenLoop | NotCompared:
+    """Return ``open_loop`` of ``gains`` on ``scenario`` (named ``where``), or why not."""
+    try:
+        run = open_loop(scenario, gains)
+    except DivergesOnModel as error:
+        at = '' if error.t_diverged is None else f' at t = {error.t_diverged:.2f} s'
+        return NotCompared(where, f'these gains diverge on the model{at}')
+    run.scenario = where
+    return run
+
+
+def tuned_scenarios(scenario_set) -> dict[str, dict[str, tuple[str, Scenario]]]:
+    """
+    Return, per tuned gain set and path, the scenario its gains were tuned for, and its name.
+
+    ``nominal-tuned``: the default preset's path (``default``); ``robust-tuned``: the set's
+    nominal scenario of the path (``<set> nominal``), the default preset's where it has none.
+    """
+    nominal = {s.trajectory.shape: s for s in scenario_set.nominal}
+    default = {shape: ('default', load_scenario(shape=shape)) for shape in SHAPES}
+    return {'nominal-tuned': default,
+            'robust-tuned': {shape: (f'{scenario_set.name} nominal', nominal[shape])
+                             if shape in nominal else default[shape] for shape in SHAPES}}
+
+
+OpenLoopRow = OpenLoop | NotCompared
+
+
 @dataclass
 class Validation:
     """Everything ``validate`` measured."""
@@ -116,15 +179,15 @@ class Validation:
     scenario_set: str
     gains: dict[str, dict[str, list[float]]] = field(default_factory=dict)  # label -> shape
     tuning_s: dict[str, float] = field(default_factory=dict)
-    open_loop: dict[str, dict[str, OpenLoop]] = field(default_factory=dict)  # stiff contact
-    open_loop_default_contact: dict[str, dict[str, OpenLoop]] = field(default_factory=dict)
+    open_loop: dict[str, dict[str, OpenLoopRow]] = field(default_factory=dict)  # stiff contact
+    open_loop_default_contact: dict[str, dict[str, OpenLoopRow]] = field(default_factory=dict)
     closed_loop: list[dict] = field(default_factory=list)
     traces: dict[tuple, dict] = field(default_factory=dict)  # (label, shape, variant) -> x, y
     wall_time_s: float = 0.0
 
     def to_json(self) -> dict:
         """Return the JSON of ``validation.json`` (no traces)."""
-        def summaries(open_loops: dict[str, dict[str, OpenLoop]]) -> dict:
+        def summaries(open_loops: dict[str, dict[str, OpenLoopRow]]) -> dict:
             return {label: {shape: run.summary() for shape, run in runs.items()}
                     for label, runs in open_loops.items()}
         return {'seed': self.seed, 'scenario_set': self.scenario_set, 'gains': self.gains,
@@ -235,12 +298,12 @@ def validate(scenario_set_path: str = 'robust_default', seed: int = 0,
     out.gains = {'published GA': {s: paper_gains('ga') for s in SHAPES},
                  'published ABC': {s: paper_gains('abc') for s in SHAPES}, **tuned}
     out.gains.update(lateral_gain_sets(tuned, scenario_set, log))
-    for label in ('nominal-tuned', 'robust-tuned'):
-        out.open_loop[label] = {shape: open_loop(load_scenario(shape=shape),
-                                                 out.gains[label][shape]) for shape in SHAPES}
-        out.open_loop_default_contact[label] = {
-            shape: open_loop(with_contact(load_scenario(shape=shape), 'default'),
-                             out.gains[label][shape]) for shape in SHAPES}
+    for label, per_shape in tuned_scenarios(scenario_set).items():
+        for variant, runs in (('stiff', out.open_loop),
+                              ('default', out.open_loop_default_contact)):
+            runs[label] = {shape: compare_open_loop(where, with_contact(scenario, variant),
+                                                    out.gains[label][shape])
+                           for shape, (where, scenario) in per_shape.items()}
     nominal = {s.trajectory.shape: s for s in scenario_set.nominal}
     scenarios = [('default', shape, load_scenario(shape=shape)) for shape in SHAPES]
     scenarios += [(f'{scenario_set.name} nominal', shape, nominal[shape])
@@ -275,16 +338,19 @@ def _cross_track(record: dict) -> str:
 
 
 def _open_loop_lines(validation: Validation) -> list[str]:
-    """Return the open-loop table's lines: both MuJoCo variants."""
-    lines = ['| torques of | MuJoCo contact | path | max position diff [mm] | at t_end [mm] | '
-             'max heading diff [mrad] |', '|---|---|---|---|---|---|']
+    """Return the open-loop table's lines: both MuJoCo variants ("not compared" rows too)."""
+    lines = ['| torques of | MuJoCo contact | scenario | path | max position diff [mm] | '
+             'at t_end [mm] | max heading diff [mrad] |', '|---|---|---|---|---|---|---|']
     for contact, open_loops in (('stiff', validation.open_loop),
                                 ('default', validation.open_loop_default_contact)):
         for label, runs in open_loops.items():
             for shape, run in runs.items():
                 s = run.summary()
-                lines.append(f'| {label} gains | {contact} | {shape} | '
-                             f'{s["max_position_difference_m"] * 1e3:.2f} | '
+                start = f'| {label} gains | {contact} | {s["scenario"]} | {shape} | '
+                if s['not_compared']:
+                    lines.append(f'{start}not compared: {s["not_compared"]} | n/a | n/a |')
+                    continue
+                lines.append(f'{start}{s["max_position_difference_m"] * 1e3:.2f} | '
                              f'{s["final_position_difference_m"] * 1e3:.2f} | '
                              f'{s["max_heading_difference_rad"] * 1e3:.2f} |')
     return lines
@@ -358,6 +424,10 @@ def write_validation(validation: Validation, output: Path) -> Path:
              'creep. All plants get the same PID code, sensing rule and limits (`core.plant`). '
              '`k_lat` is the line-of-sight lateral gain (0: no lateral feedback).', '',
              "## Open loop: the model's torques replayed on MuJoCo", '',
+             'The torques the tuned gains make on the model, on the scenario they were tuned '
+             "for (nominal-tuned: the default preset; robust-tuned: the set's nominal "
+             'scenario), applied to MuJoCo from the same start. Gains that diverge on the model '
+             'there make no torque sequence to replay: "not compared".', '',
              *_open_loop_lines(validation)]
     figure = error_figure(output / 'open_loop_position_difference.png',
                           {f'{label}, {shape}, {contact}': (run.t, run.position_difference)
@@ -365,7 +435,7 @@ def write_validation(validation: Validation, output: Path) -> Path:
                                ('stiff', validation.open_loop),
                                ('default contact', validation.open_loop_default_contact))
                            for label, runs in open_loops.items()
-                           for shape, run in runs.items()},
+                           for shape, run in runs.items() if isinstance(run, OpenLoop)},
                           'position difference [m]', 'Open loop: MuJoCo minus model')
     lines += ['', f'![open loop]({figure.name})', '',
               '## Closed loop: the same gains on the model and both MuJoCo variants', '',
