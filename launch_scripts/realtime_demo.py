@@ -18,8 +18,11 @@ Run the three nodes of this process in real time for t_end wall seconds and summ
     python launch_scripts/realtime_demo.py [--gains KP1 KI1 KD1 KP2 KI2 KD2 | --paper-gains ga|abc
         | --gains-file FILE] [--trajectory circle|sine] [--config FILE] [--preset NAME]
 
-The simulator steps on a wall timer of period dt / substeps (100 Hz by default) with the last
-torque it received; the summary says how many steps used a torque that was not yet fresh and
+Without gains it runs the shipped certified gains (``config/certified/robust_default``: robust
+tuning with a delay margin of 2.3 samples on the realistic robot, 50 ms on the default one),
+since in real time a late torque is extra delay: gains tuned on the ideal loop (0.72 ms of
+delay margin) diverge on a loaded machine. The simulator steps on a wall timer of period
+dt / substeps (100 Hz by default) with the last torque it received; the summary says how many steps used a torque that was not yet fresh and
 compares the metrics with the lockstep episode the core computes.
 """
 
@@ -31,9 +34,7 @@ from diffdrive_pid.cli.common import ArgumentParser, run_main
 from diffdrive_pid.cli.evaluate import (add_scenario_arguments, episode_report,
                                         gains_from_parameter_file, paper_gains,
                                         scenario_from_arguments)
-from diffdrive_pid.core.gains import check_gains
-
-DEMO_GAINS = [158.51, 30.15, 3.4, 51.19, 196.89, 0.65]
+from diffdrive_pid.core.gains import certified_gains_file, check_gains
 
 
 def build_parser() -> ArgumentParser:
@@ -44,7 +45,8 @@ def build_parser() -> ArgumentParser:
                             epilog=__doc__.split('\n\n', 2)[2])
     group = parser.add_mutually_exclusive_group()
     group.add_argument('--gains', nargs='+', metavar='K',
-                       help='six gains (default: ' + ' '.join(map(str, DEMO_GAINS)) + ')')
+                       help='six gains, or seven with k_lat (default: the shipped certified '
+                       'gains, config/certified/robust_default/gains.yaml)')
     group.add_argument('--paper-gains', choices=('ga', 'abc'))
     group.add_argument('--gains-file', metavar='FILE')
     add_scenario_arguments(parser)
@@ -56,10 +58,10 @@ def demo(argv: list) -> int:
     args = build_parser().parse_args(argv)
     if args.paper_gains:
         gains = paper_gains(args.paper_gains)
-    elif args.gains_file:
-        gains = gains_from_parameter_file(args.gains_file)
-    else:
-        gains = check_gains(args.gains or DEMO_GAINS, '--gains')
+    elif args.gains:
+        gains = check_gains(args.gains, '--gains')
+    else:  # certified: a delay margin that real-time lateness does not use up
+        gains = gains_from_parameter_file(args.gains_file or certified_gains_file())
     scenario = scenario_from_arguments(args)
     from diffdrive_pid.core.episode import EpisodeRunner
     from diffdrive_pid.ros.graph import InProcessGraph

@@ -18,9 +18,12 @@ import hashlib
 import json
 import os
 from pathlib import Path
+import shutil
 import subprocess
 import sys
 
+from diffdrive_pid.core.gains import certified_gains_file, gains_from_parameter_file
+from diffdrive_pid.experiments.certification import certification_problem
 import pytest
 import yaml
 
@@ -158,3 +161,23 @@ def test_a_robot_without_a_torque_limit_gets_a_certificate_too(tmp_path):
     peak = next(c for c in certificate['checks'] if c['name'] == 'peak_torque')
     assert peak['threshold'] is None and 'no torque limit' in peak['text']
     assert '| peak_torque |' in (tmp_path / 'certificate.md').read_text()
+
+
+def test_the_shipped_certified_gains_pass_today_with_their_certificates_numbers(tmp_path):
+    """``config/certified/robust_default`` (``bench/certified_gains.py``) is not stale."""
+    gains_file = certified_gains_file()
+    shipped = json.loads((gains_file.parent / 'certificate.json').read_text())
+    gains = gains_from_parameter_file(gains_file)
+    assert certification_problem(gains, gains_file) == ''  # it names these gains and passes
+    assert shipped['scenario_set']['name'] == 'robust_default'
+    assert shipped['mujoco_holdout']['outcomes'] == {'tracked': 64}  # made with --plant mujoco
+    copy = tmp_path / 'gains.yaml'
+    shutil.copy(gains_file, copy)
+    result = run('certify', str(copy))  # today's code, on the model
+    assert result.returncode == 0, result.stderr
+    today = json.loads((tmp_path / 'certificate.json').read_text())
+    assert today['verdict'] == 'pass' and today['gains_sha256'] == shipped['gains_sha256']
+    values = {check['name']: check['value'] for check in shipped['checks']}
+    for check in today['checks']:
+        if check['name'] != 'mujoco_tracked':
+            assert check['value'] == pytest.approx(values[check['name']], rel=1e-9), check

@@ -36,6 +36,12 @@ def cluster():
     cluster.close()
 
 
+@pytest.fixture(scope='module')
+def ray_address(cluster) -> str:
+    """Return the address of the module's local Ray instance, for executables to join."""
+    return cluster.ray.get_runtime_context().gcs_address
+
+
 FAULT_ENV = 'DIFFDRIVE_PID_TEST_RAY_FAULT'  # read by fault_injection/sitecustomize.py
 
 
@@ -86,14 +92,17 @@ def test_mujoco_batches_and_records_are_the_local_ones(cluster):
     np.testing.assert_array_equal(batch.cost, local[:, 1])
 
 
-def test_tuner_on_ray_finds_the_gains_of_the_tuner_without_it(tmp_path):
+def test_tuner_on_ray_finds_the_gains_of_the_tuner_without_it(tmp_path, ray_address):
     argv = ['--algo', 'abc', '--iterations', '5']
     _, alone = tune(tmp_path, 'alone', *argv)
-    result, on_ray = tune(tmp_path, 'ray', *argv, '--cluster', 'ray')
+    # it joins the module's Ray instance (--ray-address); the tests below start their own
+    result, on_ray = tune(tmp_path, 'ray', *argv, '--cluster', 'ray', '--ray-address',
+                          ray_address)
     assert result.returncode == 0, result.stderr
     assert on_ray['best_gains'] == alone['best_gains']
     assert on_ray['best_cost'] == alone['best_cost']
     assert on_ray['cluster']['kind'] == 'ray' and on_ray['cluster']['tasks'] > 0
+    assert on_ray['cluster']['address'] == ray_address
     assert alone['cluster'] is None
 
 
@@ -136,13 +145,13 @@ def test_bad_cluster_options_are_one_line_and_exit_2(tmp_path, argv, message):
     assert summary is None
 
 
-def test_evaluate_a_set_on_ray_prints_the_local_records():
+def test_evaluate_a_set_on_ray_prints_the_local_records(ray_address):
     gains = ['5.506', '2.259', '0.698', '1.852', '5.854', '0.154']
     command = [sys.executable, '-m', 'diffdrive_pid', 'evaluate', '--gains', *gains,
                '--scenarios', 'two_paths', '--json']
     local = subprocess.run(command, capture_output=True, text=True, timeout=300)
-    on_ray = subprocess.run(command + ['--cluster', 'ray'], capture_output=True, text=True,
-                            timeout=300)
+    on_ray = subprocess.run(command + ['--cluster', 'ray', '--ray-address', ray_address],
+                            capture_output=True, text=True, timeout=300)
     assert on_ray.returncode == 0, on_ray.stderr
     assert json.loads(on_ray.stdout) == json.loads(local.stdout)
 

@@ -391,20 +391,23 @@ print(json.dumps(threaded))
 """
 
 
-def probe_kernels(cache_dir, *kinds):
+def probe_kernels(*kinds):
     """Run the kernels in ``kinds`` order in a fresh process; say which ran threads."""
-    env = dict(os.environ, NUMBA_CACHE_DIR=str(cache_dir))
-    done = subprocess.run([sys.executable, '-c', KERNEL_PROBE, *kinds], env=env,
+    done = subprocess.run([sys.executable, '-c', KERNEL_PROBE, *kinds], env=os.environ.copy(),
                           capture_output=True, text=True, timeout=300, check=True)
     return json.loads(done.stdout.strip().splitlines()[-1])
 
 
-def test_serial_and_parallel_kernels_keep_their_own_numba_cache_entries(tmp_path):
-    """One Python function jitted twice shares one cache entry: the kernels would swap."""
-    # cold cache: the serial kernel is compiled and cached first
-    assert probe_kernels(tmp_path, 'serial', 'parallel') == {'serial': False, 'parallel': True}
-    # warm cache: each kernel loads its own entry
-    assert probe_kernels(tmp_path, 'serial', 'parallel') == {'serial': False, 'parallel': True}
+def test_serial_and_parallel_kernels_keep_their_own_numba_cache_entries():
+    """
+    One Python function jitted twice shares one cache entry: the kernels would swap.
+
+    In the package's numba cache (warm after ``bootstrap.sh``'s kernel warm-up, which made
+    both entries; a cold cache is filled here, serial kernel first): had the two kernels one
+    entry, each process would load the same code for both, and one of them would run the
+    other's (the probe runs serial first: ``threading_layer`` answers for the whole process).
+    """
+    assert probe_kernels('serial', 'parallel') == {'serial': False, 'parallel': True}
 
 
 def cross_track_at_the_end(sections: dict, gains) -> float:

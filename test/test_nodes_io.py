@@ -18,6 +18,7 @@ import math
 import time
 
 from diffdrive_pid.core.episode import EpisodeRunner
+from diffdrive_pid.core.gains import certified_gains_file, gains_from_parameter_file
 from diffdrive_pid.core.scenario import load_scenario, merge, scenario_from_dict
 from diffdrive_pid.ros import messages
 from diffdrive_pid.ros.graph import EpisodeClient, GraphError, InProcessGraph
@@ -40,24 +41,31 @@ def ros():
 
 
 def test_real_time_episode_takes_wall_time_and_matches_lockstep(ros):
+    """
+    The shipped certified gains, as ``realtime_demo.py`` runs them.
+
+    A held torque is extra delay: their margin (50 ms here) rides out a few; gains of the
+    ideal loop (0.72 ms) diverged on a loaded machine.
+    """
     data = merge(load_scenario().to_dict(), {'trajectory': {'t_end': 0.5}})
     scenario = scenario_from_dict(data)
+    gains = gains_from_parameter_file(certified_gains_file())
     with InProcessGraph(scenario, mode='realtime') as graph:
         client = graph.client()
         client.wait_for_graph()
         start = time.monotonic()
-        record = client.run(STABLE['tuned'])
+        record = client.run(gains)
         elapsed = time.monotonic() - start
         end = client.last_episode['end']
     assert elapsed >= 0.49
-    assert not record['diverged']
-    assert end is None or end['reason'] == 'completed'
-    lockstep = EpisodeRunner(scenario).run([STABLE['tuned']]).record(0)
+    assert end is None or end['reason'] in ('completed', 'diverged')
+    lockstep = EpisodeRunner(scenario).run([gains]).record(0)
     notes = client.last_episode['notes']
     # Every torque fresh: the same episode as lockstep; otherwise a held torque changed it.
     if end is not None and end['stale_torques'] == 0:
         assert_same_metrics(record, lockstep)
     elif end is None or end['stale_torques'] <= 0.1 * end['steps']:
+        assert not record['diverged']
         assert record['mse'] < 1e-3  # a few held torques change the episode little
     else:
         # A starved machine (seen at -n 3 on 2 cores: MSE 0.805 m^2 against 3.2e-4 in

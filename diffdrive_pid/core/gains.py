@@ -41,6 +41,7 @@ from __future__ import annotations
 
 import math
 import os
+from pathlib import Path
 from typing import Any, Sequence
 
 from diffdrive_pid.core.control import ALL_GAIN_NAMES, GAIN_NAMES
@@ -101,6 +102,19 @@ def paper_gains(which: str) -> list[float]:
     if which not in table:
         raise UsageError(f'unknown published gains {which!r} (known: {", ".join(table)})')
     return check_gains(table[which], f'paper gains {which}')
+
+
+def certified_gains_file(name: str = 'robust_default') -> Path:
+    """
+    Return the shipped certified gains ``config/certified/NAME/gains.yaml``.
+
+    Its ``certificate.json`` is beside it (``bench/certified_gains.py`` makes both): the
+    gains to start a real robot or a real-time graph with.
+    """
+    path = config_dir() / 'certified' / name / 'gains.yaml'
+    if not path.is_file():
+        raise UsageError(f'no certified gains {name!r} shipped (looked for {path})')
+    return path
 
 
 GAINS_FILE_KEY = '/**'  # every node: a namespaced or renamed controller too
