@@ -18,10 +18,11 @@ Make the shipped certified gains, ``config/certified/robust_default/``, from tod
 Runs, from the repository root, what a user would::
 
     tuner --algo abc --scenarios robust_default --seed 0 --output <tmp>
-    certify <tmp>/gains.yaml --plant mujoco --output config/certified/robust_default
+    certify gains.yaml --plant mujoco     # in a folder holding a copy of the tuner's gains.yaml
 
-and copies the tuner's ``gains.yaml`` beside the certificate (``certificate.json``,
-``certificate.md``; the HTML page is left out of the package). It fails, writing nothing
+and puts the tuner's ``gains.yaml`` and the certificate (``certificate.json``,
+``certificate.md``; the HTML page is left out of the package) in
+``config/certified/robust_default``. It fails, writing nothing
 into the folder, when the certificate does not pass. It prints each step's wall time.
 ``test/test_certify.py`` checks that the shipped certificate names the shipped gains and
 that ``certify`` of today's code gives them the same margins and verdict.
@@ -43,10 +44,10 @@ FOLDER = ROOT / 'config' / 'certified' / 'robust_default'
 SHIPPED = ('gains.yaml', 'certificate.json', 'certificate.md')
 
 
-def step(*argv: str) -> None:
-    """Run ``python -m diffdrive_pid ARGV`` from the root; print its wall time."""
+def step(*argv: str, cwd: Path = ROOT) -> None:
+    """Run ``python -m diffdrive_pid ARGV`` in ``cwd``; print its wall time."""
     start = time.monotonic()
-    done = subprocess.run([sys.executable, '-m', 'diffdrive_pid', *argv], cwd=ROOT,
+    done = subprocess.run([sys.executable, '-m', 'diffdrive_pid', *argv], cwd=cwd,
                           capture_output=True, text=True)
     print(f'{" ".join(argv[:2])}: {time.monotonic() - start:.1f} s, exit {done.returncode}')
     if done.returncode != 0:
@@ -61,8 +62,8 @@ def main() -> None:
              '--quiet', '--output', str(run))
         certified.mkdir()
         shutil.copy(run / 'gains.yaml', certified / 'gains.yaml')
-        step('certify', str(certified / 'gains.yaml'), '--plant', 'mujoco', '--output',
-             str(certified))
+        # in the folder itself: the certificate names its gains file 'gains.yaml'
+        step('certify', 'gains.yaml', '--plant', 'mujoco', cwd=certified)
         FOLDER.mkdir(parents=True, exist_ok=True)
         for name in SHIPPED:  # each replaced atomically
             shutil.copy(certified / name, FOLDER / f'.{name}.tmp')

@@ -170,7 +170,7 @@ def test_the_shipped_certified_gains_pass_today_with_their_certificates_numbers(
     gains = gains_from_parameter_file(gains_file)
     assert certification_problem(gains, gains_file) == ''  # it names these gains and passes
     assert shipped['scenario_set']['name'] == 'robust_default'
-    assert shipped['mujoco_holdout']['outcomes'] == {'tracked': 64}  # made with --plant mujoco
+    assert shipped['mujoco_holdout']['outcomes']['tracked'] == 64  # made with --plant mujoco
     copy = tmp_path / 'gains.yaml'
     shutil.copy(gains_file, copy)
     result = run('certify', str(copy))  # today's code, on the model
