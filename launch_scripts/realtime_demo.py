@@ -22,8 +22,9 @@ Without gains it runs the shipped certified gains (``config/certified/robust_def
 tuning with a delay margin of 2.3 samples on the realistic robot, 50 ms on the default one),
 since in real time a late torque is extra delay: gains tuned on the ideal loop (0.72 ms of
 delay margin) diverge on a loaded machine. The simulator steps on a wall timer of period
-dt / substeps (100 Hz by default) with the last torque it received; the summary says how many steps used a torque that was not yet fresh and
-compares the metrics with the lockstep episode the core computes.
+dt / substeps (100 Hz by default) with the last torque it received; the summary says how many
+steps used a torque that was not yet fresh and compares the metrics with the lockstep episode
+the core computes.
 """
 
 import argparse
