@@ -347,6 +347,8 @@ class EpisodeClient:
              lambda: subscriptions[3].get_publisher_count() > 0),
             ('simulator', f'topic {topic(messages.JOINT_STATES_TOPIC)}',
              lambda: subscriptions[5].get_publisher_count() > 0),
+            ('simulator', f'topic {topic(messages.EPISODE_END_TOPIC)}',
+             lambda: subscriptions[2].get_publisher_count() > 0),
             ('trajectory', f'topic {topic(messages.REFERENCE_TOPIC)}',
              lambda: subscriptions[4].get_publisher_count() > 0),
         ] + [(name, f'parameter services of {self._full(name)}', client.services_are_ready)
