@@ -25,10 +25,12 @@ from diffdrive_pid.core.episode import EpisodeRunner
 from diffdrive_pid.core.errors import UsageError
 from diffdrive_pid.core.metrics import DIVERGED_COST, OUTCOMES
 from diffdrive_pid.core.scenario import load_scenario
+from diffdrive_pid.experiments.plots import medians_never_drawn
 from diffdrive_pid.experiments.runner import run_optimizer, RunRecord, scaled_masses
 from diffdrive_pid.experiments.seed_statistics import (best_after, holm, rank_test,
-                                                       seed_quantiles)
-from diffdrive_pid.experiments.study import (parse_algorithms, run_study, study_settings,
+                                                       seed_quantiles, smallest_wilcoxon_p)
+from diffdrive_pid.experiments.study import (blocks_for_significance, parse_algorithms,
+                                             run_study, significance_sentence, study_settings,
                                              write_study_report)
 from diffdrive_pid.tuning.margins import loop_margins, min_margins
 from diffdrive_pid.tuning.problem import TrackingProblem
@@ -154,6 +156,43 @@ def test_rank_test_is_friedman_and_wilcoxon_with_holm():
     assert [p['p_holm'] for p in test.pairs] == pytest.approx(holm(raw))
 
 
+def test_the_smallest_attainable_wilcoxon_p_is_every_block_one_way():
+    for blocks in (1, 3, 6, 10, 20):
+        assert smallest_wilcoxon_p(blocks) == pytest.approx(min(1.0, 2.0 / 2 ** blocks))
+        ranks = np.arange(1.0, blocks + 1.0)  # no block may do better than all one way
+        assert smallest_wilcoxon_p(blocks) <= wilcoxon(ranks * (1 + (ranks % 2))).pvalue
+    # Holm over m pairs: m 2 / 2**n < 0.05 from n = 7 for 3 pairs, n = 10 for 15 (6 algorithms)
+    assert blocks_for_significance(3) == 7 and blocks_for_significance(15) == 10
+
+
+def test_too_few_seeds_say_that_no_pair_can_differ_and_every_found_pair_is_listed():
+    costs = {'a': np.arange(1.0, 6.0), 'b': np.arange(1.0, 6.0) + 10, 'c': np.arange(1.0, 6.0)
+             + 20}
+    few = significance_sentence(rank_test(costs))  # 5 blocks: Holm p >= 3 * 0.0625
+    assert few.startswith('no pair can be found different with 5 blocks')
+    assert '0.0625' in few and '0.188 after Holm over 3 pairs' in few and '(7 blocks' in few
+    blocks = 12
+    rng = np.random.default_rng(0)
+    base = rng.uniform(1.0, 2.0, blocks)
+    many = {'a': base, 'b': base + 0.001 * rng.standard_normal(blocks), 'c': base + 10}
+    test = rank_test(many)
+    sentence = significance_sentence(test)
+    found = [p for p in test.pairs if p['p_holm'] < 0.05]
+    assert found and sentence.startswith('pairs found different at Holm p < 0.05: ')
+    # every significant pair, neighbours in the ranking or not
+    assert sentence.count(' < ') == len(found) + 1
+    assert 'a < c' in sentence and 'b < c' in sentence
+
+
+def test_a_curve_whose_median_always_diverged_is_named_not_dropped():
+    x = np.array([1.0, 2.0, 3.0])
+    curves = {'GA': (x, np.array([np.inf, 2.0, 1.0]), x, x),
+              'random': (x, np.full(3, DIVERGED_COST), np.array([np.inf, np.inf, 0.5]),
+                         np.full(3, DIVERGED_COST))}
+    assert medians_never_drawn(curves, DIVERGED_COST) == ['random']
+    assert medians_never_drawn({'GA': curves['GA']}, DIVERGED_COST) == []
+
+
 def test_costs_equal_to_the_tie_digits_tie():
     base = np.array([1.0, 2.0, 3.0])
     test = rank_test({'a': base, 'b': base * (1 + 1e-12), 'c': base * 2})
@@ -197,6 +236,8 @@ def test_report_tables_are_the_runs(study, tmp_path):
         assert cells[2] == str(BUDGET)
         assert cells[3] == cost_text(min(costs)) and cells[7] == cost_text(max(costs))
         assert 'Friedman test: chi-square' in section
+        assert f'wall time per run of {BUDGET} (median) |' in section
+        assert 'No pair can be found different with 2 blocks' in section  # 2 seeds
         assert '| rule (no search) | 1 |' in section
         checks = section.split('perturbed and held-out scenarios')[1]
         rule = next(line for line in checks.splitlines() if line.startswith('| rule'))

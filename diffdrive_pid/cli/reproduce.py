@@ -112,7 +112,8 @@ def reproduce(argv: list[str]) -> int:
 def study(args: argparse.Namespace, argv: list[str]) -> int:
     """Run the optimizer study of ``--algorithms``; write its report."""
     from diffdrive_pid.experiments.study import (check_study, parse_algorithms,
-                                                 ranking_sentence, run_study, study_rank_test,
+                                                 ranking_sentence, run_study,
+                                                 significance_sentence, study_rank_test,
                                                  write_study_report)
     algorithms = parse_algorithms(args.algorithms)
     if args.warm_start not in ('', 'rule'):
@@ -149,7 +150,8 @@ def study(args: argparse.Namespace, argv: list[str]) -> int:
     for problem in result.problems:
         test = study_rank_test(result, [problem])
         p = 'n/a' if test.p_value is None else f'{test.p_value:.3g}'
-        print(f'ranking {problem}: {ranking_sentence(test)} (Friedman p = {p})')
+        print(f'ranking {problem}: {ranking_sentence(test)} (Friedman p = {p}); '
+              f'{significance_sentence(test)}')
     print(f'report: {report} ({result.wall_time_s:.1f} s)')
     return 0
 

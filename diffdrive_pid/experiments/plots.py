@@ -165,6 +165,20 @@ def distribution_figure(path: str | os.PathLike, samples: Mapping[str, Sequence[
     return _save(figure, path)
 
 
+def medians_never_drawn(curves: Mapping[str, tuple[Sequence[float], ...]],
+                        cap: float | None = None) -> list[str]:
+    """Return the labels of ``quantile_band_figure`` curves whose median is never drawn."""
+    hidden = []
+    for label, (_, median, *_) in curves.items():
+        median = np.asarray(median, dtype=float)
+        keep = np.isfinite(median) & (median > 0)
+        if cap is not None:
+            keep &= median < cap
+        if not keep.any():
+            hidden.append(label)
+    return hidden
+
+
 def quantile_band_figure(path: str | os.PathLike,
                          curves: Mapping[str, tuple[Sequence[float], Sequence[float],
                                                     Sequence[float], Sequence[float]]],
@@ -175,10 +189,12 @@ def quantile_band_figure(path: str | os.PathLike,
     Draw, per label, a median line and its quartile band: ``label -> (x, median, q1, q3)``.
 
     Log scale; the line and the band share a colour; points at or above ``cap`` (the diverged
-    ranking costs) or not finite are left out.
+    ranking costs) or not finite are left out, and a label whose median is left out everywhere
+    (``medians_never_drawn``) is named in the figure, with its band where that is finite.
     """
     figure, axes = _figure(title)
     drawn = False
+    hidden = medians_never_drawn(curves, cap)
     for index, (label, (x, median, low, high)) in enumerate(curves.items()):
         colour = f'C{index % 10}'
         x = np.asarray(x, dtype=float)
@@ -194,7 +210,12 @@ def quantile_band_figure(path: str | os.PathLike,
             drawn = True
         if band.any():
             axes.fill_between(x, np.where(band, low, np.nan), np.where(band, high, np.nan),
-                              step='post', alpha=0.2, color=colour, linewidth=0)
+                              step='post', alpha=0.2, color=colour, linewidth=0,
+                              label=f'{label} quartiles' if label in hidden else None)
+            drawn = True
+    if hidden:
+        axes.text(0.02, 0.02, 'median diverged at every budget, not drawn: ' + ', '.join(hidden),
+                  transform=axes.transAxes, fontsize='small', va='bottom')
     if drawn:
         axes.set_yscale('log')
         axes.legend(loc='best', fontsize='small')

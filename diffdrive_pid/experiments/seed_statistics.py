@@ -83,6 +83,20 @@ def holm(p_values: Sequence[float]) -> list[float]:
     return [float(v) for v in adjusted]
 
 
+def smallest_wilcoxon_p(blocks: int) -> float:
+    """
+    Return the smallest two-sided Wilcoxon signed-rank p-value ``blocks`` pairs can give.
+
+    Every difference of one sign and all of distinct size: ``2 / 2**blocks`` exactly for the
+    exact distribution scipy uses up to 50 pairs (its normal approximation beyond); 1 without
+    pairs. Holm multiplies the smallest of ``m`` p-values by ``m``.
+    """
+    from scipy.stats import wilcoxon
+    if blocks < 1:
+        return 1.0
+    return float(wilcoxon(np.arange(1.0, blocks + 1.0)).pvalue)
+
+
 @dataclass
 class RankTest:
     """A Friedman test over blocks (seeds) and its Holm-corrected pairwise Wilcoxon tests."""
@@ -97,6 +111,14 @@ class RankTest:
     def ranking(self) -> list[str]:
         """Return the algorithms by mean rank, best (lowest) first."""
         return sorted(self.algorithms, key=lambda a: (self.mean_ranks[a], a))
+
+    def smallest_holm_p(self) -> float:
+        """Return the smallest Holm-adjusted p any pair could reach with these blocks."""
+        return min(1.0, len(self.pairs) * smallest_wilcoxon_p(self.blocks))
+
+    def significant_pairs(self) -> list[dict[str, Any]]:
+        """Return every pair with a ``better`` one (Holm p < ``ALPHA``), smallest p first."""
+        return sorted((p for p in self.pairs if p['better']), key=lambda p: p['p_holm'])
 
 
 def rank_test(costs: dict[str, np.ndarray], digits: int = TIE_DIGITS) -> RankTest:
@@ -166,4 +188,4 @@ def seed_quantiles(runs: Sequence[RunRecord], points: int = CURVE_POINTS
 
 
 __all__ = ['ALPHA', 'best_after', 'cost_quantile', 'CURVE_POINTS', 'holm', 'rank_test',
-           'RankTest', 'seed_quantiles', 'TIE_DIGITS', 'tie_rounded']
+           'RankTest', 'seed_quantiles', 'smallest_wilcoxon_p', 'TIE_DIGITS', 'tie_rounded']

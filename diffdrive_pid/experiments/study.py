@@ -51,9 +51,9 @@ from diffdrive_pid.core.gains import GAIN_BOUNDS
 from diffdrive_pid.core.metrics import DIVERGED_COST, OUTCOMES
 from diffdrive_pid.experiments.runner import (NAMES, run_optimizer, RunRecord, scaled_masses,
                                               SHAPES)
-from diffdrive_pid.experiments.seed_statistics import (ALPHA, best_after, cost_quantile,
-                                                       rank_test, RankTest, seed_quantiles,
-                                                       TIE_DIGITS)
+from diffdrive_pid.experiments.seed_statistics import (ALPHA, best_after, cost_quantile, rank_test,
+                                                       RankTest, seed_quantiles,
+                                                       smallest_wilcoxon_p, TIE_DIGITS)
 from diffdrive_pid.tuning.optimizers import ALGORITHMS
 from diffdrive_pid.tuning.robust import CONSTRAINED_COST
 from diffdrive_pid.tuning.runs import algorithm_settings
@@ -433,17 +433,51 @@ def results_table(study: Study, problem: str) -> list[str]:
 
 
 def anytime_table(study: Study, problem: str) -> list[str]:
-    """Return the median best cost after each anytime budget, per algorithm."""
+    """Return the median best cost after each anytime budget and the wall time, per algorithm."""
     budgets = _budgets(study)
-    lines = ['| algorithm | ' + ' | '.join(f'after {b:,}' for b in budgets) + ' |',
-             '|---|' + '---|' * len(budgets)]
+    lines = ['| algorithm | ' + ' | '.join(f'after {b:,}' for b in budgets)
+             + f' | wall time per run of {study.evaluations:,} (median) |',
+             '|---|' + '---|' * (len(budgets) + 1)]
     for algorithm in study.algorithms:
         runs = study.select(algorithm, problem)
         cells = []
         for budget in budgets:
             cells.append(_cost(cost_quantile([best_after(r, budget) for r in runs], 0.5)))
+        cells.append(f'{np.median([r.wall_time_s for r in runs]):.3g} s')
         lines.append(f'| {_name(algorithm)} | ' + ' | '.join(cells) + ' |')
     return lines
+
+
+def blocks_for_significance(pairs: int, limit: int = 60) -> int | None:
+    """Return the fewest blocks whose best case is Holm p < ``ALPHA`` over ``pairs`` pairs."""
+    for blocks in range(1, limit + 1):
+        if pairs * smallest_wilcoxon_p(blocks) < ALPHA:
+            return blocks
+    return None
+
+
+def significance_sentence(test: RankTest) -> str:
+    """
+    Return every pair found different (Holm p < ``ALPHA``), or why none can be.
+
+    Not only neighbours in the ranking: ``'pairs found different: ABC < random (Holm p =
+    0.0012), GA < random (0.0031)'``; with too few blocks it says that no pair can be.
+    """
+    if not test.pairs:
+        return 'one algorithm: no pair to compare'
+    smallest = test.smallest_holm_p()
+    if smallest >= ALPHA:
+        needed = blocks_for_significance(len(test.pairs))
+        return (f'no pair can be found different with {test.blocks} blocks: the smallest '
+                f'two-sided Wilcoxon p they give is {_p(smallest_wilcoxon_p(test.blocks))}, '
+                f'{_p(smallest)} after Holm over {len(test.pairs)} pairs'
+                + (f' ({needed} blocks could reach {ALPHA:g})' if needed else ''))
+    found = test.significant_pairs()
+    if not found:
+        return f'no pair found different at Holm p < {ALPHA:g}'
+    return f'pairs found different at Holm p < {ALPHA:g}: ' + ', '.join(
+        f'{_name(p["better"])} < {_name(p["b"] if p["better"] == p["a"] else p["a"])} '
+        f'({_p(p["p_holm"])})' for p in found)
 
 
 def rank_lines(test: RankTest) -> list[str]:
@@ -463,7 +497,8 @@ def rank_lines(test: RankTest) -> list[str]:
         lines.append(f'| {_name(pair["a"])} vs {_name(pair["b"])} | {pair["wins_a"]} | '
                      f'{pair["wins_b"]} | {pair["ties"]} | {_p(pair["p"])} | '
                      f'{_p(pair["p_holm"])} | {better} |')
-    return lines
+    sentence = significance_sentence(test)
+    return lines + ['', sentence[0].upper() + sentence[1:] + '.']
 
 
 def ranking_sentence(test: RankTest) -> str:
@@ -563,10 +598,11 @@ def write_study_report(study: Study, output: Path, command: str = '') -> Path:
     lines += ['## The ranking', '']
     for problem in study.problems:
         test = study_rank_test(study, [problem])
-        lines.append(f'- {problem}: {ranking_sentence(test)} (Friedman p = {_p(test.p_value)})')
+        lines.append(f'- {problem}: {ranking_sentence(test)} (Friedman p = {_p(test.p_value)}); '
+                     f'{significance_sentence(test)}')
     if len(study.problems) > 1:
         lines.append(f'- both paths pooled ({pooled.blocks} blocks): {ranking_sentence(pooled)} '
-                     f'(Friedman p = {_p(pooled.p_value)})')
+                     f'(Friedman p = {_p(pooled.p_value)}); {significance_sentence(pooled)}')
     lines += ['', 'By mean Friedman rank of the final best cost, best first; `<` where the '
               f'Holm-corrected Wilcoxon signed-rank test finds the pair different at {ALPHA:g}, '
               '`~` where it does not. Costs equal to '
@@ -577,11 +613,12 @@ def write_study_report(study: Study, output: Path, command: str = '') -> Path:
         lines.append(f'- {problem}: {ranking_sentence(test)} (Friedman p = {_p(test.p_value)})')
     lines.append('')
     for problem in study.problems:
+        curves = {_name(a): seed_quantiles(study.select(a, problem)) for a in study.algorithms}
         figure = plots.quantile_band_figure(
-            output / f'convergence_{problem}.png',
-            {_name(a): seed_quantiles(study.select(a, problem)) for a in study.algorithms},
+            output / f'convergence_{problem}.png', curves,
             title=f'{problem}: best cost so far, median and quartiles over {study.seeds} seeds',
             cap=DIVERGED_COST)
+        hidden = plots.medians_never_drawn(curves, DIVERGED_COST)
         test = study_rank_test(study, [problem])
         lines += [f'## {problem}', '', '### Final best cost over the seeds', '']
         lines += results_table(study, problem)
@@ -595,6 +632,9 @@ def write_study_report(study: Study, output: Path, command: str = '') -> Path:
         lines += ['', 'The best cost after the last iteration that ended at or before N '
                   'episodes (iterations differ in size between algorithms).', '',
                   f'![convergence]({figure.name})', '',
+                  *([f'Not drawn as a line: {", ".join(hidden)} (the median over the seeds '
+                     'diverged at every budget; a quartile band is drawn where it is '
+                     'finite).', ''] if hidden else []),
                   '### Friedman test and pairwise comparisons', '']
         lines += rank_lines(test)
         lines += ['', '### The best gains on perturbed and held-out scenarios', '',
@@ -634,5 +674,5 @@ def study_json(study: Study) -> dict:
 
 
 __all__ = ['check_study', 'parse_algorithms', 'ranking_sentence', 'run_study', 'run_task',
-           'Study', 'study_rank_test', 'study_settings', 'StudyTask', 'STUDY_ALGORITHMS',
-           'write_study_report']
+           'significance_sentence', 'Study', 'study_rank_test', 'study_settings', 'StudyTask',
+           'STUDY_ALGORITHMS', 'write_study_report']
