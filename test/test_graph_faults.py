@@ -424,12 +424,9 @@ def test_tuner_and_episode_on_a_running_graph_put_the_gains_back(tmp_path):
     processes = [start_node('simulator', '--no-autostart'),
                  start_node('controller', '--gains', *map(str, GAINS['modest'])),
                  start_node('trajectory')]
-    short = tmp_path / 'short.yaml'  # pushed to the graph by the tuner: 0.5 s episodes
-    short.write_text('trajectory: {t_end: 0.5}\n')
     try:
         tune = [sys.executable, '-m', 'diffdrive_pid', 'tuner', '--algo', 'random',
-                '--evaluations', '3', '--backend', 'graph', '--quiet', '--seed', '1',
-                '--config', str(short)]
+                '--evaluations', '3', '--backend', 'graph', '--quiet', '--seed', '1']
         result = subprocess.run(tune + ['--output', str(tmp_path / 'a')], env=os.environ.copy(),
                                 capture_output=True, text=True, timeout=120)
         assert result.returncode == 0, result.stderr

@@ -134,10 +134,7 @@ def test_tuner_on_a_set_writes_the_held_out_check_that_evaluate_gives(small_set,
 def test_same_seed_same_set_same_gains_on_both_backends(tmp_path):
     two = tmp_path / 'two.yaml'
     # gains in [0, 1.5]: stable on both paths (kd2 b_theta h < 2), so real MSEs are compared
-    # 1 s episodes: what is compared is the backends, not the episode's length
-    two.write_text(yaml.safe_dump({'base': {'preset': 'default',
-                                            'overrides': {'trajectory.t_end': 1.0}},
-                                   'bounds': {'upper': 1.5},
+    two.write_text(yaml.safe_dump({'base': {'preset': 'default'}, 'bounds': {'upper': 1.5},
                                    'scenarios': [{'trajectory.shape': 'circle'},
                                                  {'trajectory.shape': 'sine',
                                                   'robot.m': 2.2, 'robot.mc': 2.0}]}))
