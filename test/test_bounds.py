@@ -25,6 +25,7 @@ from diffdrive_pid.core.scenario import (load_scenario, load_yaml_text, MAX_YAML
 from diffdrive_pid.records.recorded_samples import run_scenario
 from diffdrive_pid.ros.mcap_ros2 import McapReader, McapWriter, parse_qos_profiles
 from diffdrive_pid.ros.recorder import RUN_METADATA
+from in_process import run_cli
 import pytest
 
 
@@ -90,9 +91,7 @@ def test_an_episode_too_long_for_memory_is_refused_before_allocating(section, va
     (['--algo', 'random', '--population', '1000000000'], 'batch_size must be at most 100,000'),
 ])
 def test_a_population_too_large_for_memory_is_refused(tmp_path, args, message):
-    result = subprocess.run([sys.executable, '-m', 'diffdrive_pid', 'tuner', *args, '--output',
-                             str(tmp_path / 'run')], capture_output=True, text=True, timeout=60,
-                            env=os.environ.copy())
+    result = run_cli('tuner', *args, '--output', str(tmp_path / 'run'))
     assert result.returncode == 2, result.stderr
     assert message in result.stderr and 'Traceback' not in result.stderr
 

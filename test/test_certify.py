@@ -24,6 +24,7 @@ import sys
 
 from diffdrive_pid.core.gains import certified_gains_file, gains_from_parameter_file
 from diffdrive_pid.experiments.certification import certification_problem
+from in_process import run_cli
 import pytest
 import yaml
 
@@ -105,8 +106,8 @@ def test_gains_past_their_margins_fail_one_line_per_check(small_set, tmp_path):
 def test_thresholds_that_cannot_be_met_are_refused(small_set, tmp_path, thresholds, message):
     gains = write_gains(tmp_path / 'gains.yaml', ROBUST)
     (tmp_path / 'thresholds.yaml').write_text(yaml.safe_dump(thresholds))
-    result = run('certify', str(gains), '--scenarios', str(small_set), '--thresholds',
-                 str(tmp_path / 'thresholds.yaml'))
+    result = run_cli('certify', str(gains), '--scenarios', str(small_set), '--thresholds',
+                     str(tmp_path / 'thresholds.yaml'))
     assert result.returncode == 2, result.stderr
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and message in lines[0], result.stderr

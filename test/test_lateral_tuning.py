@@ -33,6 +33,7 @@ from diffdrive_pid.tuning.problem import TrackingProblem
 from diffdrive_pid.tuning.robust import RobustProblem
 from diffdrive_pid.tuning.search import (fit_warm_start, lateral_search, problem_bounds,
                                          SearchSpace)
+from in_process import run_cli
 import numpy as np
 from optimizer_helpers import RecordingProblem
 import pytest
@@ -439,8 +440,8 @@ def test_bad_tuner_input_of_k_lat_is_one_line_and_exit_2(tmp_path, args, message
     bad_set = tmp_path / 'bad.yaml'
     bad_set.write_text(yaml.safe_dump(dict(TWO_PATHS, bounds={'lateral_gain': [-3, 1]})))
     args = [str(bad_set) if a == 'SET' else a for a in args]
-    result = run('tuner', '--algo', 'random', '--evaluations', '20', '--output',
-                 str(tmp_path / 'o'), *args)
+    result = run_cli('tuner', '--algo', 'random', '--evaluations', '20', '--output',
+                     str(tmp_path / 'o'), *args)
     assert result.returncode == 2, (result.stdout, result.stderr)
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and message in lines[0] and 'Traceback' not in result.stderr

@@ -45,6 +45,7 @@ from diffdrive_pid.experiments.live import (BEST_EPISODE_TOPIC, BEST_PATH_TOPIC,
 from diffdrive_pid.tuning.problem import TrackingProblem
 from diffdrive_pid.tuning.runs import algorithm_settings, TuningRun
 from graph_helpers import assert_same_metrics, GAINS, start_node, stop
+from in_process import run_cli
 import numpy as np
 import pytest
 from websockets.sync.client import connect
@@ -348,8 +349,8 @@ def test_a_port_in_use_is_one_line_and_exit_2_unless_optional(tmp_path):
 @pytest.mark.parametrize('executable', [['tuner', '--algo', 'abc', '--iterations', '1'],
                                         ['episode', '--gains', '1', '1', '1', '1', '1', '1']])
 def test_bad_live_options_are_one_line_and_exit_2(tmp_path, executable, args, message):
-    result = run(*executable, *args, '--output' if executable[0] == 'tuner' else '--wait',
-                 tmp_path / 'out' if executable[0] == 'tuner' else '1')
+    result = run_cli(*executable, *args, '--output' if executable[0] == 'tuner' else '--wait',
+                     tmp_path / 'out' if executable[0] == 'tuner' else '1')
     assert result.returncode == 2, result.stderr
     assert message in result.stderr
     assert len(result.stderr.strip().splitlines()) == 1, result.stderr

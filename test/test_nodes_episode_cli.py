@@ -25,6 +25,7 @@ from diffdrive_pid.core.episode import EpisodeRunner
 from diffdrive_pid.core.scenario import load_scenario
 from diffdrive_pid.ros import messages
 from graph_helpers import assert_same_metrics, GAINS, start_node, stop
+from in_process import run_cli
 import pytest
 import rclpy
 from std_msgs.msg import Float64MultiArray
@@ -55,7 +56,7 @@ def gains_args(name):
     (['simulator', '--ros-args', '-p', 'mode:=fast'], 'mode must be one of'),
 ])
 def test_bad_input_is_one_line_and_exit_2(args, message):
-    result = run(*args)
+    result = run_cli(*args)
     assert result.returncode == 2, result.stderr
     assert message in result.stderr
     assert 'Traceback' not in result.stderr

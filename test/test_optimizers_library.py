@@ -39,6 +39,7 @@ from diffdrive_pid.tuning.optimizers import (ABCSettings, ALGORITHMS, CMAES, CMA
 from diffdrive_pid.tuning.optimizers.base import settings_from_dict
 from diffdrive_pid.tuning.problem import TrackingProblem
 from diffdrive_pid.tuning.runs import algorithm_settings
+from in_process import run_cli
 import numpy as np
 from optimizer_helpers import RecordingProblem
 import pytest
@@ -315,7 +316,7 @@ def tuner(*args, timeout=120):
     (['--algo', 'abc', '--ros-args', '-p', 'warm_start:=[1.0,2.0]'], 'needs six finite gains'),
 ])
 def test_tuner_bad_input_is_one_line_and_exit_2(args, message, tmp_path):
-    result = tuner('--output', str(tmp_path / 'run'), *args)
+    result = run_cli('tuner', '--output', str(tmp_path / 'run'), *args)
     assert result.returncode == 2, (result.stdout, result.stderr)
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and message in lines[0], result.stderr

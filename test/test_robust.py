@@ -29,6 +29,7 @@ from diffdrive_pid.tuning.problem import TrackingProblem
 from diffdrive_pid.tuning.robust import (CONSTRAINED_COST, margin_deficit, MarginConstraints,
                                          RobustProblem)
 from graph_helpers import assert_same_metrics
+from in_process import run_cli
 import numpy as np
 import pytest
 import yaml
@@ -165,8 +166,8 @@ def test_bad_sets_are_one_line_and_exit_2(tmp_path, text, message):
     path.write_text(text)
     for command in (('tuner', '--algo', 'abc', '--iterations', '1'),
                     ('evaluate', '--gains', '1', '0', '0', '1', '0', '0')):
-        result = run(*command, '--scenarios', str(path), '--output', str(tmp_path / 'o')) \
-            if command[0] == 'tuner' else run(*command, '--scenarios', str(path))
+        result = run_cli(*command, '--scenarios', str(path), '--output', str(tmp_path / 'o')) \
+            if command[0] == 'tuner' else run_cli(*command, '--scenarios', str(path))
         assert result.returncode == 2, result.stderr
         lines = result.stderr.strip().splitlines()
         assert len(lines) == 1 and message in lines[0] and 'Traceback' not in result.stderr
@@ -181,8 +182,8 @@ def test_bad_sets_are_one_line_and_exit_2(tmp_path, text, message):
     (['--trajectory', 'sine'], '--trajectory and --scenarios do not mix'),
 ])
 def test_bad_robust_options_are_one_line_and_exit_2(small_set, tmp_path, args, message):
-    result = run('tuner', '--algo', 'abc', '--scenarios', str(small_set), '--output',
-                 str(tmp_path / 'o'), *args)
+    result = run_cli('tuner', '--algo', 'abc', '--scenarios', str(small_set), '--output',
+                     str(tmp_path / 'o'), *args)
     assert result.returncode == 2, result.stderr
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and message in lines[0], result.stderr

@@ -29,6 +29,7 @@ from diffdrive_pid.tuning.margins import loop_margins, loop_plants, min_margins,
 from diffdrive_pid.tuning.rule import (LATERAL_BANDWIDTH_FRACTION, lateral_rule_gain,
                                        placement_gains, rule_gains, rule_line,
                                        RULE_PHASE_MARGIN, set_rule_gains)
+from in_process import run_cli
 import numpy as np
 import pytest
 
@@ -134,7 +135,7 @@ def test_tuner_warm_start_rule_scores_the_rule_first(tmp_path):
      'do not mix'),
 ])
 def test_tuner_bad_warm_start_is_one_line_and_exit_2(args, message, tmp_path):
-    result = run('tuner', '--algo', 'abc', '--output', str(tmp_path / 'run'), *args)
+    result = run_cli('tuner', '--algo', 'abc', '--output', str(tmp_path / 'run'), *args)
     assert result.returncode == 2, (result.stdout, result.stderr)
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and message in lines[0] and 'Traceback' not in result.stderr

@@ -36,6 +36,7 @@ from diffdrive_pid.tuning.margins import loop_margins, min_margins
 from diffdrive_pid.tuning.problem import TrackingProblem
 from diffdrive_pid.tuning.rule import rule_gains
 from diffdrive_pid.tuning.runs import algorithm_settings, TuningRun
+from in_process import run_cli
 import numpy as np
 import pytest
 from scipy.stats import friedmanchisquare, wilcoxon
@@ -272,7 +273,7 @@ def test_parse_algorithms_and_settings_refuse_bad_input():
     (['--algorithms', 'abc', '--workers', '-1'], '--workers must be >= 0'),
 ])
 def test_reproduce_study_bad_input_is_one_line_and_exit_2(args, message, tmp_path):
-    result = run('reproduce', '--output', str(tmp_path / 'out'), *args)
+    result = run_cli('reproduce', '--output', str(tmp_path / 'out'), *args)
     assert result.returncode == 2, (result.stdout, result.stderr)
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and message in lines[0] and 'Traceback' not in result.stderr

@@ -26,6 +26,7 @@ from diffdrive_pid.core.episode import EpisodeRunner
 from diffdrive_pid.core.gains import gains_from_parameter_file
 from diffdrive_pid.core.scenario import load_scenario
 from diffdrive_pid.tuning.runs import default_output_dir, prepare_output_dir
+from in_process import run_cli
 import pytest
 import rclpy
 from rclpy.parameter_client import AsyncParameterClient
@@ -128,7 +129,7 @@ def test_signal_keeps_best_so_far(tmp_path, signum, status):
     (['--algo', 'abc', '--ros-args', '-p', 'seed:=abc'], "seed must be an integer, got 'abc'"),
 ])
 def test_bad_input_is_one_line_and_exit_2(args, message):
-    result = tuner(*args)
+    result = run_cli('tuner', *args)
     assert result.returncode == 2, (result.stdout, result.stderr)
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and message in lines[0], result.stderr

@@ -20,6 +20,7 @@ import subprocess
 import sys
 
 from graph_helpers import output, start_node, stop
+from in_process import run_cli
 import pytest
 
 STABLE = ['50', '1', '0.5', '30', '0', '0.5']
@@ -75,9 +76,7 @@ def test_two_graphs_in_other_processes_under_namespaces(tmp_path):
                                               'inprocess'),
 ])
 def test_bad_graph_lists_are_one_line_and_exit_2(tmp_path, argv, message):
-    result = subprocess.run([sys.executable, '-m', 'diffdrive_pid', 'tuner', *ARGV,
-                             '--output', str(tmp_path / 'out'), *argv], capture_output=True,
-                            text=True, timeout=120)
+    result = run_cli('tuner', *ARGV, '--output', str(tmp_path / 'out'), *argv)
     assert result.returncode == 2
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and message in lines[0], result.stderr

@@ -27,6 +27,7 @@ from diffdrive_pid.experiments.validation import (compare_open_loop, NotCompared
                                                   OpenLoop, tuned_scenarios, Validation,
                                                   with_contact, write_validation)
 from diffdrive_pid.physics import episode_runner
+from in_process import run_cli
 import numpy as np
 import pytest
 
@@ -196,9 +197,7 @@ def test_open_loop_refuses_diverging_gains():
     (['--seed', '-1'], '--seed must be in'),
 ])
 def test_bad_input_is_one_line_and_exit_2(tmp_path, argv, message):
-    result = subprocess.run([sys.executable, '-m', 'diffdrive_pid', 'validate', '--output',
-                             str(tmp_path / 'out'), *argv], capture_output=True, text=True,
-                            timeout=120)
+    result = run_cli('validate', '--output', str(tmp_path / 'out'), *argv)
     assert result.returncode == 2
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and message in lines[0], result.stderr
