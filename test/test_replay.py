@@ -30,6 +30,7 @@ from diffdrive_pid.ros.mcap_ros2 import McapReader, McapWriter
 from diffdrive_pid.ros.recorder import drain, Recorder, RUN_METADATA, run_metadata, RUN_TOPICS
 from diffdrive_pid.ros.replay import player_qos
 from diffdrive_pid.ros.tuner import PROGRESS_LABELS
+from in_process import run_cli
 from mcap.reader import make_reader
 from nav_msgs.msg import Odometry, Path as PathMsg
 import numpy as np
@@ -340,12 +341,12 @@ def test_bad_files_exit_2_with_one_line(tmp_path):
     cases = {text: 'not an MCAP file', no_reference: 'no messages on /reference',
              corrupt: 'corrupt', tmp_path / 'missing.mcap': 'no such file'}
     for path, expected in cases.items():
-        result = replay(path, '--json')
+        result = run_cli('replay', path, '--json')
         assert result.returncode == 2, (path, result.stderr)
         assert result.stdout == ''
         lines = result.stderr.strip().splitlines()
         assert len(lines) == 1 and expected in lines[0] and str(path) in lines[0], lines
-    result = replay(text, '--rate', '0', '--republish')
+    result = run_cli('replay', text, '--rate', '0', '--republish')
     assert result.returncode == 2 and len(result.stderr.strip().splitlines()) == 1
 
 
