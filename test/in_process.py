@@ -21,7 +21,8 @@ executable's ``main`` runs as ``executables.run`` calls it, with ``sys.argv``, s
 stderr its own; ``SystemExit`` gives the status and an exception that escapes is a
 traceback on stderr and status 1, as the interpreter would make them. The signal handlers,
 ``sys.argv`` and the environment are put back afterwards, and the call fails if it left
-rclpy initialised or shut down. Each executable still has real-process tests of its own.
+rclpy initialised or shut down (or finds Ray up in the process, which an executable would
+join). Each executable still has real-process tests of its own.
 """
 
 from __future__ import annotations
@@ -51,6 +52,8 @@ def run_cli(name: str, *args: str) -> subprocess.CompletedProcess:
     module, function = EXECUTABLES[name].split(':')
     main = getattr(importlib.import_module(module), function)
     saved = sys.argv, {s: signal.getsignal(s) for s in SIGNALS}, dict(os.environ)
+    ray = sys.modules.get('ray')
+    assert ray is None or not ray.is_initialized(), f'{name}: Ray is up in this process'
     ros_before = rclpy_ok()
     stdout, stderr = io.StringIO(), io.StringIO()
     sys.argv = [f'diffdrive_pid {name}', *map(str, args)]

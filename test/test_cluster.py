@@ -25,7 +25,6 @@ from diffdrive_pid.core.scenario_set import load_scenario_set
 from diffdrive_pid.physics import episode_runner
 from diffdrive_pid.tuning.cluster import RayCluster, RayEvaluator
 from diffdrive_pid.tuning.robust import RobustProblem
-from in_process import run_cli
 import numpy as np
 import pytest
 
@@ -139,12 +138,12 @@ def test_a_task_that_keeps_dying_stops_the_run_with_one_line_and_its_outputs(tmp
     (['--cluster', 'ray', '--ray-address', '127.0.0.1:1'], 'no Ray cluster answers there'),
 ])
 def test_bad_cluster_options_are_one_line_and_exit_2(tmp_path, argv, message):
-    result = run_cli('tuner', '--quiet', '--output', str(tmp_path / 'out'), '--algo', 'abc',
-                     *argv)
+    # a process each: the module's Ray instance would answer for an in-process tuner
+    result, summary = tune(tmp_path, 'out', '--algo', 'abc', *argv)
     assert result.returncode == 2
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and message in lines[0], result.stderr
-    assert not (tmp_path / 'out' / 'summary.json').exists()
+    assert summary is None
 
 
 def test_evaluate_a_set_on_ray_prints_the_local_records(ray_address):

@@ -109,3 +109,38 @@ def test_the_rule_catches_an_import_against_it(tmp_path, monkeypatch, source, ex
     (fake / 'core' / 'bad.py').write_text(source)
     monkeypatch.setattr(__import__(__name__), 'PACKAGE', fake)
     assert [v.split(': ', 1)[1] for v in violations()] == [expected]
+
+
+MAX_MODULE_LINES = 700
+MAX_FUNCTION_LINES = 80
+
+
+def oversized() -> list[str]:
+    """Return every module over ``MAX_MODULE_LINES`` and function over ``MAX_FUNCTION_LINES``."""
+    found = []
+    for path in sorted(PACKAGE.rglob('*.py')):
+        source = path.read_text()
+        where = path.relative_to(PACKAGE.parent)
+        lines = source.count('\n')
+        if lines > MAX_MODULE_LINES:
+            found.append(f'{where}: {lines} lines')
+        for node in ast.walk(ast.parse(source, str(path))):
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                length = node.end_lineno - node.lineno + 1
+                if length > MAX_FUNCTION_LINES:
+                    found.append(f'{where}:{node.lineno}: {node.name} is {length} lines')
+    return found
+
+
+def test_no_module_over_700_lines_and_no_function_over_80():
+    """Issue 17's size rule (the SIMD kernel's stage functions in fast_stages.py keep it too)."""
+    assert oversized() == []
+
+
+def test_the_size_rule_catches_a_long_function(tmp_path, monkeypatch):
+    fake = tmp_path / 'diffdrive_pid'
+    (fake / 'core').mkdir(parents=True)
+    body = ''.join(f'    x{i} = {i}\n' for i in range(MAX_FUNCTION_LINES))
+    (fake / 'core' / 'long.py').write_text(f'def long():\n{body}')
+    monkeypatch.setattr(__import__(__name__), 'PACKAGE', fake)
+    assert oversized() == ['diffdrive_pid/core/long.py:1: long is 81 lines']

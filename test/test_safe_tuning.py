@@ -22,7 +22,6 @@ import sys
 
 from diffdrive_pid.core.errors import UsageError
 from diffdrive_pid.tuning.safe import safe_search, SafeSettings, violation_of
-from in_process import run_cli
 import numpy as np
 import pytest
 
@@ -273,7 +272,7 @@ def test_safe_tuning_refuses_what_is_not_safe(certified_start, tmp_path, args, m
     uncertified.write_text(yaml.safe_dump({'/**': {'ros__parameters': ROBUST}}))
     args = [str(certified_start) if a == 'START' else str(uncertified) if a == 'UNCERTIFIED'
             else a for a in args]
-    result = run_cli('tuner', *args, '--output', str(tmp_path / 'out'))
+    result = tuner(*args, '--output', str(tmp_path / 'out'))  # a process: rclpy is up here
     assert result.returncode == 2, result.stderr
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and message in lines[0], result.stderr

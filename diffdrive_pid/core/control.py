@@ -167,6 +167,25 @@ def back_calculation_gain(kp, ki, kd, given_time_constant, h):
 
 
 @njit(cache=True, error_model='numpy')
+def loop_terms(kp, ki, kd, error, held, previous, previous_derivative, h,
+               filter_time_constant):
+    """
+    Return one loop's unclamped terms ``(P, I_k, I, D, u)`` for this sample.
+
+    ``P = kp e``, the integral ``I_k = I_{k-1} + e h`` (``held`` is ``I_{k-1}``), ``I = ki
+    I_k``, ``D`` from ``derivative_term`` and ``u = P + I + D`` (module docstring; MODEL.md,
+    "Sampling, controller and integration").
+    """
+    derivative = derivative_term(kd, error, previous, previous_derivative, h,
+                                 filter_time_constant)
+    integral = held + error * h
+    proportional = kp * error
+    integral_term = ki * integral
+    return proportional, integral, integral_term, derivative, (proportional + integral_term
+                                                               + derivative)
+
+
+@njit(cache=True, error_model='numpy')
 def pid_pair_detail(gains, distance_error, azimuth_error, memory, h, settings):
     """
     Both loops, the mixing and the controller's torque limit for one sample, with each term.
@@ -185,25 +204,16 @@ def pid_pair_detail(gains, distance_error, azimuth_error, memory, h, settings):
     (held_v, held_theta, previous_v, previous_theta, started, previous_derivative_v,
      previous_derivative_theta, back_v, back_theta) = memory
     if started == 0.0:
-        previous_v = distance_error
-        previous_theta = azimuth_error
-        started = 1.0
-        previous_derivative_v = 0.0
-        previous_derivative_theta = 0.0
+        previous_v, previous_theta, started = distance_error, azimuth_error, 1.0
+        previous_derivative_v = previous_derivative_theta = 0.0
         back_v = back_calculation_gain(kp1, ki1, kd1, tracking, h)
         back_theta = back_calculation_gain(kp2, ki2, kd2, tracking, h)
-    derivative_v = derivative_term(kd1, distance_error, previous_v, previous_derivative_v, h,
-                                   filter_time_constant)
-    derivative_theta = derivative_term(kd2, azimuth_error, previous_theta,
-                                       previous_derivative_theta, h, filter_time_constant)
-    integral_v = held_v + distance_error * h
-    integral_theta = held_theta + azimuth_error * h
-    proportional_v = kp1 * distance_error
-    proportional_theta = kp2 * azimuth_error
-    integral_term_v = ki1 * integral_v
-    integral_term_theta = ki2 * integral_theta
-    u_v = proportional_v + integral_term_v + derivative_v
-    u_theta = proportional_theta + integral_term_theta + derivative_theta
+    proportional_v, integral_v, integral_term_v, derivative_v, u_v = loop_terms(
+        kp1, ki1, kd1, distance_error, held_v, previous_v, previous_derivative_v, h,
+        filter_time_constant)
+    (proportional_theta, integral_theta, integral_term_theta, derivative_theta,
+     u_theta) = loop_terms(kp2, ki2, kd2, azimuth_error, held_theta, previous_theta,
+                           previous_derivative_theta, h, filter_time_constant)
     tau_right = u_v + u_theta
     tau_left = u_v - u_theta
     applied_v = u_v
