@@ -147,7 +147,14 @@ def test_evaluate_a_set_on_ray_prints_the_local_records():
     assert json.loads(on_ray.stdout) == json.loads(local.stdout)
 
 
-def test_sigint_during_a_ray_run_keeps_the_best_result_and_exits_130(tmp_path):
+@pytest.mark.parametrize('signum, group', [(signal.SIGINT, True), (signal.SIGTERM, False),
+                                           (signal.SIGTERM, True)],
+                         ids=['SIGINT-group', 'SIGTERM-process', 'SIGTERM-group'])
+def test_a_signal_during_a_ray_run_keeps_the_best_result_and_exits_128_plus_n(tmp_path, signum,
+                                                                              group):
+    # ray.init sets SIGTERM's handler to sys.exit(15): the tuner puts its own back. To the
+    # group, SIGTERM also ends Ray's local processes (they block SIGINT only): the stopped
+    # run's last records are then scored in the tuner, not on the dying cluster.
     output = tmp_path / 'stopped'
     process = subprocess.Popen([sys.executable, '-m', 'diffdrive_pid', 'tuner', '--algo', 'abc',
                                 '--cluster', 'ray', '--output', str(output)],
@@ -157,14 +164,15 @@ def test_sigint_during_a_ray_run_keeps_the_best_result_and_exits_130(tmp_path):
         for line in process.stdout:  # the first progress line: tasks are running
             if line.startswith('iteration'):
                 break
-        os.killpg(process.pid, signal.SIGINT)
+        (os.killpg if group else os.kill)(process.pid, signum)
         _, stderr = process.communicate(timeout=60)
     finally:
         if process.poll() is None:
             os.killpg(process.pid, signal.SIGKILL)
             process.wait()
-    assert process.returncode == 130, stderr
-    assert 'Traceback' not in stderr
+    assert process.returncode == 128 + signum, stderr
+    assert 'Traceback' not in stderr and 'SIGTERM received' not in stderr
     summary = json.loads((output / 'summary.json').read_text())
     assert summary['status'] == 'interrupted' and summary['evaluations'] > 0
+    assert summary['message'] == f'stopped by {signal.Signals(signum).name}'
     assert (output / 'gains.yaml').exists()

@@ -12,7 +12,7 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""The recorder: library API in one process, the executable under SIGINT, SIGTERM, SIGKILL."""
+"""The recorder: library API in one process, the executable under its stop signals, SIGKILL."""
 
 import json
 import os
@@ -41,6 +41,7 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile
 from rosbags.highlevel import AnyReader
 from rosgraph_msgs.msg import Clock
+from signal_helpers import stop_signals_at_default
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
 TIMEOUT = 20.0
@@ -151,11 +152,12 @@ def test_recorder_library_records_what_was_published(tmp_path, ros_context):
 
 
 def start_recorder(out, *extra):
-    return subprocess.Popen(
-        [sys.executable, '-m', 'diffdrive_pid', 'recorder', '-o', str(out),
-         '--topics', '/odom', '/reference_path', *extra],
-        env=os.environ.copy(), start_new_session=True, stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE, text=True)
+    with stop_signals_at_default():
+        return subprocess.Popen(
+            [sys.executable, '-m', 'diffdrive_pid', 'recorder', '-o', str(out),
+             '--topics', '/odom', '/reference_path', *extra],
+            env=os.environ.copy(), start_new_session=True, stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE, text=True)
 
 
 class Source:
@@ -199,8 +201,9 @@ def stop(process, number):
             process.wait()
 
 
-@pytest.mark.parametrize('number', [signal.SIGINT, signal.SIGTERM])
-def test_recorder_finalises_the_file_on_sigint_and_sigterm(tmp_path, ros_context, number):
+@pytest.mark.parametrize('number', [signal.SIGINT, signal.SIGTERM, signal.SIGHUP,
+                                    signal.SIGQUIT, signal.SIGUSR1])
+def test_recorder_finalises_the_file_on_every_stop_signal(tmp_path, ros_context, number):
     out = tmp_path / 'recorded.mcap'
     process = start_recorder(out)
     source = Source(ros_context)

@@ -46,7 +46,7 @@ def run_node(build: Callable[[argparse.Namespace, Scenario], Any],
     """
     Parse ``argv`` (ours, then ``--ros-args``), build the node, spin it until shutdown.
 
-    ``build(args, scenario)`` returns the node. Exit status 0 on Ctrl-C or SIGTERM.
+    ``build(args, scenario)`` returns the node. Exit status 0 on a stop signal (``stop``).
     """
     argv = list(sys.argv[1:] if argv is None else argv)
     ours, ros = ros_args_split(argv)

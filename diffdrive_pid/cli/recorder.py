@@ -12,7 +12,7 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""``recorder -o FILE.mcap --topics ... | --all``: record until Ctrl-C (``ros.recorder``)."""
+"""``recorder -o FILE.mcap --topics ... | --all``: record until a signal (``ros.recorder``)."""
 
 from __future__ import annotations
 
@@ -33,7 +33,8 @@ from rclpy.signals import SignalHandlerOptions
 def parse_args(argv: Sequence[str]) -> Any:
     """Parse the ``recorder`` command line."""
     parser = ArgumentParser(
-        prog='recorder', description='Record topics to a ROS 2 MCAP file until Ctrl-C/SIGTERM.')
+        prog='recorder', description='Record topics to a ROS 2 MCAP file until Ctrl-C, SIGTERM, '
+        'SIGHUP, SIGQUIT, SIGUSR1 or SIGUSR2.')
     parser.add_argument('-o', '--output', required=True,
                         help='the .mcap file to write (an existing one is refused)')
     parser.add_argument('--overwrite', action='store_true',

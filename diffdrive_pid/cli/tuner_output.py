@@ -180,8 +180,8 @@ def robust_results(backend: Backend, gains, scenario, scenario_set,
     remote = backend.cluster
     if remote is not None and scenario_set.holdout:
         from diffdrive_pid.tuning.cluster import RayEvaluator
-        holdout = RayEvaluator(remote.cluster, scenario_set.holdout, options['plant']).records(
-            gains)
+        holdout = RayEvaluator(remote.cluster, scenario_set.holdout, options['plant'],
+                               stop=remote.stop).records(gains)
     else:
         holdout = evaluate_scenarios(scenario_set.holdout, gains,
                                      runner_factory(options['plant']))

@@ -16,8 +16,9 @@
 Record topics to one ROS 2 MCAP file: a library class and the ``recorder`` executable.
 
 ``recorder -o FILE.mcap (--topics /a /b ... | --all) [--duration S] [--overwrite]`` records
-like ``ros2 bag record -s mcap`` until Ctrl-C or SIGTERM (or ``--duration`` seconds), finalises
-the file and exits 0. An existing ``FILE.mcap`` is refused (exit 2) unless ``--overwrite``.
+like ``ros2 bag record -s mcap`` until Ctrl-C, SIGTERM or another of ``stop.STOP_SIGNALS``
+(SIGHUP, SIGQUIT, SIGUSR1, SIGUSR2; or ``--duration`` seconds), finalises the file and exits
+0. An existing ``FILE.mcap`` is refused (exit 2) unless ``--overwrite``.
 
 :class:`Recorder` subscribes with raw (serialised) subscriptions to each topic as soon as the
 graph shows a publisher for it (type and offered QoS come from the graph; the request adapts

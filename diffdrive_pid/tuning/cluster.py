@@ -26,7 +26,8 @@ evaluator), so the scenarios and the compiled MJCF are sent and built once per w
 
 A task whose worker dies is retried by Ray (``max_retries``); when the retries are spent the
 batch raises ``StopOptimization('failed', ...)``, and the tuner writes the best result so far
-and exits 1. ``stop.requested`` (SIGINT, SIGTERM) is checked while waiting.
+and exits 1. ``stop.requested`` (SIGINT, SIGTERM, ...: ``stop.StopSignals``) is checked while
+waiting; ``ray.init`` runs in ``stop.keep_handlers``, which puts back the handlers it replaced.
 """
 
 from __future__ import annotations
@@ -43,6 +44,7 @@ from diffdrive_pid.core.errors import UsageError
 from diffdrive_pid.core.extras import import_extra
 from diffdrive_pid.core.scenario import quote, Scenario
 from diffdrive_pid.tuning.optimizers import StopOptimization
+from diffdrive_pid.tuning.stop import keep_handlers
 import numpy as np
 
 CLUSTERS = ('none', 'ray')
@@ -95,7 +97,8 @@ class RayCluster:
                 options['address'] = 'local'
                 options['num_cpus'] = num_cpus or os.cpu_count() or 1
             try:
-                ray.init(**options)
+                with keep_handlers():  # ray.init's SIGTERM handler would exit 15, unsaved
+                    ray.init(**options)
             except ConnectionError as error:
                 raise UsageError(f'--ray-address {quote(address)}: {str(error)[:160]}') from None
             self._started = True
@@ -129,11 +132,12 @@ class RayCluster:
         try:
             while pending:
                 if stop is not None and stop.requested:
-                    raise StopOptimization('interrupted', getattr(stop, 'reason', None)
-                                           or 'interrupted')
+                    raise _stopped(stop)
                 _, pending = ray.wait(pending, num_returns=len(pending), timeout=WAIT_SLICE)
             return ray.get(refs)
         except (ray.exceptions.RayError, OSError) as error:
+            if stop is not None and stop.requested:  # the signal reached Ray's processes too
+                raise _stopped(stop) from None
             raise StopOptimization('failed', f'a Ray task failed after {self.max_retries} '
                                    f'retries: {_one_line(error)}') from None
         finally:
@@ -168,7 +172,7 @@ class RayEvaluator:
         return [slice(start, min(n, start + size)) for start in range(0, n, size)]
 
     def cost_matrix(self, candidates) -> np.ndarray:
-        """Return the (n_candidates, n_scenarios) costs."""
+        """Return the (n_candidates, n_scenarios) costs (a batch of the search: stoppable)."""
         candidates = np.ascontiguousarray(np.atleast_2d(np.asarray(candidates, dtype=float)))
         n, n_scenarios = len(candidates), len(self.scenarios)
         out = np.empty((n, n_scenarios))
@@ -176,16 +180,15 @@ class RayEvaluator:
             chunks = self._chunks(n, n_scenarios)
             calls = [(self.key, self._scenarios_ref, -1, self.plant, candidates[c])
                      for c in chunks]
-            for part, result in zip(chunks, self.cluster.run_tasks(calls, self.stop)):
+            for part, result in zip(chunks, self.run(calls)):
                 out[part] = result['cost']
         else:
             chunks = self._chunks(n, 1)
             pairs = [(s, c) for s in range(n_scenarios) for c in chunks]
             calls = [(self.key, self._scenarios_ref, s, self.plant, candidates[c])
                      for s, c in pairs]
-            for (s, part), result in zip(pairs, self.cluster.run_tasks(calls, self.stop)):
+            for (s, part), result in zip(pairs, self.run(calls)):
                 out[part, s] = result['cost']
-        self.tasks += len(calls)
         return out
 
     def records(self, gains) -> list[dict]:
@@ -193,9 +196,32 @@ class RayEvaluator:
         row = np.ascontiguousarray(np.atleast_2d(np.asarray(gains, dtype=float)))
         calls = [(self.key, self._scenarios_ref, s, self.plant, row)
                  for s in range(len(self.scenarios))]
-        results = self.cluster.run_tasks(calls, self.stop)
-        self.tasks += len(calls)
+        results = self.run(calls, stoppable=False)
         return [EpisodeBatch(metrics=metrics, traces=None).record(0) for metrics in results]
+
+    def run(self, calls: Sequence[tuple], stoppable: bool = True) -> list:
+        """
+        Return ``_run_chunk(*call)`` of each call: Ray tasks, or here once a stop was asked.
+
+        A stop (``self.stop.requested``) ends a ``stoppable`` call (a batch of the search)
+        with ``StopOptimization('interrupted')``; any other call (the records of the best
+        gains) is then scored in this process, the same bit for bit: the signal may have
+        reached Ray's local processes too (a SIGTERM to the process group ends its GCS, and
+        a call to a dead GCS blocks for a minute before Ray ends the process).
+        """
+        stop = self.stop
+        if stop is None or not stop.requested:
+            try:
+                results = self.cluster.run_tasks(calls, stop)
+                self.tasks += len(calls)
+                return results
+            except StopOptimization as stopped:
+                if stoppable or stopped.reason != 'interrupted':
+                    raise
+        elif stoppable:
+            raise _stopped(stop)
+        return [_run_chunk(key, self.scenarios, index, plant, gains)
+                for key, _, index, plant, gains in calls]
 
     def summary(self) -> dict:
         """Return what the summary records of the cluster's part in a run."""
@@ -229,9 +255,7 @@ class RayRunner:
         calls = [(evaluator.key, evaluator._scenarios_ref, self.index, evaluator.plant,
                   gains[c]) for c in chunks]
         # one row is a final record (the best gains of a stopped run too): not stoppable
-        stop = evaluator.stop if len(gains) > 1 else None
-        results = evaluator.cluster.run_tasks(calls, stop)
-        evaluator.tasks += len(calls)
+        results = evaluator.run(calls, stoppable=len(gains) > 1)
         metrics = {key: np.concatenate([r[key] for r in results]) for key in results[0]}
         return EpisodeBatch(metrics=metrics, traces=None)
 
@@ -289,6 +313,11 @@ def _check_reachable(address: str, timeout: float = CONNECT_TIMEOUT) -> None:
     except OSError as error:
         raise UsageError(f'--ray-address {quote(address)}: no Ray cluster answers there '
                          f'({error.strerror or error})') from None
+
+
+def _stopped(stop) -> StopOptimization:
+    """Return the ``StopOptimization`` of a stop request (``stop.StopSignals``)."""
+    return StopOptimization('interrupted', getattr(stop, 'reason', None) or 'interrupted')
 
 
 def _one_line(error: Exception) -> str:
