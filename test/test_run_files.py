@@ -18,14 +18,17 @@ import errno
 import json
 import os
 from pathlib import Path
+import signal
 import subprocess
 import sys
 
 from diffdrive_pid.core import files
 from diffdrive_pid.core.errors import RunFailure, UsageError
 from diffdrive_pid.ros.mcap_ros2 import McapReader, McapWriter, RecordError
-from diffdrive_pid.tuning.runs import prepare_run_dir, write_results
+from diffdrive_pid.tuning.runs import LOCK_FILE, prepare_run_dir, write_results
 import pytest
+
+FAULTS = Path(__file__).resolve().parent / 'fault_injection'  # its sitecustomize.py
 
 
 def run(*args, timeout=120):
@@ -86,6 +89,82 @@ def test_a_directory_where_a_run_file_goes_is_refused(tmp_path):
     for overwrite in (False, True):
         with pytest.raises(UsageError, match='directory named summary.json'):
             prepare_run_dir(tmp_path, overwrite)
+
+
+def test_a_second_tuner_on_a_busy_output_is_refused_and_the_lock_dies_with_its_holder(
+        tmp_path):
+    out = tmp_path / 'run'
+    first = subprocess.Popen([sys.executable, '-m', 'diffdrive_pid', 'tuner', '--algo', 'random',
+                              '--evaluations', '10000000', '--output', str(out)],
+                             stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True,
+                             env=os.environ.copy(), start_new_session=True)
+    try:
+        for line in first.stdout:  # the first progress line: the run is under way
+            if line.startswith('iteration'):
+                break
+        assert first.poll() is None
+        for extra in ([], ['--overwrite']):  # --overwrite replaces a run, not a running one
+            line = one_error_line(run('tuner', '--algo', 'ga', '--iterations', '1', '--output',
+                                      str(out), *extra))
+            assert f'output folder {out} is in use by another run (pid {first.pid})' in line
+    finally:
+        os.killpg(first.pid, signal.SIGKILL)  # no cleanup: the kernel drops the lock
+        first.wait()
+    assert not (out / 'summary.json').exists()
+    result = run('tuner', '--algo', 'ga', '--iterations', '1', '--output', str(out), '--quiet')
+    assert result.returncode == 0, result.stderr
+    assert sorted(p.name for p in out.iterdir()) == ['gains.yaml', 'summary.json']  # no lock
+
+
+def test_a_lock_held_in_this_process_is_reentrant_and_released(tmp_path):
+    from diffdrive_pid.tuning.runs import lock_output_dir, release_output_dir
+    prepare_run_dir(tmp_path)
+    lock_output_dir(tmp_path)
+    assert (tmp_path / LOCK_FILE).read_text() == f'{os.getpid()}\n'
+    holder = subprocess.run([sys.executable, '-c', 'import sys; from diffdrive_pid.tuning.runs '
+                             'import lock_output_dir; lock_output_dir(sys.argv[1])',
+                             str(tmp_path)], capture_output=True, text=True, timeout=60)
+    assert f'in use by another run (pid {os.getpid()})' in holder.stderr
+    release_output_dir(tmp_path)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_closed_stdout_still_writes_the_results_and_exits_1_with_one_line(tmp_path):
+    out = tmp_path / 'run'
+    reader, writer = os.pipe()
+    os.close(reader)  # `tuner ... | true`: the reader has gone before the first line
+    try:
+        result = subprocess.run([sys.executable, '-m', 'diffdrive_pid', 'tuner', '--algo', 'ga',
+                                 '--iterations', '2', '--output', str(out)], stdout=writer,
+                                stderr=subprocess.PIPE, text=True, timeout=120,
+                                env=os.environ.copy())
+    finally:
+        os.close(writer)
+    line = one_error_line(result, status=1)
+    assert 'standard output was closed by its reader (broken pipe)' in line
+    assert json.loads((out / 'summary.json').read_text())['status'] == 'completed'
+    assert (out / 'gains.yaml').exists()
+
+
+def test_a_failure_after_the_search_writes_the_search_and_exits_1(tmp_path):
+    out = tmp_path / 'run'
+    path = os.pathsep.join(filter(None, [str(FAULTS), os.environ.get('PYTHONPATH')]))
+    result = subprocess.run(
+        [sys.executable, '-m', 'diffdrive_pid', 'tuner', '--algo', 'ga', '--iterations', '2',
+         '--output', str(out)], capture_output=True, text=True, timeout=120,
+        env=dict(os.environ, DIFFDRIVE_PID_TEST_MARGINS_FAULT='1', PYTHONPATH=path))
+    line = one_error_line(result, status=1)
+    message = ("after the search, the best gains' margins and held-out check failed: "
+               'LinAlgError: Array must not contain infs or NaNs (injected)')
+    assert line.endswith(f'error: {message}')
+    summary = json.loads((out / 'summary.json').read_text())
+    assert (summary['status'], summary['message']) == ('failed', message)
+    history = summary['history']  # the whole search: iterations 0 to 2, every evaluation
+    assert [h['iteration'] for h in history] == [0, 1, 2]
+    assert summary['evaluations'] == history[-1]['evaluations'] > 0
+    assert summary['best_cost'] == history[-1]['best_cost']
+    assert summary['best_gains'] is not None and (out / 'gains.yaml').exists()
+    assert f'results: {out}/gains.yaml, {out}/summary.json' in result.stdout
 
 
 # --- item 4: both or neither, atomic figures ------------------------------------------------

@@ -260,3 +260,29 @@ def test_reproduce_study_on_a_scenario_set_with_a_rule_warm_start(tmp_path):
         assert run_['evaluations'] == 40 and all(0.0 <= g <= 10.0 for g in run_['best_gains'])
         assert run_['history_cost'][0] <= rule['best_cost']  # the rule's gains scored first
         assert run_['checks']['held-out']['scenarios'] == 4
+
+
+def test_reproduce_refuses_a_folder_with_a_report_unless_overwrite(tmp_path):
+    out = tmp_path / 'study'
+    out.mkdir()
+    old = {'report.md': '# an older study\n\n![c](convergence_older.png)\n',
+           'study.json': '{"older": true}\n', 'convergence_older.png': 'a figure',
+           'notes.txt': "somebody's notes"}
+    for name, text in old.items():
+        (out / name).write_text(text)
+    study = ['reproduce', '--algorithms', 'random', '--seeds', '1', '--evaluations', '20',
+             '--workers', '1', '--output', str(out)]
+    refused = run(*study)
+    assert refused.returncode == 2, (refused.stdout, refused.stderr)
+    lines = refused.stderr.strip().splitlines()
+    assert len(lines) == 1 and 'Traceback' not in refused.stderr
+    assert (f'output folder {out} already holds a report (report.md, study.json, '
+            'convergence_older.png): choose another --output, or pass --overwrite') in lines[0]
+    assert {p.name: p.read_text() for p in out.iterdir()} == old  # nothing touched
+    result = run(*study, '--overwrite')
+    assert result.returncode == 0, result.stderr
+    assert sorted(p.name for p in out.iterdir()) == [
+        'convergence_circle.png', 'convergence_sine.png', 'notes.txt', 'report.html',
+        'report.md', 'study.json']  # the older report's files gone, nobody else's
+    assert (out / 'notes.txt').read_text() == "somebody's notes"
+    assert json.loads((out / 'study.json').read_text())['seeds'] == 1

@@ -17,9 +17,10 @@
 from __future__ import annotations
 
 import argparse
+import os
 from pathlib import Path
 import sys
-from typing import Any, Callable, NoReturn, Sequence
+from typing import Any, Callable, NoReturn, Sequence, TextIO
 
 from diffdrive_pid.core.errors import (EXIT_FAILED, EXIT_INTERRUPTED, EXIT_USAGE,  # noqa: F401
                                        RunFailure, UsageError)
@@ -74,6 +75,47 @@ def _ros_usage_errors() -> tuple[type, ...]:
     return ParameterException, rclpy_implementation.RCLError
 
 
+class ClosedStdout:
+    """
+    ``sys.stdout`` that outlives its reader: after a broken pipe it writes to /dev/null.
+
+    A run whose stdout is a pipe the reader has closed (``tuner ... | head -1``) goes on to
+    its end and writes its files; ``broken`` tells the exit that the output was cut.
+    """
+
+    def __init__(self, stream: TextIO) -> None:
+        self.stream = stream
+        self.broken = False
+
+    def _closed(self) -> None:
+        self.broken = True
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        try:
+            os.dup2(devnull, self.stream.fileno())  # the buffered rest goes there too
+        finally:
+            os.close(devnull)
+
+    def write(self, text: str) -> int:
+        """Write ``text``, or drop it once the reader has gone."""
+        try:
+            return self.stream.write(text)
+        except BrokenPipeError:
+            self._closed()
+            return len(text)
+
+    def flush(self) -> None:
+        """Flush, or drop the buffered text once the reader has gone."""
+        try:
+            self.stream.flush()
+        except BrokenPipeError:
+            self._closed()
+            self.stream.flush()
+
+    def __getattr__(self, name: str) -> Any:
+        """Return the wrapped stream's attribute (``encoding``, ``isatty``, ...)."""
+        return getattr(self.stream, name)
+
+
 def run_main(function: Callable[[], int | None]) -> int:
     """
     Call an executable's body and turn expected failures into one line on stderr.
@@ -81,7 +123,29 @@ def run_main(function: Callable[[], int | None]) -> int:
     A ``UsageError`` or rclpy's rejection of ``--ros-args`` or of a parameter value exits 2;
     a ``RunFailure`` (e.g. the node graph stopped answering) exits 1; a Ctrl-C before the
     executable took over SIGINT (``stop.StopSignals``) exits 130 without a traceback.
+
+    A stdout whose reader has gone (a broken pipe: ``tuner ... | head -1``) does not end the
+    run: the rest of the output is dropped, the run writes its files, and an otherwise
+    successful exit is 1 with one line on stderr. Not SIGPIPE's default (a silent death at the
+    first line, with nothing written): a tuner's results are its files, not its stdout.
     """
+    if sys.stdout is None or isinstance(sys.stdout, ClosedStdout):
+        return _run_main(function)
+    stdout = sys.stdout = ClosedStdout(sys.stdout)
+    try:
+        status = _run_main(function)
+    finally:
+        if not stdout.stream.closed:  # what print() buffered: a reader gone now is seen here
+            stdout.flush()
+        sys.stdout = stdout.stream
+    if stdout.broken and status == 0:
+        print_error('standard output was closed by its reader (broken pipe): the rest of the '
+                    'output was dropped, the run went on to its end')
+        return EXIT_FAILED
+    return status
+
+
+def _run_main(function: Callable[[], int | None]) -> int:
     try:
         return int(function() or 0)
     except KeyboardInterrupt:
@@ -91,8 +155,8 @@ def run_main(function: Callable[[], int | None]) -> int:
     except RunFailure as error:
         print_error(str(error))
         return EXIT_FAILED
-    except BrokenPipeError:
-        return 1
+    except BrokenPipeError:  # stderr's reader has gone: nothing more can be said
+        return EXIT_FAILED
     except Exception as error:
         if isinstance(error, _ros_usage_errors()):
             fail(str(error).split(', at /')[0])

@@ -19,7 +19,7 @@
     reproduce --algorithms ga,abc,cmaes,de,pso,random [--seeds N] [--evaluations N]
               [--preset NAME] [--scenarios SET.yaml [--aggregate mean|worst|cvar:ALPHA]]
               [--warm-start rule] [--workers N | --cluster ray [--ray-address ADDR]]
-              [--output DIR]
+              [--output DIR [--overwrite]]
 
 Without ``--algorithms``: GA and ABC with the paper's budgets on the circle and the sine over
 N seeds (default 10), the published gains under both presets, and the report; with
@@ -32,12 +32,17 @@ instance or the cluster at ``--ray-address`` (the same runs bit for bit);
 the report has the cost quartiles, the anytime table, convergence figures, a Friedman test
 with Holm-corrected pairwise Wilcoxon tests, the ranking, and the best gains on perturbed and
 held-out scenarios. Either report is ``report.md`` with its figures and the same as one
-self-contained page, ``report.html``.
+self-contained page, ``report.html``. A folder that already holds a report (``report.md``,
+``report.html``, ``study.json`` or the figures its ``report.md`` shows) is refused unless
+``--overwrite``, which removes those files before the run starts (as ``tuner --overwrite``);
+the folder is locked while the run writes there (a second run on it is refused).
 """
 
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
+import re
 import shlex
 import sys
 
@@ -46,12 +51,14 @@ from diffdrive_pid.cli.common import (add_preset_option, ArgumentParser, EXIT_IN
 from diffdrive_pid.core.errors import UsageError
 from diffdrive_pid.tuning.cluster import add_cluster_arguments, check_cluster
 from diffdrive_pid.tuning.optimizers import StopOptimization
-from diffdrive_pid.tuning.runs import default_output_dir, prepare_output_dir
+from diffdrive_pid.tuning.runs import default_output_dir, prepare_run_dir, release_output_dir
 
 EXIT_FAILED = 1
 
 STUDY_EVALUATIONS = 4120  # ABC's Table 4 budget
 STUDY_SEEDS = 30
+REPORT_FILES = ('report.md', 'report.html', 'study.json')  # and the figures report.md shows
+FIGURE_LINK = re.compile(r'!\[[^\]]*\]\(([^()/\\]+\.png)\)')  # ![...](name.png), in the folder
 
 
 def build_parser() -> ArgumentParser:
@@ -79,7 +86,26 @@ def build_parser() -> ArgumentParser:
                         help='with --algorithms: worker processes (default 0: one per CPU)')
     parser.add_argument('--output', default='', metavar='DIR',
                         help='output folder (default: runs/<date-time>-reproduce or -study)')
+    parser.add_argument('--overwrite', action='store_true',
+                        help='replace the report already in --output (its files are removed '
+                             'first); without it such a folder is refused')
     return parser
+
+
+def report_file_names(folder: Path) -> list[str]:
+    """Return the names of a report's files: ``REPORT_FILES`` and the figures it shows."""
+    names = list(REPORT_FILES)
+    try:
+        text = (folder / 'report.md').read_text(errors='replace')
+    except OSError:
+        return names
+    return names + sorted({link for link in FIGURE_LINK.findall(text) if link not in names})
+
+
+def prepare_report_dir(args: argparse.Namespace, kind: str) -> Path:
+    """Return the locked output folder of a report; one that holds a report needs overwrite."""
+    folder = Path(args.output) if args.output else default_output_dir(kind)
+    return prepare_run_dir(folder, args.overwrite, report_file_names(folder), 'a report')
 
 
 def reproduce(argv: list[str]) -> int:
@@ -99,12 +125,15 @@ def reproduce(argv: list[str]) -> int:
     if args.scenarios:
         from diffdrive_pid.core.scenario_set import load_scenario_set
         load_scenario_set(args.scenarios)  # a bad set fails before any work
-    output = prepare_output_dir(args.output or default_output_dir('reproduce'))
-    from diffdrive_pid.experiments.paper_report import run_experiment, write_report
-    experiment = run_experiment(args.seeds or 10, args.preset,
-                                log=lambda line: print(line, flush=True),
-                                scenarios=args.scenarios or None)
-    report = write_report(experiment, output)
+    output = prepare_report_dir(args, 'reproduce')
+    try:
+        from diffdrive_pid.experiments.paper_report import run_experiment, write_report
+        experiment = run_experiment(args.seeds or 10, args.preset,
+                                    log=lambda line: print(line, flush=True),
+                                    scenarios=args.scenarios or None)
+        report = write_report(experiment, output)
+    finally:
+        release_output_dir(output)
     print(f'report: {report} ({experiment.wall_time_s:.1f} s)')
     return 0
 
@@ -125,27 +154,30 @@ def study(args: argparse.Namespace, argv: list[str]) -> int:
     if args.cluster != 'none' and args.workers:
         raise UsageError('--workers and --cluster ray do not mix (Ray sizes its own workers)')
     check_study(algorithms, seeds, evaluations, args.preset, args.scenarios, args.aggregate)
-    cluster = None
-    if args.cluster == 'ray':
-        from diffdrive_pid.tuning.cluster import RayCluster
-        cluster = RayCluster(args.ray_address)
-    output = prepare_output_dir(args.output or default_output_dir('study'))
+    output = prepare_report_dir(args, 'study')  # before Ray starts: a refusal is at once
     try:
-        result = run_study(algorithms, seeds, evaluations, args.preset,
-                           args.scenarios, args.aggregate, args.workers,
-                           args.warm_start == 'rule', log=lambda line: print(line, flush=True),
-                           cluster=cluster)
-    except KeyboardInterrupt:
-        print_error('interrupted: no report written')
-        return EXIT_INTERRUPTED
-    except StopOptimization as error:  # a Ray task failed after its retries
-        print_error(f'{error.message}: no report written')
-        return EXIT_FAILED
+        cluster = None
+        try:
+            if args.cluster == 'ray':
+                from diffdrive_pid.tuning.cluster import RayCluster
+                cluster = RayCluster(args.ray_address)
+            result = run_study(algorithms, seeds, evaluations, args.preset,
+                               args.scenarios, args.aggregate, args.workers,
+                               args.warm_start == 'rule',
+                               log=lambda line: print(line, flush=True), cluster=cluster)
+        except KeyboardInterrupt:
+            print_error('interrupted: no report written')
+            return EXIT_INTERRUPTED
+        except StopOptimization as error:  # a Ray task failed after its retries
+            print_error(f'{error.message}: no report written')
+            return EXIT_FAILED
+        finally:
+            if cluster is not None:
+                cluster.close()
+        command = 'reproduce ' + ' '.join(shlex.quote(word) for word in argv)
+        report = write_study_report(result, output, command)
     finally:
-        if cluster is not None:
-            cluster.close()
-    command = 'reproduce ' + ' '.join(shlex.quote(word) for word in argv)
-    report = write_study_report(result, output, command)
+        release_output_dir(output)
     for problem in result.problems:
         test = study_rank_test(result, [problem])
         p = 'n/a' if test.p_value is None else f'{test.p_value:.3g}'

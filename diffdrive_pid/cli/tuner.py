@@ -65,20 +65,24 @@ Writes ``gains.yaml`` (a controller parameter file, ``lateral_gain`` included),
 and their bounds; the best record with its ``outcome``) and, with
 ``--record``, ``run.mcap`` into the output folder (default
 ``runs/<date-time>-<algo>-<shape>-seed<N>``). A folder that already holds a run's files is
-refused unless ``--overwrite``, which removes them before the run starts.
+refused unless ``--overwrite``, which removes them before the run starts; a folder another run
+is writing to (its lock, ``tuning.runs.lock_output_dir``) is refused, naming its pid.
 ``--certify`` certifies the best gains at the end (``certify``'s checks on the run's set, or
 ``robust_default``, on the run's plant; ``certificate.json``, ``.md`` and ``.html``): gains
 that fail, or of an interrupted run, are written as ``gains.uncertified.yaml`` with the
 failed checks in its header, never as ``gains.yaml``. ``--backend graph --safe --safe-start
 FILE`` tunes safely on the live graph instead of searching (``cli/safe_tuning.py``).
-Exit status: 0 done, 2 bad input, 1 a graph fault ended the run or the gains failed
-``--certify``, 130/143 stopped by SIGINT/SIGTERM (the best result so far is written either
-way).
+Exit status: 0 done, 2 bad input, 1 a graph fault ended the run, a step after the search
+failed (the search is written, ``failed`` with the step's error), the gains failed
+``--certify`` or stdout's reader went away (the run goes on, its output dropped), 128 + n
+stopped by signal n: 130 SIGINT, 143 SIGTERM, 129 SIGHUP, 131 SIGQUIT, 138/140 SIGUSR1/2
+(``tuning.stop``; the best result so far is written either way).
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 from dataclasses import asdict, replace
 import math
 from pathlib import Path
@@ -100,8 +104,8 @@ from diffdrive_pid.tuning.backends import Backend
 from diffdrive_pid.tuning.cluster import add_cluster_arguments, check_cluster
 from diffdrive_pid.tuning.optimizers import ALGORITHMS, StopOptimization
 from diffdrive_pid.tuning.runs import (algorithm_settings, BACKENDS, default_output_dir,
-                                       ITERATION_KEYS, prepare_run_dir, summary, TuningRun,
-                                       write_results)
+                                       ITERATION_KEYS, prepare_run_dir, release_output_dir,
+                                       summary, TuningRun, write_results)
 from diffdrive_pid.tuning.search import (fit_warm_start, full_gains, lateral_search,
                                          SearchSpace)
 from diffdrive_pid.tuning.stop import StopSignals
@@ -467,19 +471,18 @@ def tune_with_node(node, options: dict[str, Any], quiet: bool = False,
     name = scenario_set.name if scenario_set is not None else scenario.trajectory.shape
     output = prepare_run_dir(options['output']
                              or default_output_dir(algorithm, name, f'seed{options["seed"]}'),
-                             options['overwrite'])
-    if options['safe']:
-        from diffdrive_pid.cli.safe_tuning import run_safe
-        if stop is not None:
-            return run_safe(node, options, settings, scenario_set, output, stop)
-        with StopSignals() as stop:
-            return run_safe(node, options, settings, scenario_set, output, stop)
-    if stop is not None:
-        return run_tuning(node, options, algorithm, (settings, space), scenario, output, stop,
-                          quiet, scenario_set, live)
-    with StopSignals() as stop:
-        return run_tuning(node, options, algorithm, (settings, space), scenario, output, stop,
-                          quiet, scenario_set, live)
+                             options['overwrite'])  # locked until the run ends
+    try:
+        with contextlib.ExitStack() as stack:
+            if stop is None:
+                stop = stack.enter_context(StopSignals())
+            if options['safe']:
+                from diffdrive_pid.cli.safe_tuning import run_safe
+                return run_safe(node, options, settings, scenario_set, output, stop)
+            return run_tuning(node, options, algorithm, (settings, space), scenario, output,
+                              stop, quiet, scenario_set, live)
+    finally:
+        release_output_dir(output)
 
 
 def rule_warm_start(settings, space: SearchSpace, scenario, scenario_set,
@@ -562,12 +565,20 @@ def run_tuning(node, options: dict[str, Any], algorithm: str, search, scenario, 
                  'mcap_file': recording.path.name if recording is not None else None,
                  **backend.summary()}
         if result_has_gains(result) and result.status != 'failed':
-            extra.update(robust_results(backend, result.best_x, scenario, scenario_set,
-                                        options))
+            try:
+                extra.update(robust_results(backend, result.best_x, scenario, scenario_set,
+                                            options))
+            except Exception as error:  # the finished search is still written
+                failed_after_search(result, "the best gains' margins and held-out check",
+                                    error)
         certificate_files = {}
         if options['certify'] and result_has_gains(result):
-            certificate, certificate_files = certify_result(best, scenario_set, options,
-                                                            result.status)
+            try:
+                certificate, certificate_files = certify_result(best, scenario_set, options,
+                                                                result.status)
+            except Exception as error:
+                failed_after_search(result, 'the certification', error)
+                certificate = {'verdict': 'not certified', 'failed': [result.message]}
             extra['certificate'] = certificate
             if certificate['verdict'] != 'pass':
                 extra['gains_file'] = 'gains.uncertified.yaml'
@@ -638,6 +649,21 @@ def certify_result(gains, scenario_set, options: dict[str, Any], status: str
     entry = {'verdict': certificate['verdict'], 'failed': certificate['failed'],
              'file': 'certificate.json'}
     return entry, certificate_files(certificate)
+
+
+def failed_after_search(result, step: str, error: Exception) -> None:
+    """
+    Mark the finished ``result`` ``failed`` by ``error`` in ``step``, after the search.
+
+    The search's best, cost and history stay: the run writes them with this message, then
+    says it on stderr and exits 1. A stopped run stays ``interrupted``, the failure added.
+    """
+    text = ' '.join(str(error).split())[:300] or type(error).__name__
+    failure = f'after the search, {step} failed: {type(error).__name__}: {text}'
+    if result.status == 'interrupted':  # the exit says the signal; the summary says both
+        result.message = f'{result.message}; {failure}'
+    else:
+        result.status, result.message = 'failed', failure
 
 
 def close_recording(recording, gains, status: str) -> bool:

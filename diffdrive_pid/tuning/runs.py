@@ -27,6 +27,7 @@ from __future__ import annotations
 
 from dataclasses import asdict, replace
 import datetime
+import fcntl
 import json
 import os
 from pathlib import Path
@@ -48,6 +49,7 @@ import numpy as np
 import yaml
 
 BACKENDS = ('model', 'graph')
+LOCK_FILE = '.diffdrive_pid.lock'  # in an output folder while a run writes there (its pid)
 RUN_FILES = ('gains.yaml', 'gains.uncertified.yaml', 'summary.json', 'run.mcap',
              'certificate.json', 'certificate.md', 'certificate.html')  # a run's files
 # The setting that --iterations and --population set, per algorithm (none: not applicable).
@@ -125,30 +127,97 @@ def prepare_output_dir(path: str | os.PathLike) -> Path:
     return path
 
 
-def prepare_run_dir(path: str | os.PathLike, overwrite: bool = False) -> Path:
+def prepare_run_dir(path: str | os.PathLike, overwrite: bool = False,
+                    files: Sequence[str] = RUN_FILES, what: str = 'a run') -> Path:
     """
-    Return a writable folder for a tuner run (``prepare_output_dir``), or raise ``UsageError``.
+    Return a writable folder for a run (``prepare_output_dir``), locked, or raise ``UsageError``.
 
-    A folder that holds a previous run's files (``RUN_FILES``) is refused, unless
-    ``overwrite``: then those files are removed now, so that no file of the previous run is
-    left beside this run's. A directory in the place of one of them is always refused.
+    The folder is locked for this process (``lock_output_dir``) until ``release_output_dir``
+    or its exit: a second run on it is refused while the first one runs. A folder that holds
+    a previous run's ``files`` is refused, unless ``overwrite``: then those files are removed
+    now, so that no file of the previous run is left beside this run's. A directory in the
+    place of one of them is always refused. ``what`` names the previous run in the error.
     """
     path = Path(path)
-    in_the_way = [name for name in RUN_FILES if (path / name).is_dir()]
+    in_the_way = [name for name in files if (path / name).is_dir()]
     if in_the_way:
         raise UsageError(f'output folder {path} holds a directory named '
                          f'{", ".join(in_the_way)}, where the run writes a file')
-    previous = [name for name in RUN_FILES if (path / name).exists()]
-    if previous and not overwrite:
-        raise UsageError(f'output folder {path} already holds a run ({", ".join(previous)}): '
-                         'choose another --output, or pass --overwrite to replace it')
     prepare_output_dir(path)
+    lock_output_dir(path)
     try:
-        for name in previous:
-            (path / name).unlink()
-    except OSError as error:
-        raise UsageError(f'cannot remove the previous run in {path}: {error.strerror}') from None
+        previous = [name for name in files if (path / name).exists()]
+        if previous and not overwrite:
+            raise UsageError(f'output folder {path} already holds {what} '
+                             f'({", ".join(previous)}): choose another --output, or pass '
+                             '--overwrite to replace it')
+        try:
+            for name in previous:
+                (path / name).unlink()
+        except OSError as error:
+            raise UsageError(f'cannot remove the previous run in {path}: '
+                             f'{error.strerror}') from None
+    except UsageError:
+        release_output_dir(path)
+        raise
     return path
+
+
+_LOCKS: dict[Path, int] = {}  # folder (resolved) -> the open lock file this process holds
+
+
+def lock_output_dir(path: str | os.PathLike) -> None:
+    """
+    Lock the output folder ``path`` for this process, or raise ``UsageError`` naming the holder.
+
+    ``fcntl.flock`` on ``LOCK_FILE`` in the folder, which holds the holder's pid: the kernel
+    drops the lock with the process that holds it, so a killed run leaves no lock (only the
+    file, which the next run takes over). Locking a folder this process holds is a no-op.
+    """
+    folder = Path(path).resolve()
+    if folder in _LOCKS:
+        return
+    lock = folder / LOCK_FILE
+    while True:
+        try:
+            descriptor = os.open(lock, os.O_RDWR | os.O_CREAT, 0o644)
+        except OSError as error:
+            raise UsageError(f'output folder {path}: cannot create its lock file: '
+                             f'{error.strerror}') from None
+        try:
+            fcntl.flock(descriptor, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError as error:
+            holder = os.pread(descriptor, 32, 0).decode(errors='replace').strip()
+            os.close(descriptor)
+            if isinstance(error, BlockingIOError):
+                who = f'pid {holder}' if holder.isdigit() else 'a process that is starting'
+                raise UsageError(f'output folder {path} is in use by another run ({who}): '
+                                 'wait for it to end, or choose another --output') from None
+            raise UsageError(f'output folder {path}: cannot lock it: {error.strerror}') from None
+        try:  # the file we locked may have been removed by a holder that just ended
+            here = os.stat(lock)
+            mine = os.fstat(descriptor)
+            if (here.st_dev, here.st_ino) == (mine.st_dev, mine.st_ino):
+                break
+        except FileNotFoundError:
+            pass
+        os.close(descriptor)
+    os.ftruncate(descriptor, 0)
+    os.pwrite(descriptor, f'{os.getpid()}\n'.encode(), 0)
+    _LOCKS[folder] = descriptor
+
+
+def release_output_dir(path: str | os.PathLike) -> None:
+    """Remove the lock file of ``path`` and release its lock, if this process holds it."""
+    folder = Path(path).resolve()
+    descriptor = _LOCKS.pop(folder, None)
+    if descriptor is None:
+        return
+    try:
+        os.unlink(folder / LOCK_FILE)  # while locked: no other run holds this file
+    except OSError:
+        pass
+    os.close(descriptor)
 
 
 ProgressCallback = Callable[[IterationRecord, np.ndarray, float], None]

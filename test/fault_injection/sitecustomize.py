@@ -18,14 +18,27 @@ Loaded at start-up by every Python process of a test that puts this folder on ``
 With ``DIFFDRIVE_PID_TEST_RAY_FAULT`` set, the Ray task function ``cluster._run_chunk`` is
 wrapped so that its worker process dies in the task: ``always``, or once (the value is a
 marker file's path; the first task writes it and dies, the others run). Ray pickles the task
-function by reference, so its workers, which load this file too, run the wrapper. The fault
-lives here, not in the package: production code has no test hook.
+function by reference, so its workers, which load this file too, run the wrapper. With
+``DIFFDRIVE_PID_TEST_MARGINS_FAULT`` set, ``margins.loop_margins`` raises numpy's
+``LinAlgError`` (what the margins of absurd gains raise), for a failure after the search. The
+faults live here, not in the package: production code has no test hook.
 """
 
 import os
 
 FAULT_ENV = 'DIFFDRIVE_PID_TEST_RAY_FAULT'
+MARGINS_FAULT_ENV = 'DIFFDRIVE_PID_TEST_MARGINS_FAULT'
 _fault = os.environ.get(FAULT_ENV)
+
+if os.environ.get(MARGINS_FAULT_ENV):
+    import numpy as np
+
+    from diffdrive_pid.tuning import margins
+
+    def _loop_margins(*args, **kwargs):
+        raise np.linalg.LinAlgError('Array must not contain infs or NaNs (injected)')
+
+    margins.loop_margins = _loop_margins
 
 if _fault:
     import functools
