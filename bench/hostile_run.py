@@ -15,16 +15,21 @@
 """
 A hostile run: bad inputs against every executable, and the tally the issue asks for.
 
-    python bench/hostile_run.py        (ROS_DOMAIN_ID 63 unless set; about 2 minutes)
+    python bench/hostile_run.py        (ROS_DOMAIN_ID 63 unless set; about 4 minutes)
 
 Each case must end in one line on stderr and exit 2; the tally counts clean exits, other
 one-line exits, tracebacks, hangs (90 s) and data lost (a previous run or recording changed).
+Each probe is a fault during a run instead (a closed stdout, a signal, a second run on the same
+folder, a failure after the search): it must keep the results, ``kept`` or ``LOST`` in the
+tally, with the exit status it expects.
 """
 
+import importlib.util
 import json
 import os
 from pathlib import Path
 import shutil
+import signal
 import subprocess
 import sys
 import tempfile
@@ -32,7 +37,7 @@ import time
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
-from diffdrive_pid.ros.mcap_ros2 import McapWriter  # noqa: E402 (after the path)
+from diffdrive_pid.ros.mcap_ros2 import McapReader, McapWriter  # noqa: E402 (after the path)
 
 WORK = Path(tempfile.mkdtemp(prefix='diffdrive_pid_hostile_'))
 ENV = dict(os.environ, PYTHONPATH=str(ROOT), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
@@ -152,8 +157,154 @@ def cases(f: dict) -> list:
     ]
 
 
+def start(*args: str) -> subprocess.Popen:
+    """Start ``python -m diffdrive_pid ARGS`` in a process group of its own."""
+    return subprocess.Popen([sys.executable, '-m', 'diffdrive_pid', *args], env=ENV,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)
+
+
+def ended(process: subprocess.Popen, timeout: float = 90.0) -> tuple[int, str]:
+    """Wait for ``process``; returns its status and stderr (its group killed at the timeout)."""
+    try:
+        _, stderr = process.communicate(timeout=timeout)
+        return process.returncode, stderr
+    finally:
+        if process.poll() is None:
+            os.killpg(process.pid, signal.SIGKILL)
+            process.wait()
+
+
+def progress(process: subprocess.Popen) -> bool:
+    """Read the tuner's stdout up to its first progress line (False: it ended before one)."""
+    return any(line.startswith('iteration') for line in process.stdout)
+
+
+def status_of(folder: Path) -> str | None:
+    """Return the ``status`` of ``folder/summary.json`` (None without one)."""
+    try:
+        return json.loads((folder / 'summary.json').read_text())['status']
+    except (OSError, ValueError, KeyError):
+        return None
+
+
+def probe_closed_stdout() -> tuple[int, str, bool]:
+    """``tuner ... | true``: exit 1, one line, the results written."""
+    out = WORK / 'probe-stdout'
+    reader, writer = os.pipe()
+    os.close(reader)
+    try:
+        result = subprocess.run([sys.executable, '-m', 'diffdrive_pid', 'tuner', '--algo', 'ga',
+                                 '--iterations', '2', '--output', str(out)], env=ENV,
+                                stdout=writer, stderr=subprocess.PIPE, text=True, timeout=90)
+    finally:
+        os.close(writer)
+    return result.returncode, result.stderr, (result.returncode, status_of(out)) == (
+        1, 'completed')
+
+
+def probe_signal(number: int, *extra: str, group: bool = False):
+    """Return a probe: ``number`` to the tuner mid-search keeps the best (exit 128 + n)."""
+    def probe() -> tuple[int, str, bool]:
+        out = WORK / f'probe-{signal.Signals(number).name}{"-".join(("",) + extra)}'
+        process = start('tuner', '--algo', 'abc', '--output', str(out), *extra)
+        if progress(process):
+            (os.killpg if group else os.kill)(process.pid, number)
+        code, stderr = ended(process)
+        kept = (code, status_of(out)) == (128 + number, 'interrupted')
+        if '--record' in extra:
+            kept = kept and McapReader(out / 'run.mcap').complete
+        return code, stderr, kept
+    return probe
+
+
+def probe_recorder(number: int):
+    """Return a probe: ``number`` to a recorder finishes its MCAP (footer and all)."""
+    def probe() -> tuple[int, str, bool]:
+        out = WORK / f'probe-{signal.Signals(number).name}.mcap'
+        process = start('recorder', '-o', str(out), '--all')
+        deadline = time.monotonic() + 60
+        while not out.exists() and process.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.05)  # the file is opened after the signals are taken
+        process.send_signal(number)
+        code, stderr = ended(process)
+        return code, stderr, code == 0 and McapReader(out).complete
+    return probe
+
+
+def probe_two_tuners() -> tuple[int, str, bool]:
+    """Start a second tuner on a running one's folder: exit 2 naming the first's pid."""
+    out = WORK / 'probe-busy'
+    first = start('tuner', '--algo', 'random', '--evaluations', '10000000', '--output', str(out))
+    try:
+        progress(first)
+        second = executable('tuner', '--algo', 'ga', '--iterations', '1', '--output', str(out),
+                            '--overwrite')
+    finally:
+        os.killpg(first.pid, signal.SIGKILL)
+        first.wait()
+    return second.returncode, second.stderr, second.returncode == 2 and \
+        f'pid {first.pid}' in second.stderr and status_of(out) is None
+
+
+def probe_study_folder() -> tuple[int, str, bool]:
+    """``reproduce --algorithms`` into a folder with a study: exit 2, the study untouched."""
+    out = WORK / 'probe-study'
+    out.mkdir()
+    (out / 'study.json').write_text('precious')
+    result = executable('reproduce', '--algorithms', 'random', '--seeds', '1', '--evaluations',
+                        '20', '--workers', '1', '--output', str(out))
+    return result.returncode, result.stderr, result.returncode == 2 and \
+        (out / 'study.json').read_text() == 'precious'
+
+
+def probe_after_the_search() -> tuple[int, str, bool]:
+    """Margins of absurd gains raise after the search: the search written, exit 1 (or 2)."""
+    out = WORK / 'probe-absurd'
+    config = write('absurd.yaml', 'batch_size: 4\nevaluations: 4\nlower: 1.0e300\n'
+                                  'upper: 1.0e308\n')
+    result = executable('tuner', '--algo', 'random', '--algo-config', config, '--output', str(out))
+    refused = result.returncode == 2 and status_of(out) is None  # bounds checked at the start
+    return result.returncode, result.stderr, refused or (result.returncode, status_of(out)) == (
+        1, 'failed')
+
+
+def probes() -> list:
+    """Return ``(name, probe)`` of each fault probe; a probe returns (status, stderr, kept)."""
+    found = [('tuner | a closed stdout', probe_closed_stdout)]
+    found += [(f'tuner --record, {signal.Signals(n).name}', probe_signal(n, '--record'))
+              for n in (signal.SIGHUP, signal.SIGQUIT, signal.SIGUSR1)]
+    found += [(f'recorder, {signal.Signals(n).name}', probe_recorder(n))
+              for n in (signal.SIGHUP, signal.SIGQUIT, signal.SIGUSR1)]
+    if importlib.util.find_spec('ray') is not None:
+        found += [('tuner --cluster ray, SIGTERM to its group',
+                   probe_signal(signal.SIGTERM, '--cluster', 'ray', group=True))]
+    found += [('two tuners on one --output', probe_two_tuners),
+              ('reproduce --algorithms over a study', probe_study_folder),
+              ('tuner, margins of absurd gains after the search', probe_after_the_search)]
+    return found
+
+
+def run_probes(tally: dict) -> None:
+    """Run every probe; print one line each and add to ``tally``."""
+    for name, probe in probes():
+        start_time = time.monotonic()
+        try:
+            code, stderr, kept = probe()
+        except subprocess.TimeoutExpired:
+            tally['hang'] += 1
+            print(f'hang         {name}')
+            continue
+        tally['traceback'] += 'Traceback' in stderr
+        tally['results kept' if kept else 'results lost'] += 1
+        lines = [line for line in stderr.strip().splitlines() if line.strip()]
+        print(f'{"kept" if kept else "LOST":12s} rc={code:3d} '
+              f'{time.monotonic() - start_time:5.1f} s  {name}: {(lines or [""])[-1][:140]}',
+              flush=True)
+
+
 def main() -> int:
-    """Run every case; print one line each and the tally."""
+    """Run every case and probe; print one line each and the tally."""
     files = inputs()
     before = {p.name: p.read_bytes() for p in (WORK / 'run').iterdir()}
     tally = dict.fromkeys(('clean exit 2', 'other one-line exit', 'traceback', 'hang',
@@ -179,6 +330,8 @@ def main() -> int:
     after = {p.name: p.read_bytes() for p in (WORK / 'run').iterdir()}
     tally['data lost'] = int(after != before) + int(
         Path(files['recording']).read_bytes() != b'precious')
+    tally.update({'results kept': 0, 'results lost': 0})
+    run_probes(tally)
     print(json.dumps(tally))
     shutil.rmtree(WORK, ignore_errors=True)
     return 0
