@@ -35,6 +35,7 @@ setup(
         (f'share/{package_name}/config/paths', glob('config/paths/*.yaml')),
         (f'share/{package_name}/config/certified/robust_default',
          glob('config/certified/robust_default/*')),
+        (f'share/{package_name}/launch', glob('launch/*.launch.py')),
         (f'share/{package_name}/launch_scripts', glob('launch_scripts/*.py')),
         (f'share/{package_name}/layouts', glob('layouts/*.json') + glob('layouts/*.xml')),
     ],

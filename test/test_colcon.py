@@ -48,7 +48,7 @@ import yaml
 
 PACKAGE = 'diffdrive_pid'
 SOURCE_ROOT = Path(__file__).resolve().parents[1]
-SOURCES = ('package.xml', 'setup.py', 'setup.cfg', 'resource', PACKAGE, 'config',
+SOURCES = ('package.xml', 'setup.py', 'setup.cfg', 'resource', PACKAGE, 'config', 'launch',
            'launch_scripts', 'layouts', 'LICENSE', 'README.md')
 COLCON = Path(sys.executable).parent / 'colcon'
 BUILD_TIMEOUT = 600.0
@@ -182,7 +182,9 @@ def test_data_files_are_installed(colcon_install):
     share = colcon_install.share
     for relative in ('package.xml', 'config/presets/default.yaml',
                      'config/presets/paper_literal.yaml', 'config/paper_gains.yaml',
-                     'layouts/foxglove.json', 'layouts/plotjuggler.xml'):
+                     'layouts/foxglove.json', 'layouts/plotjuggler.xml', 'launch/graph.launch.py',
+                     'config/graph.yaml', 'config/certified/robust_default/gains.yaml',
+                     'config/certified/robust_default/certificate.json'):
         assert (share / relative).is_file(), f'{share / relative} not installed'
     marker = colcon_install.prefix / 'share/ament_index/resource_index/packages' / PACKAGE
     assert marker.is_file(), 'the ament index does not list the package'

@@ -26,7 +26,7 @@ import re
 import pytest
 
 PACKAGE_ROOT = Path(__file__).resolve().parents[1]
-CHECKED = ('diffdrive_pid', 'test', 'launch_scripts', 'bench', 'setup.py')
+CHECKED = ('diffdrive_pid', 'test', 'launch', 'launch_scripts', 'bench', 'setup.py')
 COPYRIGHT = re.compile(r'# Copyright \d{4}(-\d{4})? The diffdrive_pid Authors')
 APACHE_NOTICE = """\
 #

@@ -20,7 +20,7 @@ from ament_flake8.main import main_with_errors
 import pytest
 
 PACKAGE_ROOT = Path(__file__).resolve().parents[1]
-CHECKED = ('diffdrive_pid', 'test', 'launch_scripts', 'bench', 'setup.py')
+CHECKED = ('diffdrive_pid', 'test', 'launch', 'launch_scripts', 'bench', 'setup.py')
 
 
 @pytest.mark.flake8

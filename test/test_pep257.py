@@ -20,7 +20,7 @@ from ament_pep257.main import main
 import pytest
 
 PACKAGE_ROOT = Path(__file__).resolve().parents[1]
-CHECKED = ('diffdrive_pid', 'test', 'launch_scripts', 'bench', 'setup.py')
+CHECKED = ('diffdrive_pid', 'test', 'launch', 'launch_scripts', 'bench', 'setup.py')
 
 
 @pytest.mark.linter

@@ -50,7 +50,7 @@ ROSDEP_KEYS = {
     'google': 'python3-protobuf',  # google.protobuf: the test decodes SceneUpdate with it
 }
 ROS_MODULES = ('rclpy', 'ament_index_python', 'ament_flake8', 'ament_pep257', 'builtin_interfaces',
-               'rcl_interfaces', 'rosgraph_msgs', 'std_srvs')
+               'rcl_interfaces', 'rosgraph_msgs', 'std_srvs', 'launch', 'launch_ros')
 BUILD_ONLY = ('setuptools',)  # setup.py's own import, provided by the build tool
 RUN_TAGS = ('depend', 'exec_depend')
 TEST_TAGS = ('depend', 'exec_depend', 'test_depend')
@@ -128,7 +128,8 @@ def test_package_xml_version_matches_the_code():
 @pytest.mark.linter
 @pytest.mark.xmllint
 def test_package_xml_declares_what_the_package_imports():
-    problems = missing(imported_modules(PACKAGE), declared(manifest(), RUN_TAGS))
+    modules = imported_modules(PACKAGE) | imported_modules('launch')  # launch files run too
+    problems = missing(modules, declared(manifest(), RUN_TAGS))
     assert not problems, 'run dependencies missing from package.xml:\n' + '\n'.join(problems)
 
 
