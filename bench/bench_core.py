@@ -45,6 +45,7 @@ import types
 
 from diffdrive_pid.core import episode
 from diffdrive_pid.core.metrics import finalize, SUM_SIZE
+from diffdrive_pid.core.numba_cache import jit_all
 from diffdrive_pid.core.scenario import load_scenario
 from diffdrive_pid.tuning.optimizers import ABC, GA
 from diffdrive_pid.tuning.problem import TrackingProblem
@@ -119,6 +120,7 @@ def best_rate(function, episodes: int, repeats: int = REPEATS) -> float:
 
 def pure_python(dispatcher, done: dict | None = None):
     """Return the Python function behind ``dispatcher`` with every jitted callee swapped too."""
+    jit_all()  # the core's kernels as numba dispatchers in their modules' globals
     done = {} if done is None else done
     if dispatcher in done:
         return done[dispatcher]
@@ -136,6 +138,7 @@ def pure_python(dispatcher, done: dict | None = None):
 def python_episodes(runner: episode.EpisodeRunner, gains: np.ndarray) -> dict:
     """Run the episodes with the core's own functions interpreted by Python (no numba)."""
     scenario = runner.scenario
+    jit_all()
     run_one = pure_python(episode._episode)
     n = gains.shape[0]
     sums = np.zeros((n, SUM_SIZE))

@@ -201,14 +201,17 @@ def test_the_kernels_choose_a_numba_cache_keyed_by_the_core_sources(tmp_path):
 KERNEL_FOLDERS = """
 import importlib, json, pkgutil
 import diffdrive_pid.core as core
-from numba.core.dispatcher import Dispatcher
+from diffdrive_pid.core.numba_cache import jit_all
 folders = {}
-for module in pkgutil.iter_modules(core.__path__):
-    loaded = importlib.import_module(f'diffdrive_pid.core.{module.name}')
+modules = [importlib.import_module(f'diffdrive_pid.core.{module.name}')
+           for module in pkgutil.iter_modules(core.__path__)]
+jit_all()  # the kernels of modules imported before fast_episode's are made at first use
+from numba.core.dispatcher import Dispatcher
+for loaded in modules:
     for name, value in vars(loaded).items():
         cache = getattr(value, '_cache', None) if isinstance(value, Dispatcher) else None
         if getattr(cache, '_cache_path', None):
-            folders[f'{module.name}.{name}'] = cache._cache_path
+            folders[f'{loaded.__name__.split(".")[-1]}.{name}'] = cache._cache_path
 print(json.dumps(folders))
 """
 

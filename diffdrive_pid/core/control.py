@@ -44,9 +44,8 @@ from __future__ import annotations
 import math
 
 from diffdrive_pid.core.model import limit_torque
-from diffdrive_pid.core.numba_cache import use_source_keyed_numba_cache
+from diffdrive_pid.core.numba_cache import njit
 from diffdrive_pid.core.parameters import ControllerParams, DISTANCE_ERROR_MODES
-from numba import njit
 import numpy as np
 
 # The controller's settings, ``ControllerParams``, and its two switches' names are defined in
@@ -65,7 +64,6 @@ ALL_GAIN_NAMES = GAIN_NAMES + (LATERAL_GAIN_NAME,)
 ERROR_LABELS = ('ex', 'ey', 'etheta', 'ed')
 # One loop's state for one sample, in the order of ``pid_pair_detail``'s per-loop tuples.
 LOOP_STATE_LABELS = ('error', 'p', 'i', 'd', 'unclamped', 'applied', 'saturated')
-use_source_keyed_numba_cache()  # before the first cached kernel below is made
 
 
 def distance_error_mode(name: str) -> int:

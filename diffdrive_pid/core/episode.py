@@ -36,18 +36,16 @@ from diffdrive_pid.core.gains import gains_matrix
 from diffdrive_pid.core.metrics import (accumulate_torques, metrics_record, scenario_finalize,
                                         score_sample, SUM_SIZE)
 from diffdrive_pid.core.model import rk4_step
-from diffdrive_pid.core.numba_cache import use_source_keyed_numba_cache
+from diffdrive_pid.core.numba_cache import njit, prange
 from diffdrive_pid.core.references import reference
 from diffdrive_pid.core.scenario import Scenario
 from diffdrive_pid.core.sensing import compared_step, delay_line_advance
-from numba import njit, prange
 import numpy as np
 
 TRACE_KEYS = ('t', 'x', 'y', 'theta', 'x_d', 'y_d', 'theta_d', 'e_x', 'e_y', 'e_theta', 'e_d',
               'tau_right', 'tau_left')
 _RECORDED = len(TRACE_KEYS) - 1  # every trace but t is written by the kernel
 PARALLEL_THRESHOLD = 64  # batches at least this large use the threaded kernel
-use_source_keyed_numba_cache()  # before the first cached kernel below is made
 
 
 @njit(cache=True, error_model='numpy')

@@ -36,12 +36,10 @@ from diffdrive_pid.core.fast_math import atan, wrap
 from diffdrive_pid.core.fast_stages import (BLOCK, COS_D, COS_R, ERROR_X, ERROR_Y, K_LAT,
                                             NOISE_THETA, NOISE_X, NOISE_Y, SEEN_THETA, SIN_D,
                                             SIN_R, THETA, THETA_D, THETA_R, X_D, X_R, Y_R)
-from diffdrive_pid.core.numba_cache import use_source_keyed_numba_cache
-from numba import njit
+from diffdrive_pid.core.numba_cache import njit
 import numpy as np
 
 NOW, SEEN = X_D, X_R  # the first of the five rows of either reference
-use_source_keyed_numba_cache()  # before the first cached kernel below is made
 
 
 @njit(cache=True, error_model='numpy')

@@ -86,13 +86,13 @@ from diffdrive_pid.core.fast_stages import (add_sample, apply_torques, BLOCK, bl
 from diffdrive_pid.core.gains import gains_matrix
 from diffdrive_pid.core.metrics import finalize, SUM_SIZE
 from diffdrive_pid.core.model import P_C, P_K
-from diffdrive_pid.core.numba_cache import use_source_keyed_numba_cache
+from diffdrive_pid.core.numba_cache import jit_all
 from diffdrive_pid.core.scenario import Scenario
 from diffdrive_pid.core.sensing import compared_step, delay_line_advance
 from numba import njit, prange
 import numpy as np
 
-use_source_keyed_numba_cache()  # before the first cached kernel below is made
+jit_all()  # numba now: the kernels below are made at import (intrinsics)
 
 
 @njit(cache=True, error_model='numpy')

@@ -28,13 +28,13 @@ from __future__ import annotations
 
 import math
 
-from diffdrive_pid.core.numba_cache import use_source_keyed_numba_cache
+from diffdrive_pid.core.numba_cache import jit_all
 from llvmlite import ir
 from numba import njit, types
 from numba.extending import intrinsic
 import numpy as np
 
-use_source_keyed_numba_cache()  # before the first cached kernel below is made
+jit_all()  # numba now: the kernels below are made at import (intrinsics)
 
 # sin and cos. Numba calls libm's sin and cos, which LLVM cannot vectorise: it splits a loop's
 # vector call back into scalar calls (numba's SVML path is not active in this llvmlite build),

@@ -44,7 +44,7 @@ from diffdrive_pid.core.metrics import (DIVERGENCE_DISTANCE, S_APPLIED, S_CROSS_
                                         S_SETTLED_DISTANCE, S_SETTLED_SATURATED, S_SETTLED_STEPS,
                                         S_SIGN_CHANGES, S_SMOOTH, S_VARIATION, SUM_SIZE)
 from diffdrive_pid.core.model import P_C, P_C0, P_K, P_L, P_M11, P_M12, P_R
-from diffdrive_pid.core.numba_cache import use_source_keyed_numba_cache
+from diffdrive_pid.core.numba_cache import jit_all
 from numba import carray, njit, types
 from numba.extending import intrinsic
 
@@ -79,7 +79,7 @@ BlockInputs = namedtuple('BlockInputs', (
     'initial', 'params', 'settings', 'modes', 'delays', 'sensing', 'tau_max', 'saturation_limit',
     'compensate', 'settle', 'lateral_gains', 'h', 'substeps', 'n_steps', 'sums',
     'diverged_index', 'rerun'))
-use_source_keyed_numba_cache()  # before the first cached kernel below is made
+jit_all()  # numba now: the kernels below are made at import (intrinsics)
 
 
 @intrinsic

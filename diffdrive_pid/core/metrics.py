@@ -45,9 +45,8 @@ import math
 from typing import TYPE_CHECKING
 
 from diffdrive_pid.core.control import cross_track_error, robot_frame_errors
-from diffdrive_pid.core.numba_cache import use_source_keyed_numba_cache
+from diffdrive_pid.core.numba_cache import njit
 from diffdrive_pid.core.parameters import CostParams, settle_indices
-from numba import njit
 import numpy as np
 
 if TYPE_CHECKING:
@@ -69,7 +68,6 @@ EFFORT_KEYS = ('peak_torque', 'rms_torque', 'torque_total_variation', 'saturated
  S_SETTLED_DISTANCE, S_SETTLED_SATURATED, S_SETTLED_STEPS) = range(5, 20)
 SUM_SIZE = 20
 _COST = CostParams()  # the defaults of the outcome's thresholds
-use_source_keyed_numba_cache()  # before the first cached kernel below is made
 
 
 @njit(cache=True, error_model='numpy')

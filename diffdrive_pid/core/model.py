@@ -32,9 +32,8 @@ from __future__ import annotations
 
 import math
 
-from diffdrive_pid.core.numba_cache import use_source_keyed_numba_cache
+from diffdrive_pid.core.numba_cache import njit
 from diffdrive_pid.core.parameters import RobotParams  # noqa: F401  (defined without numba)
-from numba import njit
 import numpy as np
 
 # Indices into the packed parameter vector the jitted functions take.
@@ -44,7 +43,6 @@ STATE_SIZE = 5
 # nan (an episode then diverges) rather than a ZeroDivisionError, so numba does not test
 # every divisor at run time (that test took about a third of an episode's time). Every
 # divisor (h, L, det M) is validated > 0 by the scenario; the results are bitwise the same.
-use_source_keyed_numba_cache()  # before the first cached kernel below is made
 
 
 @njit(cache=True, error_model='numpy')

@@ -13,7 +13,7 @@
 # limitations under the License.
 
 """
-Numba's on-disk cache of the core's kernels, in a folder keyed by the core's sources.
+Numba's on-disk cache of the core's kernels, in a folder keyed by the core's sources; ``njit``.
 
 Numba invalidates a cached kernel only when the file defining it changes, but the kernels
 inline functions from other core files; a cache keyed by all of them can never be stale.
@@ -23,6 +23,16 @@ work is done once per process; the later calls return what it chose). ``fast_epi
 the folder from the modules it imports first (``model``, ``metrics``); a test checks that
 every cached kernel of the core is cached in the keyed folder. Importing ``diffdrive_pid.core``
 or reading a scenario does not import numba.
+
+``njit`` here is numba's, made when a kernel is first used rather than when its module is
+imported: importing numba takes 0.4-0.6 s, which every executable's ``--help`` paid through
+the core's imports (issue 24). A module's ``@njit(...)`` gives a ``LazyKernel``; the first
+call of any (or ``jit_all()``) imports numba, points its cache here, makes every kernel
+registered so far with numba's ``njit`` and puts each dispatcher in place of its
+``LazyKernel`` in the globals of the package's loaded modules, so kernels compile against
+each other as numba dispatchers; modules imported afterwards get dispatchers at once.
+``prange`` is numba's ``prange`` in the same way. numba has no deferred decorator of its
+own, hence this.
 """
 
 from __future__ import annotations
@@ -31,6 +41,9 @@ import functools
 import hashlib
 import os
 from pathlib import Path
+import sys
+import threading
+from typing import Any, Callable
 
 CORE = Path(__file__).resolve().parent
 
@@ -59,3 +72,80 @@ def use_source_keyed_numba_cache() -> str | None:
     import numba
     numba.config.CACHE_DIR = str(folder)
     return str(folder)
+
+
+_PACKAGE = __name__.split('.')[0]
+_pending: list['LazyKernel'] = []
+_numba: Any = None
+_lock = threading.RLock()
+
+
+class LazyKernel:
+    """A kernel whose numba dispatcher is made at first use (module docstring)."""
+
+    def __init__(self, py_func: Callable, options: dict) -> None:
+        self.py_func = py_func
+        self.options = options
+        self._dispatcher: Any = None
+        functools.update_wrapper(self, py_func)
+
+    @property
+    def dispatcher(self) -> Any:
+        """Return numba's dispatcher of the kernel (making every pending one)."""
+        if self._dispatcher is None:
+            jit_all()
+        return self._dispatcher
+
+    def __call__(self, *args: Any, **kwargs: Any) -> Any:
+        """Call the kernel (its dispatcher)."""
+        return self.dispatcher(*args, **kwargs)
+
+    def __getattr__(self, name: str) -> Any:
+        """Return the dispatcher's attribute (``signatures``, ``stats``, ...)."""
+        if name.startswith('__') or name in ('py_func', 'options', '_dispatcher'):
+            raise AttributeError(name)
+        return getattr(self.dispatcher, name)
+
+
+class _LazyPrange:
+    """Stands for ``numba.prange`` until ``jit_all`` replaces it (a plain range before)."""
+
+    def __call__(self, *args: int) -> range:
+        return range(*args)
+
+
+prange = _LazyPrange()
+
+
+def njit(*args: Any, **options: Any) -> Any:
+    """Return numba's just-in-time decorator, bare or with options, made at first use."""
+    def wrap(function: Callable) -> Any:
+        if _numba is not None:
+            return _numba.njit(**options)(function)
+        kernel = LazyKernel(function, options)
+        _pending.append(kernel)
+        return kernel
+    if args and callable(args[0]) and not options:
+        return wrap(args[0])
+    return wrap
+
+
+def jit_all() -> None:
+    """Import numba, make every pending kernel and put the dispatchers in place."""
+    global _numba
+    with _lock:
+        import numba
+        use_source_keyed_numba_cache()
+        _numba = numba
+        for kernel in _pending:
+            kernel._dispatcher = numba.njit(**kernel.options)(kernel.py_func)
+        _pending.clear()
+        for name, module in list(sys.modules.items()):
+            if module is None or not (name == _PACKAGE or name.startswith(_PACKAGE + '.')):
+                continue
+            namespace = vars(module)
+            for key, value in list(namespace.items()):
+                if isinstance(value, LazyKernel):
+                    namespace[key] = value._dispatcher
+                elif isinstance(value, _LazyPrange):
+                    namespace[key] = numba.prange

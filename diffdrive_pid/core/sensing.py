@@ -25,11 +25,8 @@ plant (``core.plant``, through ``PoseSensor``) and the simulator node (``PoseSen
 
 from __future__ import annotations
 
-from diffdrive_pid.core.numba_cache import use_source_keyed_numba_cache
+from diffdrive_pid.core.numba_cache import njit
 from diffdrive_pid.core.scenario import Scenario
-from numba import njit
-
-use_source_keyed_numba_cache()  # before the first cached kernel below is made
 
 
 @njit(cache=True, error_model='numpy')

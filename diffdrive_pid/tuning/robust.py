@@ -28,10 +28,9 @@ with the shortfall, so an optimizer still sees a slope towards the feasible regi
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Callable, Sequence
+from typing import Callable, Sequence, TYPE_CHECKING
 
 from diffdrive_pid.core.episode import EpisodeRunner
-from diffdrive_pid.core.fast_episode import BLOCK, FastRunner
 from diffdrive_pid.core.gains import GAIN_BOUNDS
 from diffdrive_pid.core.scenario import Scenario
 from diffdrive_pid.core.scenario_set import Aggregate, parse_aggregate
@@ -39,6 +38,9 @@ from diffdrive_pid.tuning.margins import (closed_loop_pole_modulus, loop_margins
                                           STABILITY_TOLERANCE)
 from diffdrive_pid.tuning.search import lateral_search, problem_bounds, SearchSpace
 import numpy as np
+
+if TYPE_CHECKING:  # numba's import waits for the first use of the vectorised kernel
+    from diffdrive_pid.core.fast_episode import FastRunner
 
 CONSTRAINED_COST = 1.0e8  # above every diverged cost (< 2e6): violators rank last
 
@@ -151,6 +153,7 @@ class RobustProblem:
             return self.remote.cost_matrix(candidates)
         if self.fast_runner is not None:
             lanes = len(candidates) * len(self.problems)
+            from diffdrive_pid.core.fast_episode import BLOCK  # numba's import: on first use
             return self.fast_runner.run(candidates, parallel=lanes > BLOCK)['cost']
         return np.column_stack([problem.evaluate(candidates) for problem in self.problems])
 
@@ -186,6 +189,7 @@ class RobustProblem:
 
 def fast_runner(scenarios: Sequence[Scenario]) -> FastRunner | None:
     """Return a ``FastRunner`` over ``scenarios``, or ``None`` if they do not share its grid."""
+    from diffdrive_pid.core.fast_episode import FastRunner  # numba's import: on first use
     try:
         return FastRunner(list(scenarios))
     except ValueError:  # different dt, substeps or t_end: one plain kernel call each
