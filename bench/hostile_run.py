@@ -18,7 +18,8 @@ A hostile run: bad inputs against every executable, and the tally the issue asks
     python bench/hostile_run.py        (ROS_DOMAIN_ID 63 unless set; about 2 minutes)
 
 Each case must end in one line on stderr and exit 2; the tally counts clean exits, other
-one-line exits, tracebacks, hangs (90 s) and data lost (a previous run or recording changed).
+one-line exits, tracebacks, hangs (90 s), lines that repeat their prefix (``tuner: error:
+tuner: ...``) and data lost (a previous run or recording changed).
 """
 
 import json
@@ -152,12 +153,19 @@ def cases(f: dict) -> list:
     ]
 
 
+def repeats_prefix(name: str, line: str) -> bool:
+    """Tell whether an error line says its program or ``error:`` twice (``tuner: tuner:``)."""
+    head = f'diffdrive_pid {name}: error: '
+    rest = line[len(head):] if line.startswith(head) else ''
+    return rest.startswith((f'{name}: ', 'error: '))
+
+
 def main() -> int:
     """Run every case; print one line each and the tally."""
     files = inputs()
     before = {p.name: p.read_bytes() for p in (WORK / 'run').iterdir()}
     tally = dict.fromkeys(('clean exit 2', 'other one-line exit', 'traceback', 'hang',
-                           'multi-line'), 0)
+                           'multi-line', 'repeated prefix'), 0)
     for name, args in cases(files):
         if args[0] == 'tuner' and '--output' not in args:
             args = args[:1] + ['--output', str(WORK / f'tuner-{len(name)}')] + args[1:]
@@ -172,6 +180,7 @@ def main() -> int:
                  if line.strip() and not line.startswith(('[ERROR]', '[WARN]'))]
         kind = ('traceback' if 'Traceback' in result.stderr else
                 'multi-line' if len(lines) != 1 else
+                'repeated prefix' if repeats_prefix(args[0], lines[0]) else
                 'clean exit 2' if result.returncode == 2 else 'other one-line exit')
         tally[kind] += 1
         print(f'{kind:12s} rc={result.returncode:3d} {time.monotonic() - start:5.1f} s  '

@@ -62,6 +62,47 @@ def test_bad_input_is_one_line_and_exit_2(args, message):
     assert len(result.stderr.strip().splitlines()) == 1, result.stderr
 
 
+FIRST_LINES = {  # each prefix once: the node's own name only when it is not the program's
+    ('tuner', '--algo', 'abc', '--ros-args', '-p', 'seed:=abc'):
+        "diffdrive_pid tuner: error: seed must be an integer, got 'abc'",
+    ('controller', '--ros-args', '-p', 'velocity.kp:=-1.0'):
+        'diffdrive_pid controller: error: velocity.kp must be >= 0, got -1.0',
+    ('controller', '--ros-args', '-r', '__node:=left', '-p', 'velocity.kp:=-1.0'):
+        'diffdrive_pid controller: error: left: velocity.kp must be >= 0, got -1.0',
+    ('simulator', '--ros-args', '-p', 'sensing.delay_samples:=-1'):
+        'diffdrive_pid simulator: error: sensing.delay_samples must be an integer from 0 to '
+        '2147483648, got -1',
+    ('episode', '--paper-gains', 'ga', '--timeout', '-1'):
+        'diffdrive_pid episode: error: --timeout must be > 0, got -1.0',
+}
+
+
+def test_error_lines_name_the_program_and_error_once():
+    processes = {args: subprocess.Popen(
+        [sys.executable, '-m', 'diffdrive_pid', *args], env=os.environ.copy(),
+        stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, start_new_session=True)
+        for args in FIRST_LINES}
+    try:
+        for args, line in FIRST_LINES.items():
+            _, stderr = processes[args].communicate(timeout=60)
+            assert processes[args].returncode == 2, stderr
+            assert stderr.splitlines() == [line], args
+    finally:
+        stop(list(processes.values()), signal.SIGKILL)
+
+
+def test_a_repeated_prefix_is_printed_once(monkeypatch, capsys):
+    from diffdrive_pid.cli.common import print_error, print_warning
+    monkeypatch.setattr(sys, 'argv', ['diffdrive_pid tuner'])
+    print_error('error: tuner: error: the message: with colons')
+    print_warning('tuner: warning: careful')
+    print_error('controller: not this program')
+    assert capsys.readouterr().err.splitlines() == [
+        'diffdrive_pid tuner: error: the message: with colons',
+        'diffdrive_pid tuner: warning: careful',
+        'diffdrive_pid tuner: error: controller: not this program']
+
+
 @pytest.fixture(scope='module')
 def ros():
     rclpy.init()

@@ -34,14 +34,33 @@ def add_preset_option(parser: argparse.ArgumentParser, default: str | None = 'de
                         help=f'{what}: {" | ".join(presets())} (default: {shown})')
 
 
+def one_prefix(message: str, label: str) -> str:
+    """
+    Return ``message`` without the prefixes its line already has: ``<prog>: <label>: ``.
+
+    A node names itself in its messages (``controller: velocity.kp must be >= 0``, so that a
+    renamed one, or one of three in a process, is told apart); under the executable of the
+    same name that is the program's name again, as is a message that repeats ``error:``.
+    """
+    program = Path(sys.argv[0]).name
+    own = {program, program.split()[-1] if program.split() else program, label}
+    head, separator, rest = message.partition(': ')
+    while separator and head in own:
+        message = rest
+        head, separator, rest = message.partition(': ')
+    return message
+
+
 def print_error(message: str) -> None:
-    """Print ``<prog>: error: message`` on stderr."""
-    print(f'{Path(sys.argv[0]).name}: error: {message}', file=sys.stderr, flush=True)
+    """Print ``<prog>: error: message`` on stderr (each prefix once: ``one_prefix``)."""
+    print(f'{Path(sys.argv[0]).name}: error: {one_prefix(message, "error")}',
+          file=sys.stderr, flush=True)
 
 
 def print_warning(message: str) -> None:
-    """Print ``<prog>: warning: message`` on stderr."""
-    print(f'{Path(sys.argv[0]).name}: warning: {message}', file=sys.stderr, flush=True)
+    """Print ``<prog>: warning: message`` on stderr (each prefix once: ``one_prefix``)."""
+    print(f'{Path(sys.argv[0]).name}: warning: {one_prefix(message, "warning")}',
+          file=sys.stderr, flush=True)
 
 
 def fail(message: str) -> NoReturn:
