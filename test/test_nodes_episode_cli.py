@@ -21,9 +21,11 @@ import subprocess
 import sys
 import time
 
+from diffdrive_pid.cli.evaluate import format_margins_table
 from diffdrive_pid.core.episode import EpisodeRunner
 from diffdrive_pid.core.scenario import load_scenario
 from diffdrive_pid.ros import messages
+from diffdrive_pid.tuning.margins import loop_margins, margins_record
 from graph_helpers import assert_same_metrics, GAINS, start_node, stop
 import pytest
 import rclpy
@@ -158,14 +160,19 @@ def test_episode_on_processes_then_the_simulator_is_killed(controller_and_trajec
                      '--wait', '20')
         assert result.returncode == 0, result.stderr
         sine = load_scenario('default', None, 'sine')
-        assert_same_metrics(json.loads(result.stdout),
-                            EpisodeRunner(sine).run([GAINS['abc']]).record(0))
-        # ... and without one the graph's scenario (now sine) is used; the table as evaluate's.
+        record = json.loads(result.stdout)
+        assert_same_metrics(record, EpisodeRunner(sine).run([GAINS['abc']]).record(0))
+        # evaluate's margins, from the same function (JSON turns a tuple into a list)
+        assert record['margins'] == json.loads(json.dumps(
+            margins_record(loop_margins(sine, GAINS['abc']))))
+        # ... and without one the graph's scenario (now sine) is used; the tables as evaluate's.
         result = run('episode', *gains_args('tuned'))
         assert result.returncode == 0, result.stderr
         core = EpisodeRunner(sine).run([GAINS['tuned']]).record(0)
         assert result.stdout.startswith('sine, distance_error=along, 501 samples of 0.01 s')
         assert f'{core["mse"]:.4e}' in result.stdout
+        margins = format_margins_table(margins_record(loop_margins(sine, GAINS['tuned'])))
+        assert result.stdout.rstrip('\n').endswith(margins) and 'velocity' in margins
         # seven gains: the seventh is the controller's lateral_gain for that episode only
         seven = GAINS['modest'] + [3.0]
         result = run('episode', '--gains', *map(str, seven), '--json')

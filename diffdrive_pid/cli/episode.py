@@ -23,7 +23,8 @@
 Sets the controller's gains through its parameter service (a seventh, K_LAT, is its
 lateral_gain for this episode; with six it has the scenario's), resets the controller and then
 the simulator, and collects /tracking_error until the episode is complete or has diverged.
-The record (--json) carries the MSEs, cross_track_rms, cross_track_max and the outcome, and
+The record (--json) carries the MSEs, cross_track_rms, cross_track_max and the outcome, the
+margins of both linearised loops (as evaluate prints them, from the graph's scenario), and
 how late the episode ran: ``stale_torques`` (steps that held a stale torque; 0 in lockstep),
 ``max_late_s`` (real time's worst lag, ``null`` in lockstep) and ``degraded`` (stale torques,
 samples filled in, or no ``/simulator/episode_end``: not the episode lockstep would run).

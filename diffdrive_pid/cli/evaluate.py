@@ -180,15 +180,8 @@ def evaluate(argv: list[str] | None = None) -> int:
         gains = list(rule.gains)
     else:
         gains = gains_from_arguments(args)
-    from diffdrive_pid.tuning.margins import loop_margins, margins_record
     record = episode_runner(scenario, args.plant).run([gains]).record(0)
-    margins = margins_record(loop_margins(scenario, gains))
-    if args.json:
-        print(json.dumps(dict(record, margins=margins, **rule_fields(rule))))
-    else:
-        print_rule(rule)
-        print(episode_report(scenario, gains, record, args.plant))
-        print(format_margins_table(margins))
+    print_record(record, scenario, gains, args.json, args.plant, rule)
     return 0
 
 
@@ -307,14 +300,25 @@ def format_margins_table(margins: dict) -> str:
     return '\n'.join(lines)
 
 
-def print_record(record: dict, scenario, gains, as_json: bool, plant: str = 'model') -> None:
+def print_record(record: dict, scenario, gains, as_json: bool, plant: str = 'model',
+                 rule=None) -> None:
     """
-    Print an episode's metrics: one JSON object, or the table.
+    Print an episode's metrics and margins: one JSON object, or the tables.
 
-    Both carry ``cross_track_rms``, ``cross_track_max`` and ``outcome`` beside the MSEs (the
-    record's own keys); the table's gains line shows ``k_lat`` when there is one.
+    What ``evaluate`` and ``episode`` print. Both carry ``cross_track_rms``,
+    ``cross_track_max`` and ``outcome`` beside the MSEs (the record's own keys) and the margins
+    of both linearised loops of ``scenario`` with ``gains`` (``tuning.margins``; in JSON under
+    ``margins``); the table's gains line shows ``k_lat`` when there is one. ``rule``: the
+    rule's result (``tuning.rule``), printed first (JSON: under ``rule``).
     """
-    print(json.dumps(record) if as_json else episode_report(scenario, gains, record, plant))
+    from diffdrive_pid.tuning.margins import loop_margins, margins_record
+    margins = margins_record(loop_margins(scenario, gains))
+    if as_json:
+        print(json.dumps(dict(record, margins=margins, **rule_fields(rule))))
+        return
+    print_rule(rule)
+    print(episode_report(scenario, gains, record, plant))
+    print(format_margins_table(margins))
 
 
 def main() -> int:
