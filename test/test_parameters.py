@@ -17,6 +17,7 @@
 import math
 import time
 
+from diffdrive_pid.core.references import REFERENCES
 from diffdrive_pid.core.scenario import load_scenario
 from diffdrive_pid.ros.controller import GAIN_PARAMETERS
 from diffdrive_pid.ros.graph import InProcessGraph
@@ -80,6 +81,10 @@ def test_every_parameter_describes_itself(graph, name):
         by_name = {d.name: d for d in descriptors}
         assert by_name['sensing.seed'].integer_range[0].to_value == 2 ** 63 - 1
         assert 'lockstep' in by_name['mode'].additional_constraints
+    # every node that declares trajectory.shape lists the registered shapes, from the schema
+    shape = {d.name: d for d in descriptors}['trajectory.shape']
+    assert shape.additional_constraints == f'one of {", ".join(sorted(REFERENCES))}'
+    assert {'circle', 'sine', 'lemniscate', 'square', 'waypoints', 'path'} <= set(REFERENCES)
 
 
 def test_a_gain_keeps_its_type(graph):

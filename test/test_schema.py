@@ -82,9 +82,8 @@ def test_descriptors_come_from_the_schema():
         '>= 0', [(0.0, math.inf)], [])
     assert descriptor_fields('robot.I', 0.0)[0] == \
         'total yaw inertia [kg m^2]; 0 = Ic + mc d^2 + 2 mw L^2 + 2 Im'
-    assert descriptor_fields('trajectory.shape', 'circle') == (
-        'reference path (circle, sine, lemniscate, square, waypoints, path)', '', [],
-        [])  # registry
+    assert descriptor_fields('trajectory.shape', 'circle') == (  # a registry: its names
+        'reference path', 'one of circle, lemniscate, path, sine, square, waypoints', [], [])
     assert descriptor_fields('trajectory.t_end', 5.0)[0] == \
         'episode length [s] (> 0), a whole number of samples; 0 for a lemniscate, square, ' \
         'waypoints or path: the time its profile needs (one lap)'

@@ -37,8 +37,7 @@ REFERENCES: dict[str, Callable] = {}
 class TrajectoryParams:
     """The ``trajectory`` section of a scenario (its schema as in ``core.parameters``)."""
 
-    shape: str = setting('circle', 'reference path (circle, sine, lemniscate, square, '
-                         'waypoints, path)', choices=REFERENCES)
+    shape: str = setting('circle', 'reference path', choices=REFERENCES)
     t_end: float = setting(5.0, 'episode length', unit='s',
                            note=' (> 0), a whole number of samples; 0 for a lemniscate, '
                            'square, waypoints or path: the time its profile needs (one lap)',

@@ -24,7 +24,8 @@ lists them all, in the order of the YAML file, as ``Entry`` rows. From them come
 - the value checks of ``core.scenario`` (type, choices while a file is read, ``Setting.problem``
   for the ranges in ``validated``; the checks across keys are written there by hand);
 - the ROS parameter descriptors (``ros.node_support.parameter_descriptor``: ``Setting.text`` is
-  the description, a closed lower bound the range, fixed choices the constraints);
+  the description, a closed lower bound the range, the choices (a registry's names when the
+  descriptor is made) the constraints);
 - the parameter table of ``docs/node_graph.md`` (``parameter_table``, rewritten by
   ``python -m diffdrive_pid.cli.parameter_table``; a test compares the two).
 
@@ -52,10 +53,10 @@ class Setting:
     ``description`` and ``unit`` give the one-line ``text`` ``description [unit]note``;
     ``note`` is the rest of that line (what 0 or '' means, a bound the core checks across keys).
     The value must be ``>= low`` (``> low`` when ``low_open``), ``< below``, ``<= high``, and
-    one of ``choices``: a tuple of names, or a registry (a mapping, open to names registered later:
-    checked, but not fixed in a ROS descriptor). ``null``, if given, says what a ``null`` in a
-    file means (else ``null`` is refused). ``nodes`` is for a key outside any section
-    (``initial_state``).
+    one of ``choices``: a tuple of names, or a registry (a mapping, open to names registered
+    later: a ROS descriptor lists the names registered when it is made). ``null``, if given,
+    says what a ``null`` in a file means (else ``null`` is refused). ``nodes`` is for a key
+    outside any section (``initial_state``).
     """
 
     description: str
@@ -86,11 +87,6 @@ class Setting:
         if isinstance(self.choices, Mapping):
             return tuple(sorted(self.choices))
         return tuple(self.choices)
-
-    @property
-    def fixed_choices(self) -> tuple[str, ...]:
-        """Return the choices if they are a fixed tuple, ``()`` for a registry or none."""
-        return () if isinstance(self.choices, Mapping) else tuple(self.choices)
 
     def problem(self, value: Any) -> str | None:
         """Return what is wrong with a number's range (``must be > 0``), or ``None``."""

@@ -21,10 +21,11 @@ A node's scenario is a set of ROS parameters named after the scenario YAML (``ro
 ``antiwindup_strategy``, ``tracking_time_constant``, ``derivative_filter_time_constant``,
 ``lateral_gain``, ``delay_compensation``);
 ``robot.I = 0.0`` means "computed from the parts". Each has a descriptor of its own with its
-meaning, unit, fixed type and range, made from the scenario's schema (``core.schema``:
-``parameter_descriptor``, ``describe``). The command
-line (``--preset``, ``--config``, ``--trajectory``) gives their defaults, ``--ros-args -p``
-overrides them, and a change at run time is validated as a whole scenario by the core.
+meaning, unit, fixed type, range and choices (``trajectory.shape``: the shapes registered when
+the node starts), made from the scenario's schema (``core.schema``; ``parameter_descriptor``,
+``describe``). The command line (``--preset``, ``--config``, ``--trajectory``) gives their
+defaults, ``--ros-args -p`` overrides them, and a change at run time is validated as a whole
+scenario by the core.
 """
 
 from __future__ import annotations
@@ -150,8 +151,7 @@ def parameter_descriptor(name: str, value: Any) -> ParameterDescriptor:
     entry = SCENARIO_SCHEMA.get(name)
     if entry is None:
         return describe(name, value, 'scenario value (see config/presets/default.yaml)')
-    return describe(name, value, entry.setting.text, schema_limits(entry),
-                    entry.setting.fixed_choices)
+    return describe(name, value, entry.setting.text, schema_limits(entry), entry.setting.names)
 
 
 def scenario_with_parameters(base: Scenario, values: dict[str, Any]) -> Scenario:
