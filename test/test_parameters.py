@@ -15,6 +15,7 @@
 """Each node parameter has its own descriptor: name, description, fixed type, range, read-only."""
 
 import math
+import re
 import time
 
 from diffdrive_pid.core.references import REFERENCES
@@ -25,7 +26,7 @@ from diffdrive_pid.ros.tuner import TunerNode
 import pytest
 from rcl_interfaces.msg import ParameterType
 import rclpy
-from rclpy.parameter import Parameter
+from rclpy.parameter import Parameter, parameter_value_to_python
 from rclpy.parameter_client import AsyncParameterClient
 
 
@@ -111,13 +112,60 @@ def test_the_tuner_options_are_read_only():
         rclpy.shutdown(context=context)
 
 
-def test_the_controller_parameter_file_holds_the_node_defaults():
-    """``config/controller.yaml`` says it is the node's defaults: every non-gain key is one."""
-    from diffdrive_pid.core.scenario import config_dir, read_yaml
-    parameters = read_yaml(config_dir() / 'controller.yaml')['/**']['ros__parameters']
-    defaults = load_scenario().controller
-    others = {key: value for key, value in parameters.items()
-              if key not in ('velocity', 'azimuth')}
-    assert others, 'the file sets more than the gains'
-    for key, value in others.items():
-        assert getattr(defaults, key) == value, key
+def flat_parameters(tree: dict, prefix: str = '') -> dict:
+    """Return a parameter file's nested ``ros__parameters`` as ``{'velocity.kp': 50.0, ...}``."""
+    flat = {}
+    for key, value in tree.items():
+        if isinstance(value, dict):
+            flat.update(flat_parameters(value, f'{prefix}{key}.'))
+        else:
+            flat[f'{prefix}{key}'] = value
+    return flat
+
+
+def files_claiming_defaults() -> dict:
+    """Return ``{config file: node}`` of each ``config/*.yaml`` saying it is a node's defaults."""
+    from diffdrive_pid.core.scenario import config_dir
+    claims = {}
+    for path in sorted(config_dir().glob('*.yaml')):
+        first = path.read_text(encoding='utf-8').splitlines()[0]
+        match = re.match(r"# The (\w+) node's default parameters", first)
+        if match:
+            claims[path] = match.group(1)
+    return claims
+
+
+def test_a_parameter_file_that_claims_the_node_defaults_holds_them(graph):
+    """
+    Each such file (config/controller.yaml) equals what the node declares without it.
+
+    A new node, as its executable makes it with no options (the default preset's scenario),
+    asked through its parameter service.
+    """
+    from diffdrive_pid.core.scenario import read_yaml
+    from diffdrive_pid.ros.controller import ControllerNode
+    from diffdrive_pid.ros.simulator import SimulatorNode
+    from diffdrive_pid.ros.trajectory import TrajectoryNode
+    nodes = {'controller': ControllerNode, 'simulator': SimulatorNode,
+             'trajectory': TrajectoryNode}
+    claims = files_claiming_defaults()
+    assert [path.name for path in claims] == ['controller.yaml']
+    for path, name in claims.items():
+        expected = flat_parameters(read_yaml(path)['/**']['ros__parameters'])
+        assert {'velocity.kp', 'azimuth.kd', 'distance_error'} <= set(expected), path
+        node = nodes[name](load_scenario(), namespace='/bare')
+        graph.add_node(node)
+        try:
+            parameters = AsyncParameterClient(graph.client().node, f'/bare/{name}')
+            deadline = time.monotonic() + 10
+            while not parameters.services_are_ready():
+                assert time.monotonic() < deadline
+                graph.spin_once(0.05)
+            values = answer(graph, parameters.get_parameters(list(expected))).values
+        finally:
+            graph.executor.remove_node(node)
+            node.destroy_node()
+        declared = {key: parameter_value_to_python(value)
+                    for key, value in zip(expected, values)}
+        assert declared == expected, path
+        assert all(type(declared[key]) is type(value) for key, value in expected.items()), path
