@@ -73,6 +73,8 @@ def test_two_graphs_in_other_processes_under_namespaces(tmp_path):
     (['--graphs', '/a,/b'], '--graphs needs --backend graph'),
     (['--backend', 'graph', '--graphs', '2'], '--graphs 2: a count of graphs needs --graph '
                                               'inprocess'),
+    (['--graphs', '2'], '--graphs 2: a count of graphs needs --backend graph --graph inprocess'),
+    (['--graph', 'inprocess', '--graphs', '2'], '--graph inprocess needs --backend graph'),
 ])
 def test_bad_graph_lists_are_one_line_and_exit_2(tmp_path, argv, message):
     result = subprocess.run([sys.executable, '-m', 'diffdrive_pid', 'tuner', *ARGV,

@@ -401,6 +401,11 @@ def graph_list(options: dict[str, Any]) -> tuple[list[str], int]:
     ``/robot1,/robot2`` (default: the one graph under the root names).
     """
     text = options['graphs'].strip()
+    if text.isdigit() and options['graph'] != 'inprocess':
+        needed = '--graph inprocess' if options['backend'] == 'graph' else \
+            '--backend graph --graph inprocess'
+        raise UsageError(f'--graphs {text}: a count of graphs needs {needed} (running graphs '
+                         'are named by namespace, like /robot1,/robot2)')
     if text and options['backend'] != 'graph':
         raise UsageError('--graphs needs --backend graph (running graphs by namespace, or a '
                          'count with --graph inprocess)')
@@ -411,9 +416,6 @@ def graph_list(options: dict[str, Any]) -> tuple[list[str], int]:
             raise UsageError(f'--graphs with --graph inprocess must be a count from 1 to '
                              f'{MAX_GRAPHS}, got {quote(text)}')
         return [], int(text)
-    if text.isdigit():
-        raise UsageError(f'--graphs {text}: a count of graphs needs --graph inprocess (running '
-                         'graphs are named by namespace, like /robot1,/robot2)')
     namespaces = [name.strip() for name in text.split(',')] if text else []
     for name in namespaces:
         if not name.startswith('/') or not all(_ros_name(part) for part in name[1:].split('/')):
