@@ -16,6 +16,7 @@
 
 import json
 import os
+from pathlib import Path
 import subprocess
 import sys
 
@@ -25,6 +26,7 @@ from diffdrive_pid.core.gains import paper_gains
 from diffdrive_pid.core.scenario import load_scenario
 import pytest
 
+ROOT = Path(__file__).resolve().parents[1]
 STABLE = ['158.51', '30.15', '3.4', '51.19', '196.89', '0.65']
 
 
@@ -162,15 +164,18 @@ def test_the_real_process_prints_no_traceback():
 
 
 @pytest.mark.parametrize('executable', ['evaluate', 'episode', 'excite', 'identify',
-                                        'reproduce', 'tuner'])
+                                        'reproduce', 'tuner', 'simulator', 'controller',
+                                        'trajectory', 'mujoco_simulator'])
 def test_help_names_every_shipped_preset(capsys, executable):
     from diffdrive_pid.core.scenario import presets
     with pytest.raises(SystemExit) as exit_status:
         dispatch([executable, '--help'])
     assert exit_status.value.code == 0
     text = ' '.join(capsys.readouterr().out.split())  # argparse wraps the help
-    assert 'realistic' in presets()
-    assert ' | '.join(presets()) in text, text
+    shipped = sorted(path.stem for path in (ROOT / 'config' / 'presets').glob('*.yaml'))
+    assert {'default', 'paper_literal', 'realistic'} <= set(shipped)
+    assert presets() == shipped
+    assert ' | '.join(shipped) in text, text
 
 
 def test_unknown_executable_is_named(capsys):
