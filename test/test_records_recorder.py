@@ -268,6 +268,28 @@ def test_waiting_for_a_topic_nobody_publishes_names_it(tmp_path, ros_context):
         node.destroy_node()
 
 
+def test_two_recorders_on_one_graph_have_two_node_names(tmp_path, ros_context):
+    """Each is ``recorder_<pid>``: ``ros2 node list`` tells them apart."""
+    processes = [start_recorder(tmp_path / f'{index}.mcap') for index in range(2)]
+    probe = Node('node_list_probe', context=ros_context)
+    executor = SingleThreadedExecutor(context=ros_context)
+    executor.add_node(probe)
+    expected = {f'recorder_{process.pid}' for process in processes}
+    try:
+        spin_until(executor, lambda: expected <= {
+            name for name, _ in probe.get_node_names_and_namespaces()})
+        names = [name for name, namespace in probe.get_node_names_and_namespaces()
+                 if name.startswith('recorder')]
+        assert sorted(names) == sorted(expected)  # two names, no /recorder twice
+    finally:
+        for process in processes:
+            stop(process, signal.SIGINT)
+        executor.shutdown()
+        probe.destroy_node()
+    for process in processes:
+        assert process.returncode == 0, process.stderr.read()
+
+
 def test_recorder_bad_arguments_exit_2(tmp_path):
     cases = [['--topics', '/odom'],
              ['-o', str(tmp_path), '--topics', '/odom'],

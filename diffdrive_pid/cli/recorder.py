@@ -12,7 +12,12 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""``recorder -o FILE.mcap --topics ... | --all``: record until Ctrl-C (``ros.recorder``)."""
+"""
+``recorder -o FILE.mcap --topics ... | --all``: record until Ctrl-C (``ros.recorder``).
+
+The node is ``recorder_<pid>`` (``node_name``), so that two recorders on one graph are told
+apart in ``ros2 node list``; ``--ros-args -r __node:=NAME`` names it otherwise.
+"""
 
 from __future__ import annotations
 
@@ -66,13 +71,18 @@ def parse_args(argv: Sequence[str]) -> Any:
     return args
 
 
+def node_name() -> str:
+    """Return the recorder node's default name: ``recorder_<pid>``, unique on a machine."""
+    return f'recorder_{os.getpid()}'
+
+
 def record(args: Any, ros_args: list[str]) -> int:
     """Record until stopped; return the exit status."""
     with StopSignals(final=True) as stop:
         rclpy.init(args=['recorder'] + ros_args,
                    signal_handler_options=SignalHandlerOptions.NO)
         try:
-            node = Node('recorder')
+            node = Node(node_name())
             executor = make_executor(node)
             recorder = Recorder(node, args.output, args.topics, all_topics=args.all,
                                 depth=args.depth, chunk_size=args.chunk_size,
