@@ -158,13 +158,8 @@ def test_rosbags_and_rclpy_read_back_every_message(sample_file):
         assert_same(message, theirs_msg, topic)
         assert_same(message, mine.message, topic)
         assert mine.message == message
-        if topic == '/clock':
-            expected_publish = message.clock.sec * 10**9 + message.clock.nanosec
-        elif topic == '/wheel_torques':
-            expected_publish = int(message.layout.dim[1].label[len('t_ns:'):])
-        else:
-            expected_publish = message.header.stamp.sec * 10**9 + message.header.stamp.nanosec
-        assert mine.publish_time == expected_publish, topic
+        # written by the program: published when logged (rosbag2's fallback), not its stamp
+        assert mine.publish_time == log_time, topic
 
 
 def test_unstamped_messages_and_attachments(tmp_path):

@@ -150,6 +150,73 @@ def test_recorder_library_records_what_was_published(tmp_path, ros_context):
             assert_same(mine, their, f'{topic}[{index}]')
 
 
+@pytest.mark.parametrize('executor_kind', ['single', 'events'])
+def test_log_time_is_the_receipt_in_the_recorders_clock_publish_time_the_publishers(
+        tmp_path, ros_context, executor_kind):
+    """
+    rosbag2's meaning: log time = received (recorder's clock), publish time = published.
+
+    On the single-threaded executor both come from the message info (the publisher's source
+    timestamp, before the receipt); the events executor gives none: the publish time is the
+    log time. Neither is the message's sim time (its header stamp), and a recorder with
+    ``use_sim_time`` logs at its ``/clock``.
+    """
+    from rclpy.experimental import EventsExecutor
+    from rclpy.parameter import Parameter
+    source = Node('time_source', context=ros_context)
+    sink = Node('time_sink', context=ros_context)
+    simulated = Node('sim_time_sink', context=ros_context,
+                     parameter_overrides=[Parameter('use_sim_time', value=True)])
+    executor = (SingleThreadedExecutor if executor_kind == 'single' else EventsExecutor)(
+        context=ros_context)
+    for node in (source, sink, simulated):
+        executor.add_node(node)
+    odom = source.create_publisher(Odometry, '/timed_odom', 100)
+    clock = source.create_publisher(Clock, '/clock', 10)
+    recorders = [Recorder(node, tmp_path / f'{node.get_name()}.mcap', ['/timed_odom'])
+                 for node in (sink, simulated)]
+    sim_now = Clock()
+    sim_now.clock.sec = 4242
+    rng = np.random.default_rng(5)
+    try:
+        spin_until(executor, lambda: all(r.ready for r in recorders)
+                   and odom.get_subscription_count() == 2 and clock.get_subscription_count())
+        deadline = time.monotonic() + TIMEOUT
+        while simulated.get_clock().now().nanoseconds != 4242 * 10**9:
+            assert time.monotonic() < deadline, 'the sim-time recorder never saw /clock'
+            clock.publish(sim_now)
+            executor.spin_once(timeout_sec=0.05)
+        before = time.time_ns()
+        for k in range(20):
+            odom.publish(odometry(k, rng))  # header stamps k * 10 ms: sim time
+        spin_until(executor, lambda: all(r.message_count == 20 for r in recorders))
+        after = time.time_ns()
+        recorders[0].write('/tuner/progress', Float64MultiArray(data=[1.0]))
+    finally:
+        for recorder in recorders:
+            recorder.close()
+        executor.shutdown()
+        for node in (source, sink, simulated):
+            node.destroy_node()
+    items = list(McapReader(tmp_path / 'time_sink.mcap').messages())
+    received = [item for item in items if item.topic == '/timed_odom']
+    assert len(received) == 20
+    for item in received:
+        assert before <= item.log_time <= after  # the system clock at receipt, not the stamp
+        if executor_kind == 'single':
+            assert before <= item.publish_time <= item.log_time  # the publisher's clock
+        else:
+            assert item.publish_time == item.log_time
+    if executor_kind == 'single':
+        assert len({item.publish_time for item in received}) == 20
+    (own,) = [item for item in items if item.topic == '/tuner/progress']
+    assert after <= own.log_time == own.publish_time <= time.time_ns()
+    for item in McapReader(tmp_path / 'sim_time_sink.mcap').messages():
+        assert item.log_time == 4242 * 10**9  # the recorder's clock: /clock
+        assert before <= item.publish_time <= after or (
+            executor_kind == 'events' and item.publish_time == item.log_time)
+
+
 def start_recorder(out, *extra):
     return subprocess.Popen(
         [sys.executable, '-m', 'diffdrive_pid', 'recorder', '-o', str(out),

@@ -21,10 +21,18 @@ text, then every dependency after a line of 80 ``=`` and a ``MSG: pkg/Type`` lin
 message encoding ``cdr`` and metadata ``offered_qos_profiles`` (rosbag2's YAML) and
 ``topic_type_hash`` (``RIHS01_...``); zstd chunks, message indexes, statistics and summary.
 
-Times: a message's log time is when it was received (ns since the epoch); its publish time is
-its own sim time, read straight from the CDR bytes (``header.stamp``; ``clock`` of a
-``rosgraph_msgs/msg/Clock``; the ``t_ns:<ns>`` layout label of a ``std_msgs`` MultiArray, the
-node graph's convention), or the log time if it has none.
+Times, with rosbag2's meaning of each (Jazzy: ``recv_timestamp`` is written as the log time,
+``send_timestamp`` as the publish time; ``rosbag2_transport/recorder.cpp``, ros2/rosbag2#1531):
+a message's **log time** is when the recorder received it, in the recorder's clock (the
+middleware's receive time, ns since the epoch; the recorder node's clock, i.e. ``/clock``, when
+it runs with ``use_sim_time``); its **publish time** is when it was published, in the
+publisher's clock (the middleware's source timestamp, ns since the epoch), or the log time where
+that is not known: a message the program writes itself (:meth:`McapWriter.write` without times:
+both are the time it is written), or one taken without its message info
+(``ros.recorder.Recorder`` on rclpy's events executor). A message's sim time is in its own
+stamp (``header.stamp``; ``clock`` of a ``rosgraph_msgs/msg/Clock``; the ``t_ns:<ns>`` layout
+label of a ``std_msgs`` MultiArray, the node graph's convention: :func:`sim_time_ns` reads it
+from the CDR bytes), never in either time.
 
 Crash safety: the writer hands every finished chunk to the operating system at once (no user
 space buffer) and finishes a chunk at least every ``flush_period`` seconds, so a writer killed
@@ -428,7 +436,6 @@ class McapWriter:
         self._schemas: dict[str, int] = {}
         self._channels: dict[tuple[str, str], int] = {}
         self._topic_types: dict[str, str] = {}
-        self._stamped: dict[int, str | None] = {}
         self._sequence: dict[int, int] = {}
         self.flush_period = flush_period
         self._last_flush = time.monotonic()
@@ -475,13 +482,16 @@ class McapWriter:
                           'topic_type_hash': type_hash(type_name)})
             self._channels[key] = channel_id
             self._topic_types[topic] = type_name
-            self._stamped[channel_id] = stamp_kind(type_name)
             self._sequence[channel_id] = 0
             return channel_id
 
     def write(self, topic: str, message: Any, log_time_ns: int | None = None,
               publish_time_ns: int | None = None) -> None:
-        """Serialise and write one ROS message (its channel is registered on first use)."""
+        """
+        Serialise and write one ROS message (its channel is registered on first use).
+
+        ``log_time_ns`` defaults to now (the system clock), ``publish_time_ns`` to the log time.
+        """
         type_name = type_name_of(message)
         with self._lock:
             if (topic, type_name) not in self._channels:
@@ -493,7 +503,7 @@ class McapWriter:
     def write_serialized(self, topic: str, data: bytes, log_time_ns: int | None = None,
                          publish_time_ns: int | None = None,
                          type_name: str | None = None) -> None:
-        """Write one CDR-serialised message on a registered ``topic`` (or register it)."""
+        """Write one CDR-serialised message on ``topic`` (times as :meth:`write`)."""
         if log_time_ns is None:
             log_time_ns = time.time_ns()
         with self._lock:
@@ -508,9 +518,7 @@ class McapWriter:
             if channel_id is None:
                 channel_id = self.add_channel(topic, type_name)
             if publish_time_ns is None:
-                publish_time_ns = sim_time_ns(self._stamped[channel_id], data)
-                if publish_time_ns is None:
-                    publish_time_ns = log_time_ns
+                publish_time_ns = log_time_ns
             sequence = self._sequence[channel_id] = self._sequence[channel_id] + 1
             self._writer.add_message(channel_id=channel_id, log_time=int(log_time_ns),
                                      data=bytes(data), publish_time=int(publish_time_ns),

@@ -25,6 +25,14 @@ to the offers like rosbag2: reliable and transient-local only if every publisher
 Programs add their own messages with :meth:`Recorder.write` and the run's parameters with
 :meth:`Recorder.add_run_metadata`.
 
+Times as rosbag2 writes them (``ros.mcap_ros2``): the log time is the receive time in the
+recorder's clock (rmw's receive time; the node's clock under ``use_sim_time``), the publish time
+the publisher's source timestamp. Both come from the message info, which rclpy's Python
+executors give a callback and its events executor does not (a callback that takes it fails
+there): on the events executor the log time is the node's clock when the callback runs and
+the publish time the same. A message the program writes is logged at the node's clock, its
+publish time the same.
+
 Run metadata convention: an MCAP metadata record named ``diffdrive_pid.run`` (``RUN_METADATA``)
 whose values are strings: ``scenario`` is the JSON of ``Scenario.to_dict()`` (``replay`` takes
 ``dt``, ``t_end`` and the distance-error mode from it); the tuner adds ``algorithm``,
@@ -43,6 +51,7 @@ from diffdrive_pid.records.names import RUN_METADATA, RUN_TOPICS  # noqa: F401
 from diffdrive_pid.ros.mcap_ros2 import (DEFAULT_CHUNK_SIZE, DEFAULT_FLUSH_PERIOD, McapWriter,
                                          message_class, RecordError, type_name_of)
 from rclpy.clock import Clock, ClockType
+from rclpy.executors import Executor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
@@ -151,21 +160,41 @@ class Recorder:
         recorded = self.rename.get(topic, topic)
         self.writer.add_channel(recorded, type_name, offers)
 
-        def on_message(data: bytes) -> None:
-            if not self.writer.closed:
-                self.writer.write_serialized(recorded, data, time.time_ns(),
-                                             type_name=type_name)
+        clock = self.node.get_clock()
+
+        def write(data: bytes, info: Mapping[str, Any] | None) -> None:
+            if self.writer.closed:
+                return
+            received = info and info.get('received_timestamp')
+            if not received or getattr(clock, 'ros_time_is_active', False):
+                received = clock.now().nanoseconds
+            published = (info and info.get('source_timestamp')) or received
+            self.writer.write_serialized(recorded, data, received, published,
+                                         type_name=type_name)
+
+        if isinstance(self.node.executor, Executor):  # rclpy passes the message info
+            def on_message(data: bytes, info: Mapping[str, Any]) -> None:
+                write(data, info)
+        else:  # the events executor (C++) fails on a callback that takes it
+            def on_message(data: bytes) -> None:
+                write(data, None)
 
         self.subscriptions[topic] = self.node.create_subscription(
             cls, topic, on_message, request_qos(offers, self.depth), raw=True)
 
     def write(self, topic: str, message: Any, log_time_ns: int | None = None,
               qos: Sequence[QoSProfile] | None = None) -> None:
-        """Write a message the program produced itself (``qos``: what it publishes with)."""
+        """
+        Write a message the program produced itself (``qos``: what it publishes with).
+
+        Its log time (and publish time) is ``log_time_ns``, else the node's clock now.
+        """
         type_name = type_name_of(message)
         if self._own_types.get(topic) != type_name:
             self.writer.add_channel(topic, type_name, qos)
             self._own_types[topic] = type_name
+        if log_time_ns is None:
+            log_time_ns = self.node.get_clock().now().nanoseconds
         self.writer.write(topic, message, log_time_ns)
 
     def add_metadata(self, name: str, data: Mapping[str, Any]) -> None:
