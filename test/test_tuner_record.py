@@ -77,6 +77,7 @@ def test_recorded_run_holds_progress_parameters_and_the_best_episode(tmp_path, n
     assert json.loads(run['settings'])['cycles'] == iterations
     assert json.loads(run['gains']) == summary['best_gains']
     assert run['status'] == 'completed'
+    assert isinstance(json.loads(run['repeated']), dict)  # retried steps left out, if any
 
     assert set(RUN_TOPICS) == {'/clock', '/odom', '/reference', '/reference_path',
                                '/wheel_torques', '/tracking_error', '/simulator/ground_truth',
@@ -152,3 +153,63 @@ def test_progress_is_published_on_the_graph(tmp_path):
         iteration = int(message.data[0])
         assert_progress_matches(message, history[iteration])
         assert len(message.data) == len(PROGRESS_LABELS)
+
+
+def test_a_step_published_again_is_recorded_once(tmp_path):
+    """
+    A lockstep retry (the simulator publishing its step again) is in the run's file once.
+
+    The test node re-publishes each new step once, as the simulator's retry watchdog does
+    (``_publish_step``): ``/clock``, the ground truth and ``/odom`` again, and the trajectory
+    node's ``/reference`` for the copy of ``/clock``.
+    """
+    from diffdrive_pid.core.episode import EpisodeRunner
+    from diffdrive_pid.core.scenario import load_scenario
+    from diffdrive_pid.records.names import RUN_METADATA
+    from diffdrive_pid.ros import messages
+    from diffdrive_pid.ros.graph import InProcessGraph
+    from diffdrive_pid.ros.mcap_ros2 import sim_time_ns, stamp_kind
+    from diffdrive_pid.ros.run_recording import RunRecording
+    from graph_helpers import assert_same_metrics, GAINS
+    from nav_msgs.msg import Odometry
+    scenario = load_scenario()
+    path = tmp_path / 'run.mcap'
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    try:
+        with InProcessGraph(scenario, quiet=True, namespace='/retried',
+                            executor=SingleThreadedExecutor(context=context)) as graph:
+            node = rclpy.create_node('retry_probe', namespace='/retried', context=context)
+            retried = set()
+
+            def publish_again(message) -> None:
+                stamp = messages.ns_from_time(message.header.stamp)
+                if stamp not in retried:  # once per step, as a retry after retry_timeout
+                    retried.add(stamp)
+                    graph.simulator._publish_step()
+
+            node.create_subscription(Odometry, 'odom', publish_again, messages.STREAM_QOS)
+            graph.add_node(node)
+            recording = RunRecording(node, path, scenario, algorithm='test')
+            client = graph.client()
+            client.wait_for_graph()
+            record = recording.episode(client, graph.executor, GAINS['tuned'],
+                                       graph.namespace)
+            recording.close(GAINS['tuned'], 'completed')
+            client.close()
+    finally:
+        rclpy.shutdown(context=context)
+    assert len(retried) > 400  # nearly every step was published twice
+    assert_same_metrics(record, EpisodeRunner(scenario).run([GAINS['tuned']]).record(0))
+    reader = McapReader(path)
+    assert reader.complete
+    for topic in ('/odom', '/simulator/ground_truth', '/clock', '/reference', '/wheel_torques',
+                  '/tracking_error', '/joint_states'):
+        stamps = [sim_time_ns(stamp_kind(item.type_name), item.data)
+                  for item in reader.messages([topic])]
+        steps = 500 if topic == '/joint_states' else 501  # the applied torques: 500 steps
+        assert len(stamps) == len(set(stamps)) == steps, (topic, reader.message_counts)
+    repeated = json.loads(reader.metadata[RUN_METADATA]['repeated'])  # the copies left out
+    for topic in ('/odom', '/simulator/ground_truth', '/clock', '/reference'):
+        assert repeated[topic] == len(retried), (topic, repeated)
+    assert '/joint_states' not in repeated

@@ -49,7 +49,8 @@ from typing import Any, Mapping, Sequence
 from diffdrive_pid.core.errors import RunFailure
 from diffdrive_pid.records.names import RUN_METADATA, RUN_TOPICS  # noqa: F401
 from diffdrive_pid.ros.mcap_ros2 import (DEFAULT_CHUNK_SIZE, DEFAULT_FLUSH_PERIOD, McapWriter,
-                                         message_class, RecordError, type_name_of)
+                                         message_class, RecordError, sim_time_ns, stamp_kind,
+                                         type_name_of)
 from rclpy.clock import Clock, ClockType
 from rclpy.executors import Executor
 from rclpy.node import Node
@@ -87,7 +88,11 @@ class Recorder:
     ``discovery_period`` s on a steady-clock timer); messages arrive when the node's executor
     spins. ``rename`` maps a subscribed topic to the name it is written under (a namespaced
     graph recorded under the usual names). ``overwrite=False`` refuses an existing ``path``.
-    ``close()`` finalises the file.
+    ``once_per_stamp``: a message that repeats the last one written on its topic, byte for
+    byte with a sim stamp (a lockstep step published again after ``retry_timeout``: ``/clock``,
+    ``/odom``, ``/reference``, ``/wheel_torques`` ...), is not written again but counted in
+    ``repeated`` (per topic as written); off, every message received is written, as
+    ``ros2 bag record`` does. ``close()`` finalises the file.
     """
 
     def __init__(self, node: Node, path: str | os.PathLike,
@@ -95,8 +100,12 @@ class Recorder:
                  depth: int = DEFAULT_DEPTH, chunk_size: int = DEFAULT_CHUNK_SIZE,
                  flush_period: float | None = DEFAULT_FLUSH_PERIOD,
                  discovery_period: float = DISCOVERY_PERIOD,
-                 rename: Mapping[str, str] | None = None, overwrite: bool = True) -> None:
+                 rename: Mapping[str, str] | None = None, overwrite: bool = True,
+                 once_per_stamp: bool = False) -> None:
         self.node = node
+        self.once_per_stamp = once_per_stamp
+        self.repeated: dict[str, int] = {}
+        self._last: dict[str, bytes] = {}  # per topic written: the last stamped message
         self.rename = dict(rename or {})
         self.writer = McapWriter(path, chunk_size=chunk_size, flush_period=flush_period,
                                  overwrite=overwrite)
@@ -161,9 +170,10 @@ class Recorder:
         self.writer.add_channel(recorded, type_name, offers)
 
         clock = self.node.get_clock()
+        stamped = self.once_per_stamp and stamp_kind(type_name) is not None
 
         def write(data: bytes, info: Mapping[str, Any] | None) -> None:
-            if self.writer.closed:
+            if self.writer.closed or (stamped and self._repeats(recorded, type_name, data)):
                 return
             received = info and info.get('received_timestamp')
             if not received or getattr(clock, 'ros_time_is_active', False):
@@ -181,6 +191,15 @@ class Recorder:
 
         self.subscriptions[topic] = self.node.create_subscription(
             cls, topic, on_message, request_qos(offers, self.depth), raw=True)
+
+    def _repeats(self, topic: str, type_name: str, data: bytes) -> bool:
+        """Tell (and count) whether ``data`` repeats the last stamped message on ``topic``."""
+        if data == self._last.get(topic) and \
+                sim_time_ns(stamp_kind(type_name), data) is not None:
+            self.repeated[topic] = self.repeated.get(topic, 0) + 1
+            return True
+        self._last[topic] = bytes(data)
+        return False
 
     def write(self, topic: str, message: Any, log_time_ns: int | None = None,
               qos: Sequence[QoSProfile] | None = None) -> None:

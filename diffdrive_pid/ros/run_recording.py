@@ -22,6 +22,9 @@ with the best gains through the node graph: ``/clock``, ``/odom``, ``/reference`
 ``/reference_path``, ``/wheel_torques``, ``/tracking_error``, ``/simulator/ground_truth``,
 ``/joint_states``, the PID state topics ``/controller/pid/velocity`` and
 ``/controller/pid/azimuth`` and ``/simulator/episode_end`` (``records.names.RUN_TOPICS``).
+Each step once: a step the simulator published again after its ``retry_timeout`` (and the
+answers to it) is recorded once (``Recorder(once_per_stamp=True)``); the run metadata's
+``repeated`` counts, per topic, the copies left out (``{}``: none).
 """
 
 from __future__ import annotations
@@ -40,7 +43,7 @@ class RunRecording:
         self.node = node
         self.scenario = scenario
         self.metadata = metadata
-        self.recorder = Recorder(node, path)
+        self.recorder = Recorder(node, path, once_per_stamp=True)
         self.path = self.recorder.path
         self.recorder.add_run_metadata(scenario, gains=None, status='running', **metadata)
 
@@ -72,5 +75,6 @@ class RunRecording:
             return
         gains = None if best_gains is None else [float(g) for g in best_gains]
         self.recorder.add_run_metadata(self.scenario, gains=gains, status=status,
+                                       repeated=dict(sorted(self.recorder.repeated.items())),
                                        **self.metadata)
         self.recorder.close()
