@@ -46,7 +46,7 @@ def assert_same_metrics(graph_record: dict, core_record: dict) -> None:
     for key, value in core_record.items():
         if key in ('diverged', 't_diverged', 'outcome', 'traces'):
             continue
-        if value is None or isinstance(value, str):  # the outcome is a name
+        if value is None or isinstance(value, (str, dict)):  # a name; the margins (one function)
             assert graph_record[key] == value, key
         else:
             assert graph_record[key] == pytest.approx(value, rel=1e-9, abs=0.0), key
