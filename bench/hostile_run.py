@@ -150,6 +150,12 @@ def cases(f: dict) -> list:
         ('episode --timeout -1', ['episode', '--paper-gains', 'ga', '--timeout', '-1']),
         ('tuner graph, no graph, namespaced',
          ['tuner', '--algo', 'abc', '--backend', 'graph', '--ros-args', '-r', '__ns:=/nobody']),
+        ('episode --simulator-node not a name',
+         ['episode', '--paper-gains', 'ga', '--simulator-node', 'bad-name']),
+        ('episode --controller-node nobody runs', ['episode', '--paper-gains', 'ga',
+                                                   '--controller-node', 'nobody', '--wait', '2']),
+        ('tuner --controller-node on the model', ['tuner', '--algo', 'abc', '--controller-node',
+                                                  'left']),
     ]
 
 

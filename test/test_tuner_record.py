@@ -193,8 +193,7 @@ def test_a_step_published_again_is_recorded_once(tmp_path):
             recording = RunRecording(node, path, scenario, algorithm='test')
             client = graph.client()
             client.wait_for_graph()
-            record = recording.episode(client, graph.executor, GAINS['tuned'],
-                                       graph.namespace)
+            record = recording.episode(client, graph.executor, GAINS['tuned'])
             recording.close(GAINS['tuned'], 'completed')
             client.close()
     finally:

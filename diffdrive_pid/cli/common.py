@@ -51,6 +51,22 @@ def one_prefix(message: str, label: str) -> str:
     return message
 
 
+def add_node_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add ``--simulator-node``, ``--controller-node``, ``--trajectory-node``: renamed nodes."""
+    from diffdrive_pid.records.names import NODES
+    for role in NODES:
+        parser.add_argument(f'--{role}-node', default=role, metavar='NAME',
+                            help=f"the running {role} node's name, if renamed with -r "
+                                 f'__node:=NAME (relative to -r __ns:=, or absolute; default: '
+                                 f'{role})')
+
+
+def node_arguments(args: argparse.Namespace) -> dict[str, str]:
+    """Return the names ``add_node_arguments`` took, by role (``{'simulator': 'sim2', ...}``)."""
+    from diffdrive_pid.records.names import NODES
+    return {role: getattr(args, f'{role}_node') for role in NODES}
+
+
 def print_error(message: str) -> None:
     """Print ``<prog>: error: message`` on stderr (each prefix once: ``one_prefix``)."""
     print(f'{Path(sys.argv[0]).name}: error: {one_prefix(message, "error")}',

@@ -18,6 +18,7 @@
     episode --gains KP1 KI1 KD1 KP2 KI2 KD2 [K_LAT] | --paper-gains ga|abc | --gains-file FILE
             [--trajectory circle|sine] [--config FILE] [--preset NAME] [--json]
             [--timeout S] [--wait S] [--keep-gains]
+            [--simulator-node NAME] [--controller-node NAME] [--trajectory-node NAME]
             [--live [PORT] [--live-hold S] [--live-optional]] [--ros-args ...]
 
 Sets the controller's gains through its parameter service (a seventh, K_LAT, is its
@@ -30,7 +31,10 @@ how late the episode ran: ``stale_torques`` (steps that held a stale torque; 0 i
 samples filled in, or no ``/simulator/episode_end``: not the episode lockstep would run).
 Without --preset, --config and --trajectory it uses the scenario the running simulator has;
 with any of them it pushes that scenario to the three nodes first. Afterwards the controller
-gets the gains it had back (--keep-gains leaves the episode's gains on it). --live [PORT]
+gets the gains it had back (--keep-gains leaves the episode's gains on it). Nodes started
+renamed (``-r __node:=sim2``) are named with --simulator-node, --controller-node and
+--trajectory-node (relative to the namespace of ``-r __ns:=``, or absolute); their private
+services and topics (``sim2/reset``, ``sim2/ground_truth``) go with them. --live [PORT]
 shows the episode's path against the reference and its wheel torques in Foxglove as the
 samples come (ws://127.0.0.1:PORT, 8765 by default), the whole episode once it is scored.
 
@@ -43,8 +47,9 @@ from __future__ import annotations
 import argparse
 import sys
 
-from diffdrive_pid.cli.common import (add_preset_option, ArgumentParser, EXIT_INTERRUPTED, fail,
-                                      print_error, print_warning, ros_args_split, run_main)
+from diffdrive_pid.cli.common import (add_node_arguments, add_preset_option, ArgumentParser,
+                                      EXIT_INTERRUPTED, fail, node_arguments, print_error,
+                                      print_warning, ros_args_split, run_main)
 from diffdrive_pid.cli.evaluate import add_gains_arguments, gains_from_arguments, print_record
 from diffdrive_pid.cli.live import add_live_arguments, episode_view, finish_live, start_live
 from diffdrive_pid.core.scenario import load_scenario
@@ -71,6 +76,7 @@ def build_parser() -> ArgumentParser:
     parser.add_argument('--keep-gains', action='store_true',
                         help="leave the episode's gains on the controller (default: put back "
                              'the gains it had)')
+    add_node_arguments(parser)
     add_live_arguments(parser, "the episode's path and wheel torques")
     return parser
 
@@ -90,6 +96,8 @@ def episode(argv: list[str]) -> int:
     import rclpy  # noqa: F401 (before the signals are taken, as the graph client below)
     from diffdrive_pid.experiments.live import episode_server
     from diffdrive_pid.ros.graph import EpisodeClient  # noqa: F401
+    from diffdrive_pid.ros.messages import node_names
+    args.nodes = node_names(node_arguments(args))  # a bad name: exit 2 before any work
     # From here to the exit a signal only sets a flag (start-up included): no traceback
     with StopSignals(final=True) as stop:
         live = start_live(args, episode_server)  # a port it cannot serve: exit 2 at once
@@ -115,10 +123,11 @@ def run_episode(args: argparse.Namespace, ros: list[str], scenario, gains, stop:
     rclpy.init(args=['episode'] + namespace_clock_remap(ros),
                signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node('episode')
-    show = episode_view(live, node)
+    show = episode_view(live, node, args.nodes)
     client, record = None, None
     try:
-        client = EpisodeClient(node, scenario, timeout=args.timeout, stop=stop)
+        client = EpisodeClient(node, scenario, timeout=args.timeout, stop=stop,
+                               nodes=args.nodes)
         try:
             scenario = client.wait_for_graph(args.wait)
             if show is not None:
@@ -162,7 +171,7 @@ def restore(client) -> None:
     try:
         client.restore_gains()
     except GraphError as error:
-        print_warning(f'could not give /controller its gains back: {error}')
+        print_warning(f'could not give {client.controller_name} its gains back: {error}')
 
 
 def main() -> int:

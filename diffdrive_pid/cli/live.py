@@ -111,7 +111,7 @@ class EpisodeView:
     ``finish`` takes the samples still in flight and publishes the whole episode.
     """
 
-    def __init__(self, server: Any, node) -> None:
+    def __init__(self, server: Any, node, nodes: dict | None = None) -> None:
         from diffdrive_pid.experiments.live import (EPISODE_PATH_TOPIC, EPISODE_TRACE_TOPIC,
                                                     publish_episode)
         from diffdrive_pid.ros.live_feed import EpisodeFeed
@@ -119,7 +119,7 @@ class EpisodeView:
         self.server = server
         self.publish = publish_episode
         self.feed = EpisodeFeed(node, lambda traces: publish_episode(
-            server, self.topics, traces, None, status='running'))
+            server, self.topics, traces, None, status='running'), nodes=nodes)
 
     def ready(self, executor, timeout: float) -> None:
         """Spin until the three topics have publishers (at most ``timeout`` s)."""
@@ -135,6 +135,10 @@ class EpisodeView:
                      **extra)
 
 
-def episode_view(server: Any, node) -> EpisodeView | None:
-    """Return the ``EpisodeView`` of ``node`` on ``server``, or ``None`` without a server."""
-    return None if server is None else EpisodeView(server, node)
+def episode_view(server: Any, node, nodes: dict | None = None) -> EpisodeView | None:
+    """
+    Return the ``EpisodeView`` of ``node`` on ``server``, or ``None`` without a server.
+
+    ``nodes``: the graph's node names by role, where renamed (``EpisodeClient``).
+    """
+    return None if server is None else EpisodeView(server, node, nodes)

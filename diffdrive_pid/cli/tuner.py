@@ -20,7 +20,8 @@
           [--scenarios SET.yaml [--aggregate mean|worst|cvar:ALPHA]]
           [--min-phase-margin DEG] [--min-delay-margin S]
           [--seed N] [--backend model|graph [--graph inprocess | --set-best]]
-          [--graphs NS,...|K] [--plant model|mujoco]
+          [--graphs NS,...|K] [--simulator-node NAME] [--controller-node NAME]
+          [--trajectory-node NAME] [--plant model|mujoco]
           [--cluster none|ray [--ray-address auto|HOST:PORT]] [--iterations N]
           [--population N] [--evaluations N] [--warm-start K K K K K K [K_LAT] | rule]
           [--tune-lateral | --no-tune-lateral]
@@ -57,7 +58,9 @@ reference, wheel torques) as they improve; ``--live-hold S`` keeps it up S s aft
 a port it cannot serve is exit 2 unless ``--live-optional``. It changes no result.
 
 On a running graph (``--backend graph`` without ``--graph inprocess``) the controller gets
-the gains it had back at the end, or the best ones with ``--set-best``.
+the gains it had back at the end, or the best ones with ``--set-best``. Its nodes, if started
+renamed (``-r __node:=sim2``), are named with ``--simulator-node``, ``--controller-node`` and
+``--trajectory-node`` (relative to the graph's namespace, or absolute with one graph).
 
 Every option is also a ROS parameter of the ``tuner`` node (``--ros-args -p seed:=3``).
 Writes ``gains.yaml`` (a controller parameter file, ``lateral_gain`` included),
@@ -85,8 +88,8 @@ from pathlib import Path
 import sys
 from typing import Any
 
-from diffdrive_pid.cli.common import (add_preset_option, ArgumentParser, fail, print_error,
-                                      ros_args_split, run_main)
+from diffdrive_pid.cli.common import (add_node_arguments, add_preset_option, ArgumentParser,
+                                      fail, print_error, ros_args_split, run_main)
 from diffdrive_pid.cli.live import add_live_arguments, finish_live, start_live, tuning_view
 from diffdrive_pid.cli.tuner_output import (ProgressPrinter, report, report_checks,
                                             required_margins, result_has_gains, robust_results,
@@ -139,6 +142,7 @@ def build_parser() -> ArgumentParser:
     parser.add_argument('--graphs', default='', metavar='NS1,NS2,...|K',
                         help='with --backend graph: score each batch on these running graphs '
                              '(namespaces) at once; with --graph inprocess: start K graphs')
+    add_node_arguments(parser)
     parser.add_argument('--plant', default='model', metavar='model|mujoco',
                         help="the robot the episodes run on: the core's model (default) or MuJoCo")
     add_cluster_arguments(parser, "run each batch's episodes")
@@ -202,7 +206,8 @@ def parameter_defaults(args: argparse.Namespace) -> dict[str, Any]:
     return {'algo': args.algo, 'trajectory': args.trajectory, 'config': args.config,
             'preset': args.preset, 'algo_config': args.algo_config, 'seed': args.seed,
             'backend': args.backend, 'graph': args.graph, 'graphs': args.graphs,
-            'plant': args.plant,
+            'simulator_node': args.simulator_node, 'controller_node': args.controller_node,
+            'trajectory_node': args.trajectory_node, 'plant': args.plant,
             'cluster': args.cluster, 'ray_address': args.ray_address,
             'iterations': args.iterations,
             'population': args.population, 'evaluations': args.evaluations,
@@ -249,6 +254,7 @@ def check_options(options: dict[str, Any]) -> None:
     if options['graph'] and options['backend'] != 'graph':
         raise UsageError('--graph inprocess needs --backend graph')
     graph_list(options)
+    running_nodes(options)
     check_plant(options['plant'])
     if options['plant'] != 'model' and options['backend'] == 'graph' and not options['graph']:
         raise UsageError('--plant with --backend graph needs --graph inprocess (a running '
@@ -344,7 +350,8 @@ def build_backend(options: dict[str, Any], scenario, space: SearchSpace, node,
         graph = GraphProblem(node, scenario, lower, upper, stop=stop,
                              inprocess=options['graph'] == 'inprocess', plant=options['plant'],
                              namespaces=namespaces, count=count,
-                             abort_cross_track=options.get('abort_cross_track'))
+                             abort_cross_track=options.get('abort_cross_track'),
+                             nodes=running_nodes(options))
         problem = graph if single else robust_problem(
             options, scenario, space, scenario_set, constraints, graph.views(
                 scenario_set.training if scenario_set is not None else [scenario]))
@@ -423,6 +430,27 @@ def graph_list(options: dict[str, Any]) -> tuple[list[str], int]:
     if len(set(namespaces)) != len(namespaces):
         raise UsageError('--graphs names a namespace twice')
     return namespaces, 1
+
+
+def running_nodes(options: dict[str, Any]) -> dict[str, str]:
+    """
+    Return the running graph's node names by role (``--simulator-node`` ...), checked.
+
+    Only a running graph's (``--backend graph`` without ``--graph inprocess``); an absolute
+    name only with one graph (``--graphs`` names several namespaces).
+    """
+    from diffdrive_pid.records.names import NODES
+    from diffdrive_pid.ros.messages import node_names
+    nodes = node_names({role: options[f'{role}_node'] for role in NODES})
+    renamed = [role for role, name in nodes.items() if name != role]
+    if renamed and (options['backend'] != 'graph' or options['graph'] == 'inprocess'):
+        raise UsageError(f'--{renamed[0]}-node names a node of a running graph: it needs '
+                         '--backend graph without --graph inprocess')
+    absolute = [role for role in renamed if nodes[role].startswith('/')]
+    if absolute and len(graph_list(options)[0]) > 1:
+        raise UsageError(f'--{absolute[0]}-node {nodes[absolute[0]]}: with --graphs, node '
+                         "names are relative to each graph's namespace")
+    return nodes
 
 
 def _ros_name(token: str) -> bool:
@@ -668,8 +696,8 @@ def final_metrics(backend: Backend, result, recording, scenario,
         if recording is not None and result.status != 'interrupted':
             own = backend.episode_client()
             if own is not None:
-                client, executor, namespace = own
-                recording.episode(client, executor, result.best_x, namespace)
+                client, executor = own
+                recording.episode(client, executor, result.best_x)
             else:
                 from diffdrive_pid.ros.graph import InProcessGraph
                 from diffdrive_pid.ros.graph_problem import INPROCESS_NAMESPACE
@@ -678,7 +706,7 @@ def final_metrics(backend: Backend, result, recording, scenario,
                     graph.add_node(recording.node)
                     client = graph.client()
                     client.wait_for_graph()
-                    recording.episode(client, graph.executor, result.best_x, graph.namespace)
+                    recording.episode(client, graph.executor, result.best_x)
                     client.close()
         return metrics
     except Exception as error:  # a graph fault after the search still writes the results

@@ -22,6 +22,9 @@ root namespace (:func:`recorded_name`), whatever namespace the graph ran in.
 
 from __future__ import annotations
 
+# The graph's three nodes, each also its default name (a node renamed with ``-r __node:=``
+# takes its private services and topics, ``<node>/reset``, along).
+NODES = ('simulator', 'controller', 'trajectory')
 # The table: what -> the name a node publishes or subscribes it under.
 TOPICS = {
     'clock': '/clock',
@@ -53,9 +56,9 @@ def recorded_name(name: str) -> str:
 # Every topic as a recording holds it, e.g. RECORDED['odom'] == '/odom'.
 RECORDED = {key: recorded_name(name) for key, name in TOPICS.items()}
 # What a run records of the node graph.
-RUN_TOPICS = tuple(RECORDED[key] for key in (
-    'clock', 'odom', 'reference', 'reference_path', 'wheel_torques', 'tracking_error',
-    'ground_truth', 'joint_states', 'pid_velocity', 'pid_azimuth', 'episode_end'))
+RUN_KEYS = ('clock', 'odom', 'reference', 'reference_path', 'wheel_torques', 'tracking_error',
+            'ground_truth', 'joint_states', 'pid_velocity', 'pid_azimuth', 'episode_end')
+RUN_TOPICS = tuple(RECORDED[key] for key in RUN_KEYS)
 # The MCAP metadata record of a run's parameters (see ``ros.recorder``).
 RUN_METADATA = 'diffdrive_pid.run'
 

@@ -36,13 +36,14 @@ from __future__ import annotations
 
 import math
 import time
-from typing import Callable, Sequence
+from typing import Callable, Mapping, Sequence
 
 from diffdrive_pid.core.control import ALL_GAIN_NAMES, GAIN_NAMES
 from diffdrive_pid.core.errors import RunFailure
 from diffdrive_pid.core.gains import gain_error
 from diffdrive_pid.core.scenario import quote, Scenario
 from diffdrive_pid.records.episode_samples import EpisodeSamples, late_note
+from diffdrive_pid.records.names import NODES
 from diffdrive_pid.ros import messages
 from diffdrive_pid.ros.controller import (ControllerNode, GAIN_PARAMETERS,
                                           LATERAL_GAIN_PARAMETER)
@@ -57,9 +58,8 @@ from rclpy.parameter_client import AsyncParameterClient
 from rclpy.task import Future
 from std_srvs.srv import Trigger
 
-NODE_SECTIONS = {'simulator': SIMULATOR_SECTIONS, 'controller': CONTROLLER_SECTIONS,
-                 'trajectory': TRAJECTORY_SECTIONS}
-NODE_NAMES = tuple(NODE_SECTIONS)
+NODE_SECTIONS = dict(zip(NODES, (SIMULATOR_SECTIONS, CONTROLLER_SECTIONS, TRAJECTORY_SECTIONS)))
+NODE_NAMES = NODES  # the three roles, each also its node's default name
 # Where a graph has exactly one endpoint: (publisher | server, name, the node that owns it).
 # A second simulator (or controller, trajectory node) on the domain would mix two episodes.
 SINGLE_ENDPOINTS = (
@@ -124,12 +124,19 @@ class EpisodeClient:
     it is requested. ``abort_cross_track`` (m, ``None``: off): an episode whose cross-track
     error passes it is ended at that sample: ``/controller/stop`` holds zero effort until the
     next episode, and its record's outcome is ``aborted`` (``EpisodeSamples.aborted``).
+    ``nodes`` names the three nodes by role where they are renamed (``{'simulator': 'sim2'}``,
+    relative to ``node``'s namespace or absolute: ``messages.node_names``); their private
+    services and topics (``/simulator/reset``, ``/simulator/ground_truth``, ...) move with
+    them (``messages.under_node``).
     """
 
     def __init__(self, node, scenario: Scenario | None = None, executor=None,
                  timeout: float = 60.0, stall_timeout: float = 5.0, stop=None,
-                 abort_cross_track: float | None = None) -> None:
+                 abort_cross_track: float | None = None,
+                 nodes: Mapping[str, str] | None = None) -> None:
         self.node = node
+        self.nodes = messages.node_names(nodes)
+        under = self.under
         self.abort_cross_track = abort_cross_track
         self.stop = stop
         self.scenario = scenario
@@ -144,15 +151,17 @@ class EpisodeClient:
                                      self._on_error, messages.STREAM_QOS),
             node.create_subscription(messages.Odometry, messages.ODOM_TOPIC, self._on_odom,
                                      messages.STREAM_QOS),
-            node.create_subscription(messages.String, messages.EPISODE_END_TOPIC, self._on_end,
-                                     messages.CONTROL_QOS),
+            node.create_subscription(messages.String, under(messages.EPISODE_END_TOPIC),
+                                     self._on_end, messages.CONTROL_QOS),
             *messages.subscribe_episode_samples(node, self._on_truth, self._on_reference,
-                                                self._on_joint_states)]
-        self._resets = {'simulator': node.create_client(Trigger, messages.SIMULATOR_RESET),
-                        'controller': node.create_client(Trigger, messages.CONTROLLER_RESET)}
-        self._stop_client = node.create_client(Trigger, messages.CONTROLLER_STOP)
+                                                self._on_joint_states, self.nodes)]
+        self._resets = {
+            'simulator': node.create_client(Trigger, under(messages.SIMULATOR_RESET)),
+            'controller': node.create_client(Trigger, under(messages.CONTROLLER_RESET))}
+        self._stop_client = node.create_client(Trigger, under(messages.CONTROLLER_STOP))
         before = set(node.clients)
-        self._parameters = {name: AsyncParameterClient(node, name) for name in NODE_NAMES}
+        self._parameters = {role: AsyncParameterClient(node, name)
+                            for role, name in self.nodes.items()}
         self._parameter_service_clients = [c for c in node.clients if c not in before]
         self._collection: EpisodeSamples | None = None
         self._ends: dict[int, dict] = {}
@@ -245,9 +254,20 @@ class EpisodeClient:
             raise GraphError(f'{what}: {future.exception()}')
         return future.result()
 
-    def _full(self, name: str) -> str:
-        """Return the full name of graph node ``name`` in the client's namespace."""
-        return f'{self.node.get_namespace().rstrip("/")}/{name}'
+    def under(self, name: str) -> str:
+        """Return the topic or service ``name`` as this graph's nodes have it (renamed)."""
+        return messages.under_node(name, self.nodes)
+
+    @property
+    def controller_name(self) -> str:
+        """Return the controller's full name (``/controller``, ``/robot1/left``)."""
+        return self._full('controller')
+
+    def _full(self, role: str) -> str:
+        """Return the full name of the graph's node of ``role`` (in the client's namespace)."""
+        name = self.nodes[role]
+        return name if name.startswith('/') else \
+            f'{self.node.get_namespace().rstrip("/")}/{name}'
 
     def _presence(self) -> str:
         names = {f'{namespace.rstrip("/")}/{name}'
@@ -298,6 +318,7 @@ class EpisodeClient:
         """Return ``(kind, resolved name, count)`` for each of ``SINGLE_ENDPOINTS``."""
         node, counts = self.node, []
         for kind, name, _ in SINGLE_ENDPOINTS:
+            name = self.under(name)
             if kind == 'publisher':
                 resolved = node.resolve_topic_name(name)
                 counts.append((kind, resolved, node.count_publishers(resolved)))
@@ -329,15 +350,15 @@ class EpisodeClient:
         topic, service = self.node.resolve_topic_name, self.node.resolve_service_name
         subscriptions = self._subscriptions
         needs = [
-            ('simulator', f'service {service(messages.SIMULATOR_RESET)}',
+            ('simulator', f'service {service(self.under(messages.SIMULATOR_RESET))}',
              self._resets['simulator'].service_is_ready),
             ('simulator', f'topic {topic(messages.ODOM_TOPIC)}',
              lambda: subscriptions[1].get_publisher_count() > 0),
-            ('controller', f'service {service(messages.CONTROLLER_RESET)}',
+            ('controller', f'service {service(self.under(messages.CONTROLLER_RESET))}',
              self._resets['controller'].service_is_ready),
             ('controller', f'topic {topic(messages.ERROR_TOPIC)}',
              lambda: subscriptions[0].get_publisher_count() > 0),
-            ('simulator', f'topic {topic(messages.GROUND_TRUTH_TOPIC)}',
+            ('simulator', f'topic {topic(self.under(messages.GROUND_TRUTH_TOPIC))}',
              lambda: subscriptions[3].get_publisher_count() > 0),
             ('simulator', f'topic {topic(messages.JOINT_STATES_TOPIC)}',
              lambda: subscriptions[5].get_publisher_count() > 0),
@@ -352,7 +373,12 @@ class EpisodeClient:
             node_word = 'node' if len(nodes) == 1 else 'nodes'
             start = nodes[0] if len(nodes) == 1 else '<node>'
             namespace = self.node.get_namespace().rstrip('/')
-            where = f' --ros-args -r __ns:={namespace}' if namespace else ''
+            remaps = [f'-r __ns:={namespace}'] if namespace else []
+            if len(nodes) == 1 and self._full(start) != f'{namespace}/{start}':  # renamed
+                namespace, _, base = self._full(start).rpartition('/')
+                remaps = ([f'-r __ns:={namespace}'] if namespace else []) + \
+                    [f'-r __node:={base}']
+            where = f' --ros-args {" ".join(remaps)}' if remaps else ''
             raise GraphError(f'no {", ".join(map(self._full, nodes))} {node_word} found within '
                              f'{timeout:g} s (missing {", ".join(what for _, what in missing)});'
                              f' start {"it" if len(nodes) == 1 else "them"} with `ros2 run '

@@ -28,7 +28,7 @@ from __future__ import annotations
 import itertools
 import os
 import sys
-from typing import Any, Sequence
+from typing import Any, Mapping, Sequence
 
 from diffdrive_pid.core.errors import UsageError
 from diffdrive_pid.core.gains import GAIN_BOUNDS
@@ -64,7 +64,8 @@ class GraphProblem:
     ``count`` K starts K graphs here; a batch is then scored in waves of one candidate per
     graph, the episodes of a wave running at once. Each episode depends only on its gains and
     scenario, so the costs are those of one graph. ``abort_cross_track`` (m): episodes are
-    ended where their cross-track error passes it (``EpisodeClient``; safe tuning).
+    ended where their cross-track error passes it (``EpisodeClient``; safe tuning). ``nodes``:
+    the running graphs' node names by role where renamed (``EpisodeClient``).
     """
 
     def __init__(self, node, scenario: Scenario, lower: float | np.ndarray = GAIN_BOUNDS[0],
@@ -72,7 +73,8 @@ class GraphProblem:
                  stop: Any = None, inprocess: bool = False, episode_timeout: float = 60.0,
                  stall_timeout: float = 5.0, plant: str = 'model',
                  namespaces: Sequence[str] = (), count: int = 1,
-                 abort_cross_track: float | None = None) -> None:
+                 abort_cross_track: float | None = None,
+                 nodes: Mapping[str, str] | None = None) -> None:
         self.scenario = scenario
         self.lower, self.upper = problem_bounds(lower, upper)  # 6, or 7 with k_lat
         self.n_var = self.lower.size
@@ -94,6 +96,7 @@ class GraphProblem:
         else:
             self.executor = make_executor()
             self.executor.add_node(node)
+            options['nodes'] = nodes  # renamed nodes of the running graphs
             if not namespaces:
                 self.clients.append(EpisodeClient(node, scenario, executor=self.executor,
                                                   **options))
@@ -220,7 +223,7 @@ class GraphProblem:
             for client in self.clients:
                 if client.original_gains is None:
                     continue
-                where = client.node.get_namespace().rstrip('/') + '/controller'
+                where = client.controller_name
                 try:
                     gains = client.restore_gains(self.final_gains)
                     what = 'the best' if self.final_gains is not None else 'its own'
@@ -284,8 +287,7 @@ class GraphBackend(Backend):
         """Return the graph's own client (one scenario; a set records on a graph of its own)."""
         if self.problem is not self.graph:
             return None
-        graph = self.graph.graph
-        return self.graph.client, self.graph.executor, graph.namespace if graph else ''
+        return self.graph.client, self.graph.executor
 
     def put_back(self, gains) -> None:
         """Leave ``gains`` on the running graphs' controllers when the backend closes."""

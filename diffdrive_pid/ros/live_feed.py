@@ -27,7 +27,7 @@ starts a new episode there (the topics arrive in any order). The callback is wha
 from __future__ import annotations
 
 import time
-from typing import Callable
+from typing import Callable, Mapping
 
 from diffdrive_pid.records.decode import MessageError, read_pose, read_wheel_efforts
 from diffdrive_pid.ros import messages
@@ -43,7 +43,7 @@ class EpisodeFeed:
     """The samples of the episode under way, for ``on_update(traces)`` every ``period`` s."""
 
     def __init__(self, node, on_update: Callable[[dict], None],
-                 period: float = FEED_PERIOD) -> None:
+                 period: float = FEED_PERIOD, nodes: Mapping[str, str] | None = None) -> None:
         self.node = node
         self.on_update = on_update
         self.truth: dict[int, tuple[float, float]] = {}
@@ -52,7 +52,7 @@ class EpisodeFeed:
         self._changed = False
         self.received = 0  # messages taken, of the three kinds
         self._subscriptions = messages.subscribe_episode_samples(
-            node, self._on_truth, self._on_reference, self._on_joint_states)
+            node, self._on_truth, self._on_reference, self._on_joint_states, nodes)
         self._timer = node.create_timer(period, self._tick)
 
     def _take(self, samples: dict, stamp: int, values: tuple[float, float]) -> None:

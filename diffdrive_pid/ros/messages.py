@@ -35,20 +35,24 @@ from __future__ import annotations
 
 import json
 import math
-from typing import Sequence
+from typing import Mapping, Sequence
 
 from builtin_interfaces.msg import Time
 from diffdrive_pid.core.control import ERROR_LABELS  # noqa: F401 (the /tracking_error layout)
+from diffdrive_pid.core.errors import UsageError
 from diffdrive_pid.core.scenario import quote
 from diffdrive_pid.records.decode import (MessageError, read_pose,  # noqa: F401
                                           read_wheel_efforts)
-from diffdrive_pid.records.names import (PID_STATE_NAMES, SERVICES, STAMP_PREFIX,  # noqa: F401
-                                         TOPICS, TORQUE_LABELS, WHEEL_JOINTS)
+from diffdrive_pid.records.names import (NODES, PID_STATE_NAMES, SERVICES,  # noqa: F401
+                                         STAMP_PREFIX, TOPICS, TORQUE_LABELS, WHEEL_JOINTS)
 from diffdrive_pid.records.stamps import (quaternion_to_yaw, stamp_ns,  # noqa: F401
                                           step_index, yaw_to_quaternion)
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry, Path
+from rclpy.exceptions import NameValidationException
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.validate_namespace import validate_namespace
+from rclpy.validate_node_name import validate_node_name
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension, String
@@ -71,6 +75,11 @@ PID_AZIMUTH_TOPIC = TOPICS['pid_azimuth']
 SIMULATOR_RESET = SERVICES['simulator_reset']
 CONTROLLER_RESET = SERVICES['controller_reset']
 CONTROLLER_STOP = SERVICES['controller_stop']
+
+# A node's private names (``~/reset``, ``~/ground_truth``, ...): a renamed node has them under
+# its own name (``under_node``); the other names do not move with it.
+PRIVATE_NAMES = (EPISODE_END_TOPIC, GROUND_TRUTH_TOPIC, SIMULATOR_RESET, CONTROLLER_RESET,
+                 CONTROLLER_STOP)
 
 ODOM_FRAME = 'odom'
 BASE_FRAME = 'base_link'
@@ -106,15 +115,57 @@ def clock_message(stamp: int) -> Clock:
     return Clock(clock=time_from_ns(stamp))
 
 
-def subscribe_episode_samples(node, on_truth, on_reference, on_joint_states) -> list:
+def under_node(name: str, nodes: Mapping[str, str] | None = None) -> str:
+    """
+    Return ``name`` as it is on a graph whose nodes are named ``nodes`` (role -> node name).
+
+    A private name moves with its node (``PRIVATE_NAMES``): ``simulator/reset`` is
+    ``sim2/reset`` when ``nodes['simulator']`` is ``sim2``, ``/robot1/sim2/reset`` when it is
+    ``/robot1/sim2``; any other name is returned as it is.
+    """
+    if not nodes or name not in PRIVATE_NAMES:
+        return name
+    role, _, rest = name.partition('/')
+    return f'{nodes.get(role, role)}/{rest}'
+
+
+def node_names(nodes: Mapping[str, str] | None = None) -> dict[str, str]:
+    """
+    Return the three nodes' names by role: the defaults (``simulator``, ...) with ``nodes`` over.
+
+    A name is relative to the client's namespace (``sim2``) or absolute (``/robot1/sim2``), as
+    ``-r __node:=`` and ``-r __ns:=`` make it; one that is not a ROS node name (rclpy's rules)
+    is a ``UsageError`` naming its option (``--simulator-node``).
+    """
+    names = {role: role for role in NODES}
+    for role, name in (nodes or {}).items():
+        if role not in names:
+            raise ValueError(f'no graph node {role!r} (known: {", ".join(NODES)})')
+        text = str(name)
+        namespace, _, base = text.rpartition('/')
+        try:
+            validate_node_name(base)
+            if namespace:
+                validate_namespace(namespace if namespace.startswith('/') else f'/{namespace}')
+        except NameValidationException as error:
+            problem = str(error).splitlines()[0].split(': ', 1)[-1].rstrip(':')
+            raise UsageError(f'--{role}-node {quote(text)} is not a ROS node name '
+                             f'({problem})') from None
+        names[role] = text
+    return names
+
+
+def subscribe_episode_samples(node, on_truth, on_reference, on_joint_states,
+                              nodes: Mapping[str, str] | None = None) -> list:
     """
     Subscribe ``node`` to an episode's scored samples; return the three subscriptions.
 
-    ``/simulator/ground_truth`` (the true pose), ``/reference`` and ``/joint_states`` (the
-    applied torques), each with ``STREAM_QOS``: what the episode client scores and the live
-    view draws.
+    ``/simulator/ground_truth`` (the true pose; under the simulator's name in ``nodes``),
+    ``/reference`` and ``/joint_states`` (the applied torques), each with ``STREAM_QOS``: what
+    the episode client scores and the live view draws.
     """
-    return [node.create_subscription(Odometry, GROUND_TRUTH_TOPIC, on_truth, STREAM_QOS),
+    return [node.create_subscription(Odometry, under_node(GROUND_TRUTH_TOPIC, nodes), on_truth,
+                                     STREAM_QOS),
             node.create_subscription(PoseStamped, REFERENCE_TOPIC, on_reference, STREAM_QOS),
             node.create_subscription(JointState, JOINT_STATES_TOPIC, on_joint_states,
                                      STREAM_QOS)]

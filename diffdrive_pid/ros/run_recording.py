@@ -32,8 +32,9 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any, Sequence
 
+from diffdrive_pid.records.names import RECORDED, RUN_KEYS
 from diffdrive_pid.ros import messages
-from diffdrive_pid.ros.recorder import drain, Recorder, RUN_TOPICS, wait_for_topics
+from diffdrive_pid.ros.recorder import drain, Recorder, wait_for_topics
 
 
 class RunRecording:
@@ -52,14 +53,18 @@ class RunRecording:
         self.recorder.write(messages.PROGRESS_TOPIC, message)
         self.recorder.flush()
 
-    def episode(self, client, executor, gains: Sequence[float], namespace: str = '') -> dict:
+    def episode(self, client, executor, gains: Sequence[float]) -> dict:
         """
         Record the graph's topics while ``client`` runs one episode; return its record.
 
-        A graph under ``namespace`` is written under the usual names (``/odom``, ...).
+        The topics are found as ``client``'s node resolves them (its namespace, its remaps,
+        the graph's renamed nodes: ``client.under``) and written under the usual names
+        (``/odom``, ``/simulator/ground_truth``, ...).
         """
-        self.recorder.topics = [f'{namespace}{topic}' for topic in RUN_TOPICS]
-        self.recorder.rename = {f'{namespace}{topic}': topic for topic in RUN_TOPICS}
+        resolve = client.node.resolve_topic_name
+        names = {resolve(client.under(messages.TOPICS[key])): RECORDED[key] for key in RUN_KEYS}
+        self.recorder.topics = list(names)
+        self.recorder.rename = names
         wait_for_topics(executor, self.recorder)
         record = client.run(list(gains))
         drain(executor, self.recorder)

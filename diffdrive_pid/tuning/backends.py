@@ -44,7 +44,7 @@ class Backend:
                 'graph_samples_per_second': None, 'graph_notes': None}
 
     def episode_client(self):
-        """Return ``(client, executor, namespace)`` of a graph to record on, or None."""
+        """Return ``(client, executor)`` of a graph to record on, or None."""
         return None
 
     def put_back(self, gains: Sequence[float]) -> None:
