@@ -36,6 +36,12 @@ def cluster():
     cluster.close()
 
 
+@pytest.fixture(scope='module')
+def ray_address(cluster) -> str:
+    """Return the address of the module's local Ray instance, for executables to join."""
+    return cluster.ray.get_runtime_context().gcs_address
+
+
 FAULT_ENV = 'DIFFDRIVE_PID_TEST_RAY_FAULT'  # read by fault_injection/sitecustomize.py
 
 
@@ -86,14 +92,17 @@ def test_mujoco_batches_and_records_are_the_local_ones(cluster):
     np.testing.assert_array_equal(batch.cost, local[:, 1])
 
 
-def test_tuner_on_ray_finds_the_gains_of_the_tuner_without_it(tmp_path):
+def test_tuner_on_ray_finds_the_gains_of_the_tuner_without_it(tmp_path, ray_address):
     argv = ['--algo', 'abc', '--iterations', '5']
     _, alone = tune(tmp_path, 'alone', *argv)
-    result, on_ray = tune(tmp_path, 'ray', *argv, '--cluster', 'ray')
+    # it joins the module's Ray instance (--ray-address); the tests below start their own
+    result, on_ray = tune(tmp_path, 'ray', *argv, '--cluster', 'ray', '--ray-address',
+                          ray_address)
     assert result.returncode == 0, result.stderr
     assert on_ray['best_gains'] == alone['best_gains']
     assert on_ray['best_cost'] == alone['best_cost']
     assert on_ray['cluster']['kind'] == 'ray' and on_ray['cluster']['tasks'] > 0
+    assert on_ray['cluster']['address'] == ray_address
     assert alone['cluster'] is None
 
 
@@ -129,6 +138,7 @@ def test_a_task_that_keeps_dying_stops_the_run_with_one_line_and_its_outputs(tmp
     (['--cluster', 'ray', '--ray-address', '127.0.0.1:1'], 'no Ray cluster answers there'),
 ])
 def test_bad_cluster_options_are_one_line_and_exit_2(tmp_path, argv, message):
+    # a process each: the module's Ray instance would answer for an in-process tuner
     result, summary = tune(tmp_path, 'out', '--algo', 'abc', *argv)
     assert result.returncode == 2
     lines = result.stderr.strip().splitlines()
@@ -136,18 +146,25 @@ def test_bad_cluster_options_are_one_line_and_exit_2(tmp_path, argv, message):
     assert summary is None
 
 
-def test_evaluate_a_set_on_ray_prints_the_local_records():
+def test_evaluate_a_set_on_ray_prints_the_local_records(ray_address):
     gains = ['5.506', '2.259', '0.698', '1.852', '5.854', '0.154']
     command = [sys.executable, '-m', 'diffdrive_pid', 'evaluate', '--gains', *gains,
                '--scenarios', 'two_paths', '--json']
     local = subprocess.run(command, capture_output=True, text=True, timeout=300)
-    on_ray = subprocess.run(command + ['--cluster', 'ray'], capture_output=True, text=True,
-                            timeout=300)
+    on_ray = subprocess.run(command + ['--cluster', 'ray', '--ray-address', ray_address],
+                            capture_output=True, text=True, timeout=300)
     assert on_ray.returncode == 0, on_ray.stderr
     assert json.loads(on_ray.stdout) == json.loads(local.stdout)
 
 
-def test_sigint_during_a_ray_run_keeps_the_best_result_and_exits_130(tmp_path):
+@pytest.mark.parametrize('signum, group', [(signal.SIGINT, True), (signal.SIGTERM, False),
+                                           (signal.SIGTERM, True)],
+                         ids=['SIGINT-group', 'SIGTERM-process', 'SIGTERM-group'])
+def test_a_signal_during_a_ray_run_keeps_the_best_result_and_exits_128_plus_n(tmp_path, signum,
+                                                                              group):
+    # ray.init sets SIGTERM's handler to sys.exit(15): the tuner puts its own back. To the
+    # group, SIGTERM also ends Ray's local processes (they block SIGINT only): the stopped
+    # run's last records are then scored in the tuner, not on the dying cluster.
     output = tmp_path / 'stopped'
     process = subprocess.Popen([sys.executable, '-m', 'diffdrive_pid', 'tuner', '--algo', 'abc',
                                 '--cluster', 'ray', '--output', str(output)],
@@ -157,14 +174,15 @@ def test_sigint_during_a_ray_run_keeps_the_best_result_and_exits_130(tmp_path):
         for line in process.stdout:  # the first progress line: tasks are running
             if line.startswith('iteration'):
                 break
-        os.killpg(process.pid, signal.SIGINT)
+        (os.killpg if group else os.kill)(process.pid, signum)
         _, stderr = process.communicate(timeout=60)
     finally:
         if process.poll() is None:
             os.killpg(process.pid, signal.SIGKILL)
             process.wait()
-    assert process.returncode == 130, stderr
-    assert 'Traceback' not in stderr
+    assert process.returncode == 128 + signum, stderr
+    assert 'Traceback' not in stderr and 'SIGTERM received' not in stderr
     summary = json.loads((output / 'summary.json').read_text())
     assert summary['status'] == 'interrupted' and summary['evaluations'] > 0
+    assert summary['message'] == f'stopped by {signal.Signals(signum).name}'
     assert (output / 'gains.yaml').exists()

@@ -30,6 +30,7 @@ from diffdrive_pid.ros.mcap_ros2 import McapReader, McapWriter
 from diffdrive_pid.ros.recorder import drain, Recorder, RUN_METADATA, run_metadata, RUN_TOPICS
 from diffdrive_pid.ros.replay import player_qos
 from diffdrive_pid.ros.tuner import PROGRESS_LABELS
+from in_process import run_cli
 from mcap.reader import make_reader
 from nav_msgs.msg import Odometry, Path as PathMsg
 import numpy as np
@@ -102,13 +103,13 @@ def graph_run(tmp_path_factory):
     with InProcessGraph(scenario) as graph:
         node = rclpy.create_node('graph_recorder')
         graph.add_node(node)
+        client = graph.client()  # its /episode/outcome publisher is one of RUN_TOPICS
         recorder = Recorder(node, out, RUN_TOPICS)
         recorder.add_run_metadata(scenario, algorithm='abc', seed=1, gains=STABLE)
         end = time.monotonic() + 20
         while not recorder.ready:
             assert time.monotonic() < end
             graph.spin_once(0.01)
-        client = graph.client()
         records = [client.run(OTHER), client.run(STABLE)]
         for iteration, best in enumerate([1e6, 3e-5, 8.7e-8]):
             progress = Float64MultiArray(data=[iteration, 40.0 * (iteration + 1), best, 0.1]
@@ -138,13 +139,14 @@ def record_graph_episode(scenario, gains, path):
     with InProcessGraph(scenario, quiet=True) as graph:
         node = rclpy.create_node('graph_recorder')
         graph.add_node(node)
+        client = graph.client()  # its /episode/outcome publisher is one of RUN_TOPICS
         recorder = Recorder(node, path, RUN_TOPICS)
         recorder.add_run_metadata(scenario, gains=list(gains))
         end = time.monotonic() + 20
         while not recorder.ready:
             assert time.monotonic() < end
             graph.spin_once(0.01)
-        record = graph.client().run(gains)
+        record = client.run(gains)
         drain(graph.executor, recorder)
         recorder.close()
     return record
@@ -339,12 +341,12 @@ def test_bad_files_exit_2_with_one_line(tmp_path):
     cases = {text: 'not an MCAP file', no_reference: 'no messages on /reference',
              corrupt: 'corrupt', tmp_path / 'missing.mcap': 'no such file'}
     for path, expected in cases.items():
-        result = replay(path, '--json')
+        result = run_cli('replay', path, '--json')
         assert result.returncode == 2, (path, result.stderr)
         assert result.stdout == ''
         lines = result.stderr.strip().splitlines()
         assert len(lines) == 1 and expected in lines[0] and str(path) in lines[0], lines
-    result = replay(text, '--rate', '0', '--republish')
+    result = run_cli('replay', text, '--rate', '0', '--republish')
     assert result.returncode == 2 and len(result.stderr.strip().splitlines()) == 1
 
 

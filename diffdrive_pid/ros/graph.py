@@ -28,7 +28,10 @@ service, resets the controller and then the simulator, collects the true pose
 (``/tracking_error``) and the applied torques (``/joint_states``) until the episode is
 complete or has diverged, and returns the ``evaluate --json`` object: the samples are placed
 by stamp and scored by ``records.episode_samples.EpisodeSamples``, the assembler ``replay``
-uses too (``core.metrics.metrics_from_traces``). Everything runs on
+uses too (``core.metrics.metrics_from_traces``). Each scored episode's outcome and metrics
+are published on ``/episode/outcome`` (``ros.messages.outcome_message``, a
+``diagnostic_msgs/DiagnosticArray`` stamped with the episode's end), so that a recording of
+the graph holds them. Everything runs on
 one executor driven by ``spin_once`` loops: pass the caller's executor to share one thread.
 """
 
@@ -44,6 +47,7 @@ from diffdrive_pid.core.gains import gain_error
 from diffdrive_pid.core.scenario import quote, Scenario
 from diffdrive_pid.records.episode_samples import EpisodeSamples, late_note
 from diffdrive_pid.records.names import NODES
+from diffdrive_pid.records.stamps import stamp_ns
 from diffdrive_pid.ros import messages
 from diffdrive_pid.ros.controller import (ControllerNode, GAIN_PARAMETERS,
                                           LATERAL_GAIN_PARAMETER)
@@ -159,6 +163,8 @@ class EpisodeClient:
             'simulator': node.create_client(Trigger, under(messages.SIMULATOR_RESET)),
             'controller': node.create_client(Trigger, under(messages.CONTROLLER_RESET))}
         self._stop_client = node.create_client(Trigger, under(messages.CONTROLLER_STOP))
+        self._outcome_publisher = node.create_publisher(
+            messages.DiagnosticArray, messages.OUTCOME_TOPIC, messages.CONTROL_QOS)
         before = set(node.clients)
         self._parameters = {role: AsyncParameterClient(node, name)
                             for role, name in self.nodes.items()}
@@ -362,6 +368,8 @@ class EpisodeClient:
              lambda: subscriptions[3].get_publisher_count() > 0),
             ('simulator', f'topic {topic(messages.JOINT_STATES_TOPIC)}',
              lambda: subscriptions[5].get_publisher_count() > 0),
+            ('simulator', f'topic {topic(self.under(messages.EPISODE_END_TOPIC))}',
+             lambda: subscriptions[2].get_publisher_count() > 0),
             ('trajectory', f'topic {topic(messages.REFERENCE_TOPIC)}',
              lambda: subscriptions[4].get_publisher_count() > 0),
         ] + [(name, f'parameter services of {self._full(name)}', client.services_are_ready)
@@ -555,9 +563,10 @@ class EpisodeClient:
         # a second simulator or controller that joined during the episode may have mixed in
         self._refuse_duplicates(f'episode {collection.number} not scored')
         if collection.aborted_at is not None:
-            record, self.last_traces = collection.aborted()
+            record, self.last_traces = collection.aborted()  # not scored: no outcome message
         else:
             record, self.last_traces = collection.record(end)
+            self._publish_outcome(record, end, collection)
         notes = list(collection.notes.values())
         if end is not None and end.get('cause'):
             notes.append(f'the simulator ended it: {end["cause"]}')
@@ -569,6 +578,15 @@ class EpisodeClient:
         if traces:
             record['traces'] = self.last_traces
         return record
+
+    def _publish_outcome(self, record: dict, end: dict | None,
+                         collection: EpisodeSamples) -> None:
+        """Publish a scored episode's record on ``/episode/outcome``, stamped with its end."""
+        # the simulator's end, else the last sample scored (the end did not come in END_WAIT)
+        stamp = end['t_ns'] if end is not None else stamp_ns(len(self.last_traces['t']) - 1,
+                                                             collection.dt)
+        self._outcome_publisher.publish(messages.outcome_message(record, stamp,
+                                                                 collection.number))
 
     def _collect(self, collection: EpisodeSamples, started: float) -> dict | None:
         """Spin until the metrics can be computed; returns the episode end (or ``None``)."""
@@ -629,6 +647,9 @@ class EpisodeClient:
             self.node.destroy_subscription(subscription)
         for client in list(self._resets.values()) + [self._stop_client]:
             self.node.destroy_client(client)
+        if self._outcome_publisher is not None:
+            self.node.destroy_publisher(self._outcome_publisher)
+            self._outcome_publisher = None
         for client in self._parameter_service_clients:
             self.node.destroy_client(client)
         self._parameter_service_clients = []

@@ -21,10 +21,11 @@ settings, seed, backend, and at the end the best gains) and, after the search, o
 with the best gains through the node graph: ``/clock``, ``/odom``, ``/reference``,
 ``/reference_path``, ``/wheel_torques``, ``/tracking_error``, ``/simulator/ground_truth``,
 ``/joint_states``, the PID state topics ``/controller/pid/velocity`` and
-``/controller/pid/azimuth`` and ``/simulator/episode_end`` (``records.names.RUN_TOPICS``).
-Each step once: a step the simulator published again after its ``retry_timeout`` (and the
-answers to it) is recorded once (``Recorder(once_per_stamp=True)``); the run metadata's
-``repeated`` counts, per topic, the copies left out (``{}``: none).
+``/controller/pid/azimuth``, ``/simulator/episode_end`` and the episode client's
+``/episode/outcome`` (``records.names.RUN_TOPICS``). Each step once: a step the simulator
+published again after its ``retry_timeout`` (and the answers to it) is recorded once
+(``Recorder(once_per_stamp=True)``); the run metadata's ``repeated`` counts, per topic, the
+copies left out (``{}``: none).
 """
 
 from __future__ import annotations
