@@ -19,10 +19,12 @@ For the tables of bad input that an executable refuses before it starts any work
 was a whole interpreter (1-1.5 s of CPU, mostly imports) for one line on stderr. Here the
 executable's ``main`` runs as ``executables.run`` calls it, with ``sys.argv``, stdout and
 stderr its own; ``SystemExit`` gives the status and an exception that escapes is a
-traceback on stderr and status 1, as the interpreter would make them. The signal handlers,
-``sys.argv`` and the environment are put back afterwards, and the call fails if it left
-rclpy initialised or shut down (or finds Ray up in the process, which an executable would
-join). Each executable still has real-process tests of its own.
+traceback on stderr and status 1, as the interpreter would make them. The signal handlers
+(every stop signal's, and ``tuning.stop``'s record of the ones a final ``StopSignals`` left
+ignored: another process's exit, not this one's), ``sys.argv`` and the environment are put
+back afterwards, and the call fails if it left rclpy initialised or shut down (or finds Ray up
+in the process, which an executable would join). Each executable still has real-process tests
+of its own.
 """
 
 from __future__ import annotations
@@ -38,7 +40,8 @@ import traceback
 
 from diffdrive_pid.executables import EXECUTABLES
 
-SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP, signal.SIGQUIT, signal.SIGUSR1,
+           signal.SIGUSR2)  # tuning.stop.STOP_SIGNALS
 
 
 def rclpy_ok() -> bool | None:
@@ -47,11 +50,18 @@ def rclpy_ok() -> bool | None:
     return None if rclpy is None else bool(rclpy.ok())
 
 
+def ignored_here() -> set[int]:
+    """Return ``tuning.stop._IGNORED_HERE``, what a final ``StopSignals`` left ignored."""
+    stop = sys.modules.get('diffdrive_pid.tuning.stop')  # not loaded: nothing left ignored
+    return stop._IGNORED_HERE if stop is not None else set()
+
+
 def run_cli(name: str, *args: str) -> subprocess.CompletedProcess:
     """Run executable ``name`` with ``args`` in this process; its status, stdout, stderr."""
     module, function = EXECUTABLES[name].split(':')
     main = getattr(importlib.import_module(module), function)
     saved = sys.argv, {s: signal.getsignal(s) for s in SIGNALS}, dict(os.environ)
+    ignored = set(ignored_here())
     ray = sys.modules.get('ray')
     assert ray is None or not ray.is_initialized(), f'{name}: Ray is up in this process'
     ros_before = rclpy_ok()
@@ -76,6 +86,8 @@ def run_cli(name: str, *args: str) -> subprocess.CompletedProcess:
             signal.signal(number, handler)
         os.environ.clear()
         os.environ.update(saved[2])
+        ignored_here().clear()
+        ignored_here().update(ignored)
     ros_after = rclpy_ok()
     assert ros_after == ros_before or (ros_before is None and not ros_after), \
         f'{name} left rclpy {"initialised" if ros_after else "shut down"}'

@@ -22,6 +22,7 @@ import sys
 import time
 
 from diffdrive_pid.ros.mcap_ros2 import McapReader
+from diffdrive_pid.tuning import stop as tuning_stop
 from diffdrive_pid.tuning.stop import keep_handlers, STOP_SIGNALS, StopSignals
 import pytest
 import rclpy
@@ -147,9 +148,13 @@ def test_a_signal_ignored_at_the_start_stays_ignored(tmp_path):
 @pytest.fixture
 def handlers_kept():
     saved = {number: signal.getsignal(number) for number in STOP_SIGNALS}
+    ignored = set(tuning_stop._IGNORED_HERE)  # a final exit's record, as the handlers: put back
+    tuning_stop._IGNORED_HERE.clear()  # as in a fresh process (a run_cli may have filled it)
     yield
     for number, handler in saved.items():
         signal.signal(number, handler)
+    tuning_stop._IGNORED_HERE.clear()
+    tuning_stop._IGNORED_HERE.update(ignored)
 
 
 def test_stop_signals_leave_an_ignored_signal_and_retake_their_own(handlers_kept):
