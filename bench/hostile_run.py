@@ -18,10 +18,11 @@ A hostile run: bad inputs against every executable, and the tally the issue asks
     python bench/hostile_run.py        (ROS_DOMAIN_ID 63 unless set; about 4 minutes)
 
 Each case must end in one line on stderr and exit 2; the tally counts clean exits, other
-one-line exits, tracebacks, hangs (90 s) and data lost (a previous run or recording changed).
-Each probe is a fault during a run instead (a closed stdout, a signal, a second run on the same
-folder, a failure after the search): it must keep the results, ``kept`` or ``LOST`` in the
-tally, with the exit status it expects.
+one-line exits, tracebacks, hangs (90 s), lines that repeat their prefix (``tuner: error:
+tuner: ...``) and data lost (a previous run or recording changed). Each probe is a fault during
+a run instead (a closed stdout, a signal, a second run on the same folder, a failure after the
+search): it must keep the results, ``kept`` or ``LOST`` in the tally, with the exit status it
+expects.
 """
 
 import importlib.util
@@ -154,7 +155,20 @@ def cases(f: dict) -> list:
         ('episode --timeout -1', ['episode', '--paper-gains', 'ga', '--timeout', '-1']),
         ('tuner graph, no graph, namespaced',
          ['tuner', '--algo', 'abc', '--backend', 'graph', '--ros-args', '-r', '__ns:=/nobody']),
+        ('episode --simulator-node not a name',
+         ['episode', '--paper-gains', 'ga', '--simulator-node', 'bad-name']),
+        ('episode --controller-node nobody runs', ['episode', '--paper-gains', 'ga',
+                                                   '--controller-node', 'nobody', '--wait', '2']),
+        ('tuner --controller-node on the model', ['tuner', '--algo', 'abc', '--controller-node',
+                                                  'left']),
     ]
+
+
+def repeats_prefix(name: str, line: str) -> bool:
+    """Tell whether an error line says its program or ``error:`` twice (``tuner: tuner:``)."""
+    head = f'diffdrive_pid {name}: error: '
+    rest = line[len(head):] if line.startswith(head) else ''
+    return rest.startswith((f'{name}: ', 'error: '))
 
 
 def start(*args: str) -> subprocess.Popen:
@@ -308,7 +322,7 @@ def main() -> int:
     files = inputs()
     before = {p.name: p.read_bytes() for p in (WORK / 'run').iterdir()}
     tally = dict.fromkeys(('clean exit 2', 'other one-line exit', 'traceback', 'hang',
-                           'multi-line'), 0)
+                           'multi-line', 'repeated prefix'), 0)
     for name, args in cases(files):
         if args[0] == 'tuner' and '--output' not in args:
             args = args[:1] + ['--output', str(WORK / f'tuner-{len(name)}')] + args[1:]
@@ -323,6 +337,7 @@ def main() -> int:
                  if line.strip() and not line.startswith(('[ERROR]', '[WARN]'))]
         kind = ('traceback' if 'Traceback' in result.stderr else
                 'multi-line' if len(lines) != 1 else
+                'repeated prefix' if repeats_prefix(args[0], lines[0]) else
                 'clean exit 2' if result.returncode == 2 else 'other one-line exit')
         tally[kind] += 1
         print(f'{kind:12s} rc={result.returncode:3d} {time.monotonic() - start:5.1f} s  '

@@ -21,9 +21,11 @@ import subprocess
 import sys
 import time
 
+from diffdrive_pid.cli.evaluate import format_margins_table
 from diffdrive_pid.core.episode import EpisodeRunner
 from diffdrive_pid.core.scenario import load_scenario
 from diffdrive_pid.ros import messages
+from diffdrive_pid.tuning.margins import loop_margins, margins_record
 from graph_helpers import assert_same_metrics, GAINS, start_node, stop
 from in_process import run_cli
 import pytest
@@ -61,6 +63,47 @@ def test_bad_input_is_one_line_and_exit_2(args, message):
     assert message in result.stderr
     assert 'Traceback' not in result.stderr
     assert len(result.stderr.strip().splitlines()) == 1, result.stderr
+
+
+FIRST_LINES = {  # each prefix once: the node's own name only when it is not the program's
+    ('tuner', '--algo', 'abc', '--ros-args', '-p', 'seed:=abc'):
+        "diffdrive_pid tuner: error: seed must be an integer, got 'abc'",
+    ('controller', '--ros-args', '-p', 'velocity.kp:=-1.0'):
+        'diffdrive_pid controller: error: velocity.kp must be >= 0, got -1.0',
+    ('controller', '--ros-args', '-r', '__node:=left', '-p', 'velocity.kp:=-1.0'):
+        'diffdrive_pid controller: error: left: velocity.kp must be >= 0, got -1.0',
+    ('simulator', '--ros-args', '-p', 'sensing.delay_samples:=-1'):
+        'diffdrive_pid simulator: error: sensing.delay_samples must be an integer from 0 to '
+        '2147483648, got -1',
+    ('episode', '--paper-gains', 'ga', '--timeout', '-1'):
+        'diffdrive_pid episode: error: --timeout must be > 0, got -1.0',
+}
+
+
+def test_error_lines_name_the_program_and_error_once():
+    processes = {args: subprocess.Popen(
+        [sys.executable, '-m', 'diffdrive_pid', *args], env=os.environ.copy(),
+        stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, start_new_session=True)
+        for args in FIRST_LINES}
+    try:
+        for args, line in FIRST_LINES.items():
+            _, stderr = processes[args].communicate(timeout=60)
+            assert processes[args].returncode == 2, stderr
+            assert stderr.splitlines() == [line], args
+    finally:
+        stop(list(processes.values()), signal.SIGKILL)
+
+
+def test_a_repeated_prefix_is_printed_once(monkeypatch, capsys):
+    from diffdrive_pid.cli.common import print_error, print_warning
+    monkeypatch.setattr(sys, 'argv', ['diffdrive_pid tuner'])
+    print_error('error: tuner: error: the message: with colons')
+    print_warning('tuner: warning: careful')
+    print_error('controller: not this program')
+    assert capsys.readouterr().err.splitlines() == [
+        'diffdrive_pid tuner: error: the message: with colons',
+        'diffdrive_pid tuner: warning: careful',
+        'diffdrive_pid tuner: error: controller: not this program']
 
 
 @pytest.fixture(scope='module')
@@ -118,14 +161,19 @@ def test_episode_on_processes_then_the_simulator_is_killed(controller_and_trajec
                      '--wait', '20')
         assert result.returncode == 0, result.stderr
         sine = load_scenario('default', None, 'sine')
-        assert_same_metrics(json.loads(result.stdout),
-                            EpisodeRunner(sine).run([GAINS['abc']]).record(0))
-        # ... and without one the graph's scenario (now sine) is used; the table as evaluate's.
+        record = json.loads(result.stdout)
+        assert_same_metrics(record, EpisodeRunner(sine).run([GAINS['abc']]).record(0))
+        # evaluate's margins, from the same function (JSON turns a tuple into a list)
+        assert record['margins'] == json.loads(json.dumps(
+            margins_record(loop_margins(sine, GAINS['abc']))))
+        # ... and without one the graph's scenario (now sine) is used; the tables as evaluate's.
         result = run('episode', *gains_args('tuned'))
         assert result.returncode == 0, result.stderr
         core = EpisodeRunner(sine).run([GAINS['tuned']]).record(0)
         assert result.stdout.startswith('sine, distance_error=along, 501 samples of 0.01 s')
         assert f'{core["mse"]:.4e}' in result.stdout
+        margins = format_margins_table(margins_record(loop_margins(sine, GAINS['tuned'])))
+        assert result.stdout.rstrip('\n').endswith(margins) and 'velocity' in margins
         # seven gains: the seventh is the controller's lateral_gain for that episode only
         seven = GAINS['modest'] + [3.0]
         result = run('episode', '--gains', *map(str, seven), '--json')

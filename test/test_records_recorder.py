@@ -151,6 +151,73 @@ def test_recorder_library_records_what_was_published(tmp_path, ros_context):
             assert_same(mine, their, f'{topic}[{index}]')
 
 
+@pytest.mark.parametrize('executor_kind', ['single', 'events'])
+def test_log_time_is_the_receipt_in_the_recorders_clock_publish_time_the_publishers(
+        tmp_path, ros_context, executor_kind):
+    """
+    rosbag2's meaning: log time = received (recorder's clock), publish time = published.
+
+    On the single-threaded executor both come from the message info (the publisher's source
+    timestamp, before the receipt); the events executor gives none: the publish time is the
+    log time. Neither is the message's sim time (its header stamp), and a recorder with
+    ``use_sim_time`` logs at its ``/clock``.
+    """
+    from rclpy.experimental import EventsExecutor
+    from rclpy.parameter import Parameter
+    source = Node('time_source', context=ros_context)
+    sink = Node('time_sink', context=ros_context)
+    simulated = Node('sim_time_sink', context=ros_context,
+                     parameter_overrides=[Parameter('use_sim_time', value=True)])
+    executor = (SingleThreadedExecutor if executor_kind == 'single' else EventsExecutor)(
+        context=ros_context)
+    for node in (source, sink, simulated):
+        executor.add_node(node)
+    odom = source.create_publisher(Odometry, '/timed_odom', 100)
+    clock = source.create_publisher(Clock, '/clock', 10)
+    recorders = [Recorder(node, tmp_path / f'{node.get_name()}.mcap', ['/timed_odom'])
+                 for node in (sink, simulated)]
+    sim_now = Clock()
+    sim_now.clock.sec = 4242
+    rng = np.random.default_rng(5)
+    try:
+        spin_until(executor, lambda: all(r.ready for r in recorders)
+                   and odom.get_subscription_count() == 2 and clock.get_subscription_count())
+        deadline = time.monotonic() + TIMEOUT
+        while simulated.get_clock().now().nanoseconds != 4242 * 10**9:
+            assert time.monotonic() < deadline, 'the sim-time recorder never saw /clock'
+            clock.publish(sim_now)
+            executor.spin_once(timeout_sec=0.05)
+        before = time.time_ns()
+        for k in range(20):
+            odom.publish(odometry(k, rng))  # header stamps k * 10 ms: sim time
+        spin_until(executor, lambda: all(r.message_count == 20 for r in recorders))
+        after = time.time_ns()
+        recorders[0].write('/tuner/progress', Float64MultiArray(data=[1.0]))
+    finally:
+        for recorder in recorders:
+            recorder.close()
+        executor.shutdown()
+        for node in (source, sink, simulated):
+            node.destroy_node()
+    items = list(McapReader(tmp_path / 'time_sink.mcap').messages())
+    received = [item for item in items if item.topic == '/timed_odom']
+    assert len(received) == 20
+    for item in received:
+        assert before <= item.log_time <= after  # the system clock at receipt, not the stamp
+        if executor_kind == 'single':
+            assert before <= item.publish_time <= item.log_time  # the publisher's clock
+        else:
+            assert item.publish_time == item.log_time
+    if executor_kind == 'single':
+        assert len({item.publish_time for item in received}) == 20
+    (own,) = [item for item in items if item.topic == '/tuner/progress']
+    assert after <= own.log_time == own.publish_time <= time.time_ns()
+    for item in McapReader(tmp_path / 'sim_time_sink.mcap').messages():
+        assert item.log_time == 4242 * 10**9  # the recorder's clock: /clock
+        assert before <= item.publish_time <= after or (
+            executor_kind == 'events' and item.publish_time == item.log_time)
+
+
 def start_recorder(out, *extra):
     with stop_signals_at_default():
         return subprocess.Popen(
@@ -269,6 +336,28 @@ def test_waiting_for_a_topic_nobody_publishes_names_it(tmp_path, ros_context):
         recorder.close()
         executor.shutdown()
         node.destroy_node()
+
+
+def test_two_recorders_on_one_graph_have_two_node_names(tmp_path, ros_context):
+    """Each is ``recorder_<pid>``: ``ros2 node list`` tells them apart."""
+    processes = [start_recorder(tmp_path / f'{index}.mcap') for index in range(2)]
+    probe = Node('node_list_probe', context=ros_context)
+    executor = SingleThreadedExecutor(context=ros_context)
+    executor.add_node(probe)
+    expected = {f'recorder_{process.pid}' for process in processes}
+    try:
+        spin_until(executor, lambda: expected <= {
+            name for name, _ in probe.get_node_names_and_namespaces()})
+        names = [name for name, namespace in probe.get_node_names_and_namespaces()
+                 if name.startswith('recorder')]
+        assert sorted(names) == sorted(expected)  # two names, no /recorder twice
+    finally:
+        for process in processes:
+            stop(process, signal.SIGINT)
+        executor.shutdown()
+        probe.destroy_node()
+    for process in processes:
+        assert process.returncode == 0, process.stderr.read()
 
 
 def test_recorder_bad_arguments_exit_2(tmp_path):

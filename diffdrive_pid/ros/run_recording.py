@@ -22,7 +22,10 @@ with the best gains through the node graph: ``/clock``, ``/odom``, ``/reference`
 ``/reference_path``, ``/wheel_torques``, ``/tracking_error``, ``/simulator/ground_truth``,
 ``/joint_states``, the PID state topics ``/controller/pid/velocity`` and
 ``/controller/pid/azimuth``, ``/simulator/episode_end`` and the episode client's
-``/episode/outcome`` (``records.names.RUN_TOPICS``).
+``/episode/outcome`` (``records.names.RUN_TOPICS``). Each step once: a step the simulator
+published again after its ``retry_timeout`` (and the answers to it) is recorded once
+(``Recorder(once_per_stamp=True)``); the run metadata's ``repeated`` counts, per topic, the
+copies left out (``{}``: none).
 """
 
 from __future__ import annotations
@@ -30,8 +33,9 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any, Sequence
 
+from diffdrive_pid.records.names import RECORDED, RUN_KEYS
 from diffdrive_pid.ros import messages
-from diffdrive_pid.ros.recorder import drain, Recorder, RUN_TOPICS, wait_for_topics
+from diffdrive_pid.ros.recorder import drain, Recorder, wait_for_topics
 
 
 class RunRecording:
@@ -41,7 +45,7 @@ class RunRecording:
         self.node = node
         self.scenario = scenario
         self.metadata = metadata
-        self.recorder = Recorder(node, path)
+        self.recorder = Recorder(node, path, once_per_stamp=True)
         self.path = self.recorder.path
         self.recorder.add_run_metadata(scenario, gains=None, status='running', **metadata)
 
@@ -50,14 +54,18 @@ class RunRecording:
         self.recorder.write(messages.PROGRESS_TOPIC, message)
         self.recorder.flush()
 
-    def episode(self, client, executor, gains: Sequence[float], namespace: str = '') -> dict:
+    def episode(self, client, executor, gains: Sequence[float]) -> dict:
         """
         Record the graph's topics while ``client`` runs one episode; return its record.
 
-        A graph under ``namespace`` is written under the usual names (``/odom``, ...).
+        The topics are found as ``client``'s node resolves them (its namespace, its remaps,
+        the graph's renamed nodes: ``client.under``) and written under the usual names
+        (``/odom``, ``/simulator/ground_truth``, ...).
         """
-        self.recorder.topics = [f'{namespace}{topic}' for topic in RUN_TOPICS]
-        self.recorder.rename = {f'{namespace}{topic}': topic for topic in RUN_TOPICS}
+        resolve = client.node.resolve_topic_name
+        names = {resolve(client.under(messages.TOPICS[key])): RECORDED[key] for key in RUN_KEYS}
+        self.recorder.topics = list(names)
+        self.recorder.rename = names
         wait_for_topics(executor, self.recorder)
         record = client.run(list(gains))
         drain(executor, self.recorder)
@@ -73,5 +81,6 @@ class RunRecording:
             return
         gains = None if best_gains is None else [float(g) for g in best_gains]
         self.recorder.add_run_metadata(self.scenario, gains=gains, status=status,
+                                       repeated=dict(sorted(self.recorder.repeated.items())),
                                        **self.metadata)
         self.recorder.close()
