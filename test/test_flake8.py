@@ -15,8 +15,9 @@
 """ament_flake8 over the package, its tests, launch scripts, benchmarks and setup.py."""
 
 from pathlib import Path
+import subprocess
+import sys
 
-from ament_flake8.main import main_with_errors
 import pytest
 
 PACKAGE_ROOT = Path(__file__).resolve().parents[1]
@@ -25,9 +26,16 @@ CHECKED = ('diffdrive_pid', 'test', 'launch', 'launch_scripts', 'bench', 'setup.
 
 @pytest.mark.flake8
 @pytest.mark.linter
-def test_flake8(monkeypatch):
-    monkeypatch.chdir(PACKAGE_ROOT)
+def test_flake8():
+    """
+    ament_flake8 over the sources, in a process of its own.
+
+    flake8 checks files in a fork-based process pool; forked from a test worker whose
+    earlier tests left threads running (DDS, the live view's server), a pool hung until CI's
+    timeout. A fresh process has no such threads.
+    """
     paths = [name for name in CHECKED if (PACKAGE_ROOT / name).exists()]
-    rc, errors = main_with_errors(argv=paths)
-    assert rc == 0, \
-        'Found %d code style errors / warnings:\n' % len(errors) + '\n'.join(errors)
+    result = subprocess.run([sys.executable, '-m', 'ament_flake8.main', *paths],
+                            cwd=PACKAGE_ROOT, capture_output=True, text=True, timeout=600)
+    assert result.returncode == 0, 'code style errors / warnings:\n' + result.stdout \
+        + result.stderr
