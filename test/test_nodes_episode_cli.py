@@ -203,9 +203,9 @@ def test_episode_on_processes_then_the_simulator_is_killed(controller_and_trajec
         try:
             assert spin_until(ros, lambda: stamps and stamps[-1] > 200_000_000, 30)
             os.killpg(simulator.pid, signal.SIGKILL)
-            killed = time.monotonic()
+            # it gives up on the stall (5 s without a sample), not at the episode's end 120 s
+            # on: within communicate's 30 s (a 15 s bound failed at 15.7 s in a fresh-clone CI)
             _, stderr = episode.communicate(timeout=30)
-            assert time.monotonic() - killed < 15
             assert episode.returncode == 1, stderr
             assert 'simulator' in stderr.strip().splitlines()[-1]
             assert 'no new sample' in stderr
