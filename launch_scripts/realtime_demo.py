@@ -75,12 +75,7 @@ def demo(argv: list) -> int:
         start = time.monotonic()
         record = client.run(gains)
         wall = time.monotonic() - start
-        end = client.last_episode['end']
-        for _ in range(20):  # the end message may still be on its way
-            if end is not None:
-                break
-            graph.spin_once(0.05)
-            end = client._ends.get(client.last_episode['episode'])
+        end = client.last_episode['end']  # the client waited END_WAIT for it
         client.close()
     samples = len(client.last_traces['t'])
     stale = 'unknown' if end is None else end['stale_torques']

@@ -307,7 +307,7 @@ class ControllerNode(Node):
             self.error_publisher.publish(self.error_writer.message(errors, stamp))
         if loops is not None:  # once per step computed, after the torques, if subscribed
             for publisher, writer, values in zip(self.pid_publishers, self.pid_writers, loops):
-                if publisher.get_subscription_count():
+                if values is not None:
                     publisher.publish(writer.message(stamp, values))
 
     def compared_reference(self, stamp: int) -> tuple:
@@ -331,7 +331,8 @@ class ControllerNode(Node):
         """
         Step the PIDs for ``stamp``: ``(torques, errors, loops)``.
 
-        ``loops``: the values of the two PID state messages (``None``: the PIDs did not step).
+        ``loops``: the values of the two PID state messages, each ``None`` where nobody
+        subscribes to it (``loops`` ``None``: the PIDs did not step, or nobody subscribes).
         """
         _, x, y, theta = self.pose
         _, x_d, y_d, theta_d = self.compared_reference(stamp)
@@ -348,7 +349,12 @@ class ControllerNode(Node):
                                                                     theta_d)
         tau_right, tau_left, velocity, azimuth = self.pair.step_detail(distance_error,
                                                                        azimuth_error)
+        wanted = [publisher.get_subscription_count() > 0 for publisher in self.pid_publishers]
+        if not any(wanted):  # the state is for viewers and recordings: none, no work
+            return (tau_right, tau_left), errors, None
         limit = self.pair.settings[C_LIMIT]
-        cross_track = cross_track_error(errors[0], errors[1], theta_d)
+        azimuth_state = None
+        if wanted[1]:
+            azimuth_state = azimuth + (limit, cross_track_error(errors[0], errors[1], theta_d))
         return ((tau_right, tau_left), errors,
-                (velocity + (limit,), azimuth + (limit, cross_track)))
+                (velocity + (limit,) if wanted[0] else None, azimuth_state))
