@@ -90,6 +90,8 @@ def test_the_tuner_tunes_on_renamed_nodes(renamed_graph, tmp_path):
 @pytest.mark.parametrize('argv, message', [
     (['episode', '--paper-gains', 'abc', '--simulator-node', 'bad-name'],
      "--simulator-node 'bad-name' is not a ROS node name"),
+    (['episode', '--paper-gains', 'abc', '--trajectory-node', 'rob\u00e9'],
+     'is not a ROS node name (only ASCII'),  # rclpy's check took a non-ASCII name to a traceback
     (['tuner', '--algo', 'abc', '--controller-node', 'ctl7'],
      '--controller-node names a node of a running graph: it needs --backend graph'),
     (['tuner', '--algo', 'abc', '--backend', 'graph', '--graphs', '/a,/b', '--controller-node',

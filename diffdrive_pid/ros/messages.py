@@ -165,6 +165,9 @@ def node_names(nodes: Mapping[str, str] | None = None) -> dict[str, str]:
         text = str(name)
         namespace, _, base = text.rpartition('/')
         try:
+            if not text.isascii():  # rclpy's checks take only encodable text
+                raise NameValidationException('name', text, 'only ASCII letters, digits, '
+                                              "'_' and '/' may be used", 0)
             validate_node_name(base)
             if namespace:
                 validate_namespace(namespace if namespace.startswith('/') else f'/{namespace}')
